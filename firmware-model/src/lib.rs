@@ -15,3 +15,4 @@
 
 pub mod normalize;
 pub mod rig;
+pub mod rig_file;
