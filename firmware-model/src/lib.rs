@@ -13,6 +13,8 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod beta_integral;
 pub mod normalize;
 pub mod rig;
 pub mod rig_file;
+pub mod segment;

@@ -1,0 +1,435 @@
+//! Exact responses of the valve to one rectilinear input (Eqs. 4–12, 43–44).
+//!
+//! The normalized valve equation (Eq. 3, extended to both signs of η) is
+//!
+//! ```text
+//! q = (η/√2) √(1 − sgn(η) m dq/dτ)   ⇔   m dq/dτ = sgn(η) (1 − 2q²/η²),  q·η ≥ 0.
+//! ```
+//!
+//! On a straight input η(τ) = η₀ + ν τ it is homogeneous and is solved in
+//! closed form. With a = m|ν|/4 and φ = √(1 + 8/(m|ν|)²) (Eq. 6):
+//!
+//! * **opening** (|η| grows): with τ₁ = τ + η₀/ν the straight solutions
+//!   q = ν τ₁ a (−1 ± φ) (Eq. 4; only "+" has q ≥ 0) and the general one
+//!   (Eq. 5), written here as `q = ν τ₁ (w₊ − 2aφ / (1 + U))` with
+//!   `U = U_A (τ₁/τ₁A)^φ`, w₊ = a(φ − 1) (the attracting straight line);
+//! * **constant** η = η₀ (Eqs. 8–9): `q = (η₀/√2) tanh(√2 (τ + C₂)/(m η₀))`;
+//!   an initial velocity above η₀/√2 gives the coth branch, written with the
+//!   same addition formula;
+//! * **closing** (|η| shrinks to 0): with τ₂ = η₀/ν − τ the straight
+//!   solutions q = ν τ₂ a (1 ± φ) (Eq. 10; only "+" is valid) and the general
+//!   one (Eq. 11), `q = ν τ₂ (2aφ / (1 + U) − a(φ − 1))`,
+//!   `U = U_C (τ₂/τ₂C)^φ`; q → 0 when η reaches 0.
+//!
+//! **Misprints.** Eq. 6 defines the function as φ, and Eqs. 5, 7, 10–12 and
+//! 16 call the same function ψ; both are √(1 + ½(4/mν)²) = √(1 + 8/(mν)²),
+//! which is what the exponent of τ₁ in Eq. 5 must be for Eq. 5 to solve Eq. 3.
+//! This module calls it φ throughout (`phi`). Instead of the integration
+//! constants C₁ and C₃ (Eqs. 7, 12), which over/underflow as τ₁^φ for large
+//! φ, the code keeps U at the segment start, U_A = C₁ τ₁A^φ and
+//! U_C = C₃ τ₂C^φ; the two forms are algebraically identical.
+//!
+//! **Displacement.** ξ = ∫ q dτ (Eq. 34) is closed form on every segment: a
+//! polynomial for the straight solutions, a log-cosh for the constant input,
+//! and an incomplete beta function for the general Eqs. 5 and 11
+//! ([`crate::beta_integral`]).
+//!
+//! **Static load** (Eqs. 43–44). A load ratio λ (Eq. 45) replaces
+//! p_s − F_l/A_a by κ(p_s − F_l/A_a), κ = 1 − sgn(η) λ. Substituting
+//! q = √κ q̃ and τ = τ̃/√κ turns Eq. 43 back into Eq. 3 in (q̃, τ̃) with the
+//! same m and the same η, which therefore moves at ν̃ = ν/√κ; the
+//! displacement ∫ q dτ = ∫ q̃ dτ̃ is unchanged in form. This is the
+//! substitution (mΩ)' = mΩ/√(1 − λ), (mΩ)'' = mΩ/√(1 + λ) of Eq. 44, which
+//! also rescales the velocity by √κ.
+//!
+//! **Domain.** Eq. 3 gives q the sign of η: with incompressible oil, a piston
+//! moving against the opened orifice would need a chamber pressure above
+//! p_s, outside Eq. 1. So an initial q of the opposite sign is rejected, and
+//! at η = 0 the closed valve holds the piston, q = 0.
+
+use core::f64::consts::SQRT_2;
+
+use thiserror::Error;
+
+use crate::beta_integral::integral_t_over_one_plus_power;
+
+/// Why a segment cannot be solved.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum SegmentError {
+    /// m must be finite and > 0.
+    #[error("mass parameter m = {m} must be finite and > 0")]
+    InvalidMass {
+        /// The rejected m.
+        m: f64,
+    },
+    /// The load ratio must satisfy |λ| < 1 (Eq. 45).
+    #[error("load ratio lambda = {load_ratio} must satisfy |lambda| < 1 (Eq. 45)")]
+    InvalidLoadRatio {
+        /// The rejected λ.
+        load_ratio: f64,
+    },
+    /// An input value is NaN or infinite.
+    #[error("segment input `{name}` = {value} is not finite")]
+    NotFinite {
+        /// Which input.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The duration must be ≥ 0.
+    #[error("segment duration {duration} must be >= 0")]
+    NegativeDuration {
+        /// The rejected duration.
+        duration: f64,
+    },
+    /// The input changes sign inside the segment; split it at the crossing.
+    #[error(
+        "input crosses eta = 0 inside the segment (eta0 = {eta0}, nu = {nu}, duration = {duration}); \
+         split it at the crossing"
+    )]
+    CrossesZero {
+        /// η at the start.
+        eta0: f64,
+        /// dη/dτ.
+        nu: f64,
+        /// τ-length.
+        duration: f64,
+    },
+    /// q has the opposite sign of η (see the module doc).
+    #[error(
+        "initial velocity q = {q0} opposes the valve opening eta = {eta0}: outside Eq. 3, \
+         which gives q the sign of eta"
+    )]
+    VelocityAgainstOpening {
+        /// Initial q.
+        q0: f64,
+        /// η at the start.
+        eta0: f64,
+    },
+}
+
+/// φ(mν) = √(1 + ½ (4/mν)²) (Eq. 6; printed as ψ from Eq. 5 on).
+pub fn phi(m_nu: f64) -> f64 {
+    libm::sqrt(1.0 + 8.0 / (m_nu * m_nu))
+}
+
+/// One straight piece of input: η(τ) = `eta0` + `nu` τ for 0 ≤ τ ≤ `duration`,
+/// with η keeping one sign (it may reach 0 at the end).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Line {
+    /// η at the start of the segment.
+    pub eta0: f64,
+    /// dη/dτ, constant on the segment.
+    pub nu: f64,
+    /// Length of the segment in τ.
+    pub duration: f64,
+}
+
+impl Line {
+    /// η at the end of the segment.
+    pub fn eta_end(&self) -> f64 {
+        self.eta0 + self.nu * self.duration
+    }
+}
+
+/// The exact response on one segment, in the η ≥ 0 frame; see [`Segment`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Shape {
+    /// η ≡ 0: q ≡ 0.
+    Closed,
+    /// Opening along the straight solution of Eq. 4, q = ν τ₁ w₊.
+    OpeningStraight {
+        nu: f64,
+        tau1_start: f64,
+        w_plus: f64,
+    },
+    /// Opening, general solution Eq. 5.
+    Opening {
+        nu: f64,
+        tau1_start: f64,
+        w_plus: f64,
+        two_a_phi: f64,
+        phi: f64,
+        u_start: f64,
+    },
+    /// Constant input, Eqs. 8–9; `s` = √2 q_B/η₀ (< 1 tanh, > 1 coth).
+    Constant { eta0: f64, k: f64, s: f64, m: f64 },
+    /// Closing along the straight solution of Eq. 10, q = ν τ₂ w.
+    ClosingStraight { nu: f64, tau2_start: f64, w: f64 },
+    /// Closing, general solution Eq. 11.
+    Closing {
+        nu: f64,
+        tau2_start: f64,
+        a_phi_minus_one: f64,
+        two_a_phi: f64,
+        phi: f64,
+        u_start: f64,
+    },
+}
+
+/// The exact solution on one straight input segment: q(τ) and ξ(τ) = ∫₀^τ q.
+///
+/// Built by [`Segment::solve`]; `q` and `displacement` take τ measured from
+/// the segment start (0 ≤ τ ≤ duration; values outside are extrapolations of
+/// the same closed form and are not meaningful past a zero of η).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    line: Line,
+    shape: Shape,
+    /// −1 if the solution was mirrored from η < 0, else +1.
+    sign: f64,
+    /// √κ of the static-load rescaling (1 without load).
+    sqrt_kappa: f64,
+}
+
+impl Segment {
+    /// Solves Eq. 3 (Eq. 43 with `load_ratio` λ ≠ 0) on `line` from the
+    /// initial velocity `q0` with mass parameter `m`.
+    pub fn solve(m: f64, load_ratio: f64, line: Line, q0: f64) -> Result<Segment, SegmentError> {
+        for (name, value) in [
+            ("eta0", line.eta0),
+            ("nu", line.nu),
+            ("duration", line.duration),
+            ("q0", q0),
+        ] {
+            if !value.is_finite() {
+                return Err(SegmentError::NotFinite { name, value });
+            }
+        }
+        if !(m.is_finite() && m > 0.0) {
+            return Err(SegmentError::InvalidMass { m });
+        }
+        if !(load_ratio.is_finite() && libm::fabs(load_ratio) < 1.0) {
+            return Err(SegmentError::InvalidLoadRatio { load_ratio });
+        }
+        if line.duration < 0.0 {
+            return Err(SegmentError::NegativeDuration {
+                duration: line.duration,
+            });
+        }
+        // A segment that ends on η = 0 up to rounding reaches the zero; one
+        // that goes further crosses it.
+        let eta_end = line.eta_end();
+        let rounding = 1e-12 * libm::fabs(line.eta0);
+        if line.eta0 * eta_end < 0.0 && libm::fabs(eta_end) > rounding {
+            return Err(SegmentError::CrossesZero {
+                eta0: line.eta0,
+                nu: line.nu,
+                duration: line.duration,
+            });
+        }
+        if q0 * line.eta0 < 0.0 || (line.eta0 == 0.0 && q0 != 0.0 && q0 * line.nu < 0.0) {
+            return Err(SegmentError::VelocityAgainstOpening {
+                q0,
+                eta0: line.eta0,
+            });
+        }
+        // Mirror η < 0 onto η > 0 (Eq. 3 is odd in (η, q)).
+        let negative = line.eta0 < 0.0 || (line.eta0 == 0.0 && line.nu < 0.0);
+        let sign = if negative { -1.0 } else { 1.0 };
+        // Static load: κ = 1 − sgn(η) λ, then solve in (q̃, τ̃).
+        let kappa = 1.0 - sign * load_ratio;
+        let sqrt_kappa = libm::sqrt(kappa);
+        let eta0 = sign * line.eta0;
+        let nu = sign * line.nu / sqrt_kappa;
+        let q0 = sign * q0 / sqrt_kappa;
+        let shape = Self::shape(m, eta0, nu, q0);
+        Ok(Segment {
+            line,
+            shape,
+            sign,
+            sqrt_kappa,
+        })
+    }
+
+    /// The closed form in the η ≥ 0, load-free frame.
+    fn shape(m: f64, eta0: f64, nu: f64, q0: f64) -> Shape {
+        if eta0 == 0.0 && nu == 0.0 {
+            return Shape::Closed;
+        }
+        if nu == 0.0 {
+            return Shape::Constant {
+                eta0,
+                k: SQRT_2 / (m * eta0),
+                s: SQRT_2 * q0 / eta0,
+                m,
+            };
+        }
+        let m_nu = m * libm::fabs(nu);
+        let a = m_nu / 4.0;
+        let phi = phi(m_nu);
+        if nu > 0.0 {
+            let w_plus = a * (phi - 1.0);
+            let tau1_start = eta0 / nu;
+            // At η₀ = 0 the valve is closed at the start, q = 0, and only the
+            // straight solution of Eq. 4 leaves the origin with q ≥ 0.
+            if eta0 == 0.0 {
+                return Shape::OpeningStraight {
+                    nu,
+                    tau1_start,
+                    w_plus,
+                };
+            }
+            let w_start = q0 / eta0;
+            if w_start == w_plus {
+                return Shape::OpeningStraight {
+                    nu,
+                    tau1_start,
+                    w_plus,
+                };
+            }
+            // Eq. 7 times τ₁A^φ.
+            let u_start = (a * (phi + 1.0) + w_start) / (w_plus - w_start);
+            Shape::Opening {
+                nu,
+                tau1_start,
+                w_plus,
+                two_a_phi: 2.0 * a * phi,
+                phi,
+                u_start,
+            }
+        } else {
+            let nu = -nu;
+            let tau2_start = eta0 / nu;
+            let w_straight = a * (phi + 1.0);
+            let w_start = q0 / eta0;
+            if w_start == w_straight {
+                return Shape::ClosingStraight {
+                    nu,
+                    tau2_start,
+                    w: w_straight,
+                };
+            }
+            // Eq. 12 times τ₂C^φ.
+            let u_start = (w_straight - w_start) / (a * (phi - 1.0) + w_start);
+            Shape::Closing {
+                nu,
+                tau2_start,
+                a_phi_minus_one: a * (phi - 1.0),
+                two_a_phi: 2.0 * a * phi,
+                phi,
+                u_start,
+            }
+        }
+    }
+
+    /// The input line this segment was solved on.
+    pub fn line(&self) -> Line {
+        self.line
+    }
+
+    /// η at τ (from the segment start).
+    pub fn eta(&self, tau: f64) -> f64 {
+        self.line.eta0 + self.line.nu * tau
+    }
+
+    /// Normalized piston velocity q at τ (from the segment start).
+    pub fn q(&self, tau: f64) -> f64 {
+        self.sign * self.sqrt_kappa * self.q_frame(tau * self.sqrt_kappa)
+    }
+
+    /// Normalized piston displacement ξ(τ) = ∫₀^τ q dτ (Eq. 34).
+    pub fn displacement(&self, tau: f64) -> f64 {
+        self.sign * self.displacement_frame(tau * self.sqrt_kappa)
+    }
+
+    /// q at the segment end.
+    pub fn q_end(&self) -> f64 {
+        self.q(self.line.duration)
+    }
+
+    /// ξ at the segment end.
+    pub fn displacement_end(&self) -> f64 {
+        self.displacement(self.line.duration)
+    }
+
+    /// q̃(τ̃) in the η ≥ 0, load-free frame.
+    fn q_frame(&self, tau: f64) -> f64 {
+        match self.shape {
+            Shape::Closed => 0.0,
+            Shape::OpeningStraight {
+                nu,
+                tau1_start,
+                w_plus,
+            } => nu * (tau1_start + tau) * w_plus,
+            Shape::Opening {
+                nu,
+                tau1_start,
+                w_plus,
+                two_a_phi,
+                phi,
+                u_start,
+            } => {
+                let tau1 = tau1_start + tau;
+                let u = u_start * libm::pow(tau1 / tau1_start, phi);
+                nu * tau1 * (w_plus - two_a_phi / (1.0 + u))
+            }
+            Shape::Constant { eta0, k, s, .. } => {
+                let t = libm::tanh(k * tau);
+                eta0 / SQRT_2 * (t + s) / (1.0 + s * t)
+            }
+            Shape::ClosingStraight { nu, tau2_start, w } => nu * (tau2_start - tau) * w,
+            Shape::Closing {
+                nu,
+                tau2_start,
+                a_phi_minus_one,
+                two_a_phi,
+                phi,
+                u_start,
+            } => {
+                let tau2 = libm::fmax(tau2_start - tau, 0.0);
+                let u = u_start * libm::pow(tau2 / tau2_start, phi);
+                nu * tau2 * (two_a_phi / (1.0 + u) - a_phi_minus_one)
+            }
+        }
+    }
+
+    /// ∫₀^τ̃ q̃ dτ̃ in the η ≥ 0, load-free frame.
+    fn displacement_frame(&self, tau: f64) -> f64 {
+        match self.shape {
+            Shape::Closed => 0.0,
+            Shape::OpeningStraight {
+                nu,
+                tau1_start,
+                w_plus,
+            } => nu * w_plus * tau * (tau1_start + 0.5 * tau),
+            Shape::Opening {
+                nu,
+                tau1_start,
+                w_plus,
+                two_a_phi,
+                phi,
+                u_start,
+            } => {
+                let tau1 = tau1_start + tau;
+                let j = integral_t_over_one_plus_power(u_start, tau1_start, phi, tau1_start, tau1);
+                nu * (w_plus * tau * (tau1_start + 0.5 * tau) - two_a_phi * j)
+            }
+            Shape::Constant { eta0, k, s, m } => {
+                // ∫ q dτ = (m η₀²/2) ln(cosh kτ + s sinh kτ), for both branches.
+                let x = k * tau;
+                let log_term = if x < 1.0 {
+                    let half_sinh = libm::sinh(0.5 * x);
+                    libm::log1p(2.0 * half_sinh * half_sinh + s * libm::sinh(x))
+                } else {
+                    x + libm::log(0.5 * (1.0 + s) + 0.5 * (1.0 - s) * libm::exp(-2.0 * x))
+                };
+                0.5 * m * eta0 * eta0 * log_term
+            }
+            Shape::ClosingStraight { nu, tau2_start, w } => nu * w * tau * (tau2_start - 0.5 * tau),
+            Shape::Closing {
+                nu,
+                tau2_start,
+                a_phi_minus_one,
+                two_a_phi,
+                phi,
+                u_start,
+            } => {
+                let tau2 = libm::fmax(tau2_start - tau, 0.0);
+                let j = integral_t_over_one_plus_power(u_start, tau2_start, phi, tau2, tau2_start);
+                let travelled = tau2_start - tau2;
+                nu * (two_a_phi * j - a_phi_minus_one * travelled * 0.5 * (tau2_start + tau2))
+            }
+        }
+    }
+}

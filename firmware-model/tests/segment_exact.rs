@@ -1,0 +1,293 @@
+//! The closed-form segment solutions (Eqs. 4–12, 43–44) against an
+//! independent numerical integration of the normalized ODE.
+
+mod common_ode;
+
+use firmware_model::segment::{Line, Segment, SegmentError};
+use proptest::prelude::*;
+
+fn assert_close(label: &str, exact: f64, reference: f64, scale: f64) {
+    let err = (exact - reference).abs() / scale;
+    assert!(
+        err <= 1e-9,
+        "{label}: closed form {exact:e}, integrator {reference:e}, relative error {err:e}"
+    );
+}
+
+/// Compares q and ξ at several points of the segment.
+fn check(m: f64, load_ratio: f64, line: Line, q0: f64) {
+    let seg = Segment::solve(m, load_ratio, line, q0).unwrap();
+    // Stop a little short of η = 0 where the ODE's right-hand side becomes
+    // singular for the numerical integrator (the closed form is exact there).
+    let mut tau_end = line.duration;
+    if line.eta_end().abs() <= 1e-9 * line.eta0.abs() {
+        tau_end *= 0.99;
+    }
+    for frac in [0.1, 0.5, 1.0] {
+        let tau = tau_end * frac;
+        let (q_ref, xi_ref) = common_ode::integrate(m, load_ratio, line.eta0, line.nu, q0, tau);
+        let q_scale = q_ref
+            .abs()
+            .max(seg.q(tau).abs())
+            .max(1e-3 * line.eta0.abs().max(line.eta_end().abs()));
+        assert_close(
+            &format!("q at {tau} of {line:?} m={m} q0={q0} lambda={load_ratio}"),
+            seg.q(tau),
+            q_ref,
+            q_scale,
+        );
+        let xi_scale = xi_ref.abs().max(q_scale * tau);
+        assert_close(
+            &format!("xi at {tau} of {line:?} m={m} q0={q0} lambda={load_ratio}"),
+            seg.displacement(tau),
+            xi_ref,
+            xi_scale,
+        );
+    }
+}
+
+#[test]
+fn hand_picked_cases_of_every_shape() {
+    // Opening below and above the asymptote (Eq. 5).
+    check(
+        2.0,
+        0.0,
+        Line {
+            eta0: 0.2,
+            nu: 0.5,
+            duration: 3.0,
+        },
+        0.0,
+    );
+    check(
+        2.0,
+        0.0,
+        Line {
+            eta0: 0.2,
+            nu: 0.5,
+            duration: 3.0,
+        },
+        0.4,
+    );
+    // Constant input: tanh and coth branches (Eqs. 8–9).
+    check(
+        0.5,
+        0.0,
+        Line {
+            eta0: 1.0,
+            nu: 0.0,
+            duration: 4.0,
+        },
+        0.1,
+    );
+    check(
+        0.5,
+        0.0,
+        Line {
+            eta0: 1.0,
+            nu: 0.0,
+            duration: 4.0,
+        },
+        1.5,
+    );
+    // Closing to a zero of the input (Eqs. 10–12), slower and faster than Eq. 10.
+    check(
+        3.0,
+        0.0,
+        Line {
+            eta0: 1.0,
+            nu: -0.4,
+            duration: 2.5,
+        },
+        0.6,
+    );
+    check(
+        3.0,
+        0.0,
+        Line {
+            eta0: 1.0,
+            nu: -0.4,
+            duration: 2.5,
+        },
+        0.01,
+    );
+    check(
+        0.3,
+        0.0,
+        Line {
+            eta0: 1.0,
+            nu: -2.0,
+            duration: 0.5,
+        },
+        2.0,
+    );
+    // Negative η and a static load on both sides (Eq. 44).
+    check(
+        1.5,
+        0.4,
+        Line {
+            eta0: -0.3,
+            nu: -0.7,
+            duration: 1.0,
+        },
+        -0.1,
+    );
+    check(
+        1.5,
+        0.4,
+        Line {
+            eta0: 0.3,
+            nu: 0.7,
+            duration: 1.0,
+        },
+        0.1,
+    );
+    check(
+        1.5,
+        -0.6,
+        Line {
+            eta0: -1.0,
+            nu: 0.5,
+            duration: 2.0,
+        },
+        -0.5,
+    );
+}
+
+/// From a closed valve (η₀ = 0) the integrator cannot start (the ODE is
+/// singular there); the straight solution of Eq. 4 is checked by
+/// substitution instead: m q' − (1 − 2q²/η²) = 0 at every τ.
+#[test]
+fn opening_from_a_closed_valve_is_eq_4() {
+    for (m, nu) in [(1.0, 1.0), (0.1, 0.3), (10.0, 2.0)] {
+        let seg = Segment::solve(
+            m,
+            0.0,
+            Line {
+                eta0: 0.0,
+                nu,
+                duration: 2.0,
+            },
+            0.0,
+        )
+        .unwrap();
+        let h = 1e-6;
+        for tau in [0.1, 1.0, 1.9] {
+            let q = seg.q(tau);
+            let dq = (seg.q(tau + h) - seg.q(tau - h)) / (2.0 * h);
+            let eta = nu * tau;
+            let residual = m * dq - (1.0 - 2.0 * q * q / (eta * eta));
+            assert!(
+                residual.abs() < 1e-8,
+                "m={m} nu={nu} tau={tau}: residual {residual}"
+            );
+            // ξ = ∫ q: compare the derivative of the closed-form displacement.
+            let dxi = (seg.displacement(tau + h) - seg.displacement(tau - h)) / (2.0 * h);
+            assert!((dxi - q).abs() < 1e-8 * q.abs().max(1.0));
+        }
+    }
+}
+
+#[test]
+fn a_zero_of_the_input_stops_the_piston() {
+    let seg = Segment::solve(
+        2.0,
+        0.0,
+        Line {
+            eta0: 1.0,
+            nu: -1.0,
+            duration: 1.0,
+        },
+        0.7,
+    )
+    .unwrap();
+    assert_eq!(seg.q_end(), 0.0);
+}
+
+#[test]
+fn invalid_segments_are_typed_errors() {
+    let line = Line {
+        eta0: 1.0,
+        nu: -1.0,
+        duration: 2.0,
+    };
+    assert!(matches!(
+        Segment::solve(1.0, 0.0, line, 0.0),
+        Err(SegmentError::CrossesZero { .. })
+    ));
+    let line = Line {
+        eta0: 1.0,
+        nu: 0.0,
+        duration: 1.0,
+    };
+    assert!(matches!(
+        Segment::solve(1.0, 0.0, line, -0.1),
+        Err(SegmentError::VelocityAgainstOpening { .. })
+    ));
+    assert!(matches!(
+        Segment::solve(0.0, 0.0, line, 0.1),
+        Err(SegmentError::InvalidMass { .. })
+    ));
+    assert!(matches!(
+        Segment::solve(1.0, 1.0, line, 0.1),
+        Err(SegmentError::InvalidLoadRatio { .. })
+    ));
+    assert!(matches!(
+        Segment::solve(
+            1.0,
+            0.0,
+            Line {
+                eta0: f64::NAN,
+                ..line
+            },
+            0.1
+        ),
+        Err(SegmentError::NotFinite { name: "eta0", .. })
+    ));
+}
+
+/// A random segment: sign, direction, initial velocity relative to the
+/// steady line q = η/√2, and whether it runs into a zero of η.
+fn arbitrary_case() -> impl Strategy<Value = (f64, f64, Line, f64)> {
+    (
+        0.05f64..20.0,                                          // m
+        -0.8f64..0.8,                                           // λ
+        0.05f64..2.0,                                           // |η₀|
+        prop_oneof![Just(0.0), 0.01f64..10.0, -10.0f64..-0.01], // ν (η > 0 frame)
+        0.0f64..2.5,                                            // q0 / (|η₀|/√2)
+        0.01f64..5.0,                                           // duration
+        any::<bool>(),                                          // negative η
+        any::<bool>(),                                          // run into the crossing
+    )
+        .prop_map(|(m, lambda, eta_abs, nu, w, duration, negative, to_zero)| {
+            let mut duration = duration;
+            if nu < 0.0 {
+                let t_cross = eta_abs / -nu;
+                duration = if to_zero {
+                    t_cross
+                } else {
+                    duration.min(0.9 * t_cross)
+                };
+            }
+            let s = if negative { -1.0 } else { 1.0 };
+            let q0 = s * w * eta_abs / std::f64::consts::SQRT_2;
+            (
+                m,
+                lambda,
+                Line {
+                    eta0: s * eta_abs,
+                    nu: s * nu,
+                    duration,
+                },
+                q0,
+            )
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+    #[test]
+    fn closed_form_matches_integrator((m, lambda, line, q0) in arbitrary_case()) {
+        check(m, lambda, line, q0);
+    }
+}
