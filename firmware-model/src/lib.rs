@@ -14,7 +14,13 @@
 #![warn(missing_docs)]
 
 pub mod beta_integral;
+pub mod frequency_response;
 pub mod normalize;
+pub mod pulse;
+pub mod quadrature;
 pub mod rig;
 pub mod rig_file;
 pub mod segment;
+pub mod step_ramp;
+pub mod transfer_function;
+pub mod trapezoid;

@@ -1,0 +1,182 @@
+//! Frequency response of the valve by the trapezoid method
+//! (Sec. 3 (3), Eqs. 24–33, Figs. 4–5).
+//!
+//! The sinusoidal spool motion y₀ sin θ is replaced by the optimal trapezoid
+//! ([`crate::trapezoid`]); the exact response to each straight range
+//! (Eqs. 25, 27, 29) gives q(θ) over a half period, and its Fourier
+//! fundamental q₁ sin(θ + φ₁) is the valve's gain and phase. Both depend on
+//! mΩ only (Eq. 26).
+
+use core::f64::consts::{FRAC_1_SQRT_2, PI};
+
+use thiserror::Error;
+
+use crate::pulse::{HalfWave, HalfWaveResponse};
+use crate::quadrature::GaussLegendre;
+use crate::segment::SegmentError;
+use crate::trapezoid::Trapezoid;
+
+/// Why a frequency response point cannot be computed.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum FrequencyResponseError {
+    /// mΩ must be finite and > 0.
+    #[error("m_omega = {m_omega} must be a finite number > 0")]
+    InvalidMOmega {
+        /// The rejected mΩ.
+        m_omega: f64,
+    },
+    /// A segment could not be solved (cannot happen for valid mΩ).
+    #[error(transparent)]
+    Segment(#[from] SegmentError),
+}
+
+/// One point of Fig. 5.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrequencyPoint {
+    /// mΩ of Eq. 26.
+    pub m_omega: f64,
+    /// q₁, the fundamental amplitude of q per unit input amplitude y₀.
+    pub gain: f64,
+    /// φ₁, the phase of the fundamental relative to the input, rad
+    /// (negative: lag).
+    pub phase_rad: f64,
+}
+
+/// The half wave 0 ≤ θ ≤ π of the optimal trapezoid (Fig. 3).
+pub fn sine_half_wave(trapezoid: &Trapezoid) -> HalfWave {
+    HalfWave {
+        peak: trapezoid.height_ratio,
+        slope: trapezoid.height_ratio / trapezoid.ramp_angle_rad,
+        plateau_rad: PI - 2.0 * trapezoid.ramp_angle_rad,
+    }
+}
+
+/// Computes frequency response points; holds the trapezoid and the
+/// quadrature rule so that a sweep builds them once.
+#[derive(Debug, Clone, Copy)]
+pub struct FrequencyResponse {
+    half_wave: HalfWave,
+    rule: GaussLegendre<12>,
+}
+
+impl FrequencyResponse {
+    /// For the optimal trapezoid of Eq. 23.
+    pub fn new() -> Self {
+        FrequencyResponse {
+            half_wave: sine_half_wave(&Trapezoid::optimal()),
+            rule: GaussLegendre::new(),
+        }
+    }
+
+    /// The exact response over one half period at mΩ (Fig. 4).
+    pub fn half_period(&self, m_omega: f64) -> Result<HalfWaveResponse, FrequencyResponseError> {
+        if !(m_omega.is_finite() && m_omega > 0.0) {
+            return Err(FrequencyResponseError::InvalidMOmega { m_omega });
+        }
+        Ok(self.half_wave.respond(m_omega, 0.0)?)
+    }
+
+    /// q₁ and φ₁ at mΩ (Fig. 5). The response is half-wave antisymmetric,
+    /// so the fundamental's coefficients are (2/π)∫₀^π q (sin θ, cos θ) dθ.
+    pub fn point(&self, m_omega: f64) -> Result<FrequencyPoint, FrequencyResponseError> {
+        let response = self.half_period(m_omega)?;
+        let a1 = 2.0 / PI * response.integrate_weighted(&self.rule, libm::sin);
+        let b1 = 2.0 / PI * response.integrate_weighted(&self.rule, libm::cos);
+        Ok(FrequencyPoint {
+            m_omega,
+            gain: libm::hypot(a1, b1),
+            phase_rad: libm::atan2(b1, a1),
+        })
+    }
+
+    /// The mΩ at which q₁ has fallen 3 dB below its low-frequency limit
+    /// 1/√2, i.e. q₁ = 1/2, found by bisection on log mΩ.
+    pub fn minus_3db_m_omega(&self) -> Result<f64, FrequencyResponseError> {
+        let target = FRAC_1_SQRT_2 * FRAC_1_SQRT_2;
+        let (mut lo, mut hi) = (libm::log(0.1), libm::log(100.0));
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if self.point(libm::exp(mid))?.gain > target {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Ok(libm::exp(0.5 * (lo + hi)))
+    }
+}
+
+impl Default for FrequencyResponse {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Gain of the equivalent first-order transfer function of Eq. 33 at mΩ:
+/// (1/√2) / √(1 + (mΩ/3)²), −3 dB at mΩ = 3 by construction.
+pub fn eq33_gain(m_omega: f64) -> f64 {
+    let x = m_omega / 3.0;
+    FRAC_1_SQRT_2 / libm::sqrt(1.0 + x * x)
+}
+
+/// Phase of Eq. 33 at mΩ, rad: −atan(mΩ/3).
+pub fn eq33_phase_rad(m_omega: f64) -> f64 {
+    -libm::atan(m_omega / 3.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn low_frequency_limit_is_one_over_root_two_in_phase() {
+        let fr = FrequencyResponse::new();
+        let p = fr.point(1e-3).unwrap();
+        assert!((p.gain - FRAC_1_SQRT_2).abs() < 1e-3, "{p:?}");
+        assert!(p.phase_rad.abs() < 1e-3, "{p:?}");
+    }
+
+    #[test]
+    fn gain_falls_and_lag_grows_with_m_omega() {
+        let fr = FrequencyResponse::new();
+        let mut last = fr.point(0.05).unwrap();
+        for m_omega in [0.1, 0.3, 1.0, 3.0, 10.0, 30.0] {
+            let p = fr.point(m_omega).unwrap();
+            assert!(
+                p.gain < last.gain && p.phase_rad < last.phase_rad,
+                "{p:?} after {last:?}"
+            );
+            last = p;
+        }
+    }
+
+    #[test]
+    fn quadrature_is_converged() {
+        // Same point with a much finer rule on every panel.
+        let fr = FrequencyResponse::new();
+        for m_omega in [0.1, 3.0, 20.0] {
+            let p = fr.point(m_omega).unwrap();
+            let response = fr.half_period(m_omega).unwrap();
+            let fine = GaussLegendre::<12>::new();
+            let [_, b1, b2, b3] = response.boundaries_rad();
+            let f = |g: fn(f64) -> f64| {
+                fine.integrate_panels(0.0, b1, 64, |t| response.rise.q(t) * g(t))
+                    + fine.integrate_panels(b1, b2, 256, |t| response.top.q(t - b1) * g(t))
+                    + fine.integrate_graded_to_end(b2, b3, |t| response.fall.q(t - b2) * g(t))
+            };
+            let (a1, b1c) = (2.0 / PI * f(libm::sin), 2.0 / PI * f(libm::cos));
+            assert!((libm::hypot(a1, b1c) - p.gain).abs() < 1e-12 * p.gain);
+        }
+    }
+
+    #[test]
+    fn rejects_bad_m_omega() {
+        let fr = FrequencyResponse::new();
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(
+                fr.point(bad),
+                Err(FrequencyResponseError::InvalidMOmega { .. })
+            ));
+        }
+    }
+}
