@@ -16,6 +16,7 @@
 pub mod beta_integral;
 pub mod frequency_response;
 pub mod normalize;
+pub mod plant;
 pub mod pulse;
 pub mod quadrature;
 pub mod rig;
