@@ -15,10 +15,11 @@
 
 pub mod beta_integral;
 pub mod frequency_response;
+pub mod line_fit;
 pub mod normalize;
-pub mod plant;
 pub mod pulse;
 pub mod quadrature;
+pub mod response;
 pub mod rig;
 pub mod rig_file;
 pub mod segment;

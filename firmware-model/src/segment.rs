@@ -218,7 +218,7 @@ impl Segment {
                 duration: line.duration,
             });
         }
-        if q0 * line.eta0 < 0.0 || (line.eta0 == 0.0 && q0 != 0.0 && q0 * line.nu < 0.0) {
+        if q0 * line.eta0 < 0.0 {
             return Err(SegmentError::VelocityAgainstOpening {
                 q0,
                 eta0: line.eta0,
@@ -232,7 +232,12 @@ impl Segment {
         let sqrt_kappa = libm::sqrt(kappa);
         let eta0 = sign * line.eta0;
         let nu = sign * line.nu / sqrt_kappa;
-        let q0 = sign * q0 / sqrt_kappa;
+        // At η₀ = 0 the closed valve holds the piston whatever came before.
+        let q0 = if eta0 == 0.0 {
+            0.0
+        } else {
+            sign * q0 / sqrt_kappa
+        };
         let shape = Self::shape(m, eta0, nu, q0);
         Ok(Segment {
             line,
