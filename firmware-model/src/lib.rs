@@ -17,6 +17,7 @@ pub mod beta_integral;
 pub mod frequency_response;
 pub mod line_fit;
 pub mod normalize;
+pub mod plant;
 pub mod pulse;
 pub mod quadrature;
 pub mod response;

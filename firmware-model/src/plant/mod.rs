@@ -1,0 +1,215 @@
+//! The plant: a simulated two-stage servo valve and actuator, the apparatus
+//! of the paper's Fig. 11, sans-IO and allocation-free.
+//!
+//! ```text
+//! current, enabled ──► PilotStage ──► spool y ──► Hydraulics ──► x, v, p_a, p_b
+//!   (torque motor + flapper-nozzle,     (Eq. 1 / Eq. 43, or the
+//!    slew limit ∝ √p_pilot, stoppers)    compressible extension)
+//!                                                   │
+//!                                        Sensors ◄──┘ (offset, noise, quantization)
+//! ```
+//!
+//! [`Plant::step`] advances by any `dt_s`, cut into equal internal steps no
+//! longer than `plant.internal_step_s` (default 10 µs). Within each internal
+//! step the current is held, the pilot is solved exactly
+//! ([`PilotStage::advance`]) and the hydraulics follow its spool path
+//! ([`Hydraulics`]). The sensors are read once at the end of the call.
+//!
+//! To drive the hydraulics with a prescribed spool motion, as the paper's
+//! analysis does, set [`Inputs::spool_override_m`], or use [`Hydraulics`]
+//! on its own.
+//!
+//! Everything is in SI units with the unit in the name.
+
+mod config;
+mod hydraulics;
+mod pilot;
+mod sensors;
+
+pub use config::{
+    CompressibleConfig, Fidelity, PilotConfig, PlantConfig, PlantConfigError, PositionSensorConfig,
+    PressureSensorConfig, SensorConfig, RK4_STABILITY_LIMIT,
+};
+pub use hydraulics::{HydraulicState, Hydraulics, MAX_HALVINGS, STIFFNESS_LIMIT};
+pub use pilot::{PilotStage, SpoolPath, SPOOL_PATH_POINTS};
+pub use sensors::{GaussianNoise, Measurements, SensedTruth, Sensors, Xoshiro256StarStar};
+
+use crate::rig::Rig;
+use crate::rig_file::{RigFile, RigFileError};
+
+/// What drives the plant during one [`Plant::step`] (held constant over it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inputs {
+    /// Torque-motor current, A. Non-finite values are taken as 0 A.
+    pub current_a: f64,
+    /// The control word's enable bit. When false the current is ignored
+    /// and the spool returns to its fail-safe centre.
+    pub enabled: bool,
+    /// Test and analysis hook: when set, the pilot is bypassed and the spool
+    /// moves linearly from where it is to this position (clipped to the
+    /// stoppers) over the step. A straight spool segment of the paper (step,
+    /// ramp, plateau) is then reproduced exactly; a step input is a call
+    /// with a tiny `dt_s`, or [`Plant::set_spool_m`].
+    pub spool_override_m: Option<f64>,
+}
+
+impl Inputs {
+    /// Disabled, no current: the fail-safe state.
+    pub const DISABLED: Inputs = Inputs {
+        current_a: 0.0,
+        enabled: false,
+        spool_override_m: None,
+    };
+
+    /// Enabled with the torque-motor current `current_a` (A).
+    pub fn current(current_a: f64) -> Inputs {
+        Inputs {
+            current_a,
+            enabled: true,
+            spool_override_m: None,
+        }
+    }
+
+    /// Spool prescribed: moves linearly to `spool_m` over the step.
+    pub fn spool(spool_m: f64) -> Inputs {
+        Inputs {
+            current_a: 0.0,
+            enabled: true,
+            spool_override_m: Some(spool_m),
+        }
+    }
+}
+
+impl Default for Inputs {
+    fn default() -> Self {
+        Inputs::DISABLED
+    }
+}
+
+/// The plant's true state and its sensor readings after a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outputs {
+    /// Simulated time since [`Plant::new`], s.
+    pub time_s: f64,
+    /// True spool position y, m.
+    pub spool_m: f64,
+    /// True piston position x, m.
+    pub piston_position_m: f64,
+    /// True piston velocity v, m/s.
+    pub piston_velocity_m_s: f64,
+    /// True supply pressure p_s (an ideal supply), Pa.
+    pub supply_pressure_pa: f64,
+    /// True chamber A pressure, Pa (see [`Hydraulics::state`]).
+    pub pressure_a_pa: f64,
+    /// True chamber B pressure, Pa.
+    pub pressure_b_pa: f64,
+    /// What the sensors report.
+    pub measured: Measurements,
+}
+
+/// The simulated valve + actuator + sensors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plant {
+    rig: Rig,
+    pilot: PilotStage,
+    hydraulics: Hydraulics,
+    sensors: Sensors,
+    internal_step_s: f64,
+    time_s: f64,
+}
+
+impl Plant {
+    /// Validates `file` ([`RigFile::validate`]) and builds the plant at rest:
+    /// spool centred, piston at centre, time 0.
+    pub fn new(file: &RigFile) -> Result<Plant, RigFileError> {
+        file.validate()?;
+        Ok(Plant {
+            rig: file.hydraulics,
+            pilot: PilotStage::new(&file.hydraulics, &file.pilot),
+            hydraulics: Hydraulics::new(&file.hydraulics, &file.plant),
+            sensors: Sensors::new(&file.sensors),
+            internal_step_s: file.plant.internal_step_s,
+            time_s: 0.0,
+        })
+    }
+
+    /// The rig being simulated.
+    pub fn rig(&self) -> &Rig {
+        &self.rig
+    }
+
+    /// The pilot stage (spool state and its parameters).
+    pub fn pilot(&self) -> &PilotStage {
+        &self.pilot
+    }
+
+    /// The main stage (piston state).
+    pub fn hydraulics(&self) -> &Hydraulics {
+        &self.hydraulics
+    }
+
+    /// Mutable access to the main stage, e.g. to set an initial state.
+    pub fn hydraulics_mut(&mut self) -> &mut Hydraulics {
+        &mut self.hydraulics
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// Moves the spool to `spool_m` instantly (clipped to the stoppers): a
+    /// true step input (Eq. 13).
+    pub fn set_spool_m(&mut self, spool_m: f64) {
+        self.pilot.set_spool_m(spool_m);
+    }
+
+    /// Advances by `dt_s` with `inputs` held, and reads the sensors. A
+    /// non-positive or non-finite `dt_s` advances nothing (the sensors are
+    /// still read). Cost: ⌈dt/h⌉ internal steps.
+    pub fn step(&mut self, dt_s: f64, inputs: &Inputs) -> Outputs {
+        if dt_s > 0.0 && dt_s.is_finite() {
+            let n = hydraulics::step_count(dt_s, self.internal_step_s);
+            let h = dt_s / n as f64;
+            match inputs.spool_override_m {
+                Some(target) => {
+                    let start = self.pilot.spool_m();
+                    self.pilot.set_spool_m(target);
+                    self.hydraulics.step(dt_s, start, self.pilot.spool_m());
+                }
+                None => {
+                    for _ in 0..n {
+                        let path = self.pilot.advance(h, inputs.current_a, inputs.enabled);
+                        for (duration, y0, y1) in path.pieces() {
+                            self.hydraulics.advance(duration, y0, y1);
+                        }
+                    }
+                }
+            }
+            self.time_s += dt_s;
+        }
+        self.outputs()
+    }
+
+    /// The true state now, with a fresh sensor reading.
+    fn outputs(&mut self) -> Outputs {
+        let state = self.hydraulics.state();
+        let truth = SensedTruth {
+            spool_m: self.pilot.spool_m(),
+            piston_position_m: state.piston_position_m,
+            supply_pressure_pa: self.rig.supply_pressure_pa,
+            pressure_a_pa: state.pressure_a_pa,
+            pressure_b_pa: state.pressure_b_pa,
+        };
+        Outputs {
+            time_s: self.time_s,
+            spool_m: truth.spool_m,
+            piston_position_m: state.piston_position_m,
+            piston_velocity_m_s: state.piston_velocity_m_s,
+            supply_pressure_pa: truth.supply_pressure_pa,
+            pressure_a_pa: state.pressure_a_pa,
+            pressure_b_pa: state.pressure_b_pa,
+            measured: self.sensors.sample(&truth),
+        }
+    }
+}
