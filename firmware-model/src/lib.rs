@@ -18,6 +18,7 @@ pub mod frequency_response;
 pub mod line_fit;
 pub mod normalize;
 pub mod plant;
+pub mod protocol;
 pub mod pulse;
 pub mod quadrature;
 pub mod response;

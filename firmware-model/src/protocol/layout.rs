@@ -1,0 +1,602 @@
+//! The one Rust statement of every frame layout: a `const` table that
+//! `tests/protocol_dbc.rs` checks, field by field, against
+//! `protocol/servo.dbc` (parsed with `can-dbc`).
+//!
+//! Nothing else in the crate knows a start bit, a size, a factor or a COB-ID
+//! offset: the typed codec ([`super::Codec`]) and the bus-load budget
+//! ([`super::bus_load`]) read them from here.
+
+use super::{EmitError, NodeIds, NodeRole, ParseError};
+
+/// Byte order of a signal. CANopen (CiA 301) packs every multi-byte value
+/// little-endian, so it is the only order the codec implements; it is
+/// stated per signal so that the DBC check can compare it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ByteOrder {
+    /// Intel order, `@1` in a DBC: least significant byte first.
+    LittleEndian,
+}
+
+/// Where one signal sits in a frame and how its raw integer maps to SI
+/// units: `physical = raw × factor + offset`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SignalLayout {
+    /// The signal's DBC name (snake_case).
+    pub name: &'static str,
+    /// DBC start bit: for little-endian signals the least significant bit,
+    /// counted from bit 0 of byte 0.
+    pub start_bit: u8,
+    /// Width in bits (1..=64).
+    pub size: u8,
+    /// Byte order.
+    pub byte_order: ByteOrder,
+    /// Two's-complement signed (`-` in a DBC) or unsigned (`+`).
+    pub signed: bool,
+    /// Physical units per raw count.
+    pub factor: f64,
+    /// Physical value of raw 0.
+    pub offset: f64,
+    /// Smallest raw value a valid frame may carry (the DBC minimum, in
+    /// counts).
+    pub raw_min: i64,
+    /// Largest raw value a valid frame may carry (the DBC maximum, in
+    /// counts).
+    pub raw_max: i64,
+    /// The DBC unit string (SI), empty for counts, codes and bit fields.
+    pub unit: &'static str,
+}
+
+impl SignalLayout {
+    /// The physical value of the raw count `raw`: `raw × factor + offset`.
+    ///
+    /// A decimal factor below 1 (1e-7, 0.01, …) is not exact in binary, so
+    /// for those the count is divided by the exact integer 1/factor instead:
+    /// 12 500 µA then gives the double nearest to 0.0125 A, not
+    /// 0.012499999999999999.
+    pub fn physical(&self, raw: i64) -> f64 {
+        let inverse = 1.0 / self.factor;
+        let whole = libm::round(inverse);
+        if self.factor < 1.0 && libm::fabs(inverse - whole) <= 1e-6 * whole {
+            raw as f64 / whole + self.offset
+        } else {
+            raw as f64 * self.factor + self.offset
+        }
+    }
+
+    /// The DBC minimum in physical units.
+    pub fn min(&self) -> f64 {
+        self.physical(self.raw_min)
+    }
+
+    /// The DBC maximum in physical units.
+    pub fn max(&self) -> f64 {
+        self.physical(self.raw_max)
+    }
+
+    fn mask(&self) -> u64 {
+        if self.size >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << self.size) - 1
+        }
+    }
+
+    /// The raw bits of this signal in `data`, sign-extended when signed; no
+    /// range check.
+    pub fn extract_raw(&self, data: &[u8; 8]) -> i64 {
+        let word = u64::from_le_bytes(*data);
+        let bits = (word >> self.start_bit) & self.mask();
+        if self.signed && self.size < 64 && bits & (1u64 << (self.size - 1)) != 0 {
+            // Sign extension: set every bit above the field.
+            (bits | !self.mask()) as i64
+        } else {
+            bits as i64
+        }
+    }
+
+    /// Writes `raw` (two's complement, truncated to the field) into `data`;
+    /// no range check.
+    pub fn insert_raw(&self, raw: i64, data: &mut [u8; 8]) {
+        let mut word = u64::from_le_bytes(*data);
+        let mask = self.mask() << self.start_bit;
+        word = (word & !mask) | (((raw as u64) << self.start_bit) & mask);
+        *data = word.to_le_bytes();
+    }
+
+    /// The raw value of this signal in `data`, checked against
+    /// `raw_min..=raw_max`.
+    pub fn decode_raw(&self, message: &'static str, data: &[u8; 8]) -> Result<i64, ParseError> {
+        let raw = self.extract_raw(data);
+        if raw < self.raw_min || raw > self.raw_max {
+            return Err(ParseError::OutOfRange {
+                message,
+                signal: self.name,
+                raw,
+            });
+        }
+        Ok(raw)
+    }
+
+    /// The physical (SI) value of this signal in `data`, range-checked.
+    pub fn decode(&self, message: &'static str, data: &[u8; 8]) -> Result<f64, ParseError> {
+        let raw = self.decode_raw(message, data)?;
+        Ok(self.physical(raw))
+    }
+
+    /// The raw count nearest to the physical `value`, or why it does not
+    /// fit.
+    pub fn raw_from_physical(&self, message: &'static str, value: f64) -> Result<i64, EmitError> {
+        if !value.is_finite() {
+            return Err(EmitError::NotFinite {
+                message,
+                signal: self.name,
+            });
+        }
+        let raw = libm::round((value - self.offset) / self.factor);
+        // Compared as f64 before the cast so that huge values cannot wrap.
+        if raw < self.raw_min as f64 || raw > self.raw_max as f64 {
+            return Err(EmitError::OutOfRange {
+                message,
+                signal: self.name,
+                value,
+            });
+        }
+        Ok(raw as i64)
+    }
+
+    /// Writes the physical `value` into `data`.
+    pub fn encode(
+        &self,
+        message: &'static str,
+        value: f64,
+        data: &mut [u8; 8],
+    ) -> Result<(), EmitError> {
+        let raw = self.raw_from_physical(message, value)?;
+        self.insert_raw(raw, data);
+        Ok(())
+    }
+
+    /// Writes the raw count `raw` into `data`, checked against
+    /// `raw_min..=raw_max`.
+    pub fn encode_raw(
+        &self,
+        message: &'static str,
+        raw: i64,
+        data: &mut [u8; 8],
+    ) -> Result<(), EmitError> {
+        if raw < self.raw_min || raw > self.raw_max {
+            return Err(EmitError::OutOfRange {
+                message,
+                signal: self.name,
+                value: raw as f64,
+            });
+        }
+        self.insert_raw(raw, data);
+        Ok(())
+    }
+}
+
+/// How a message's 11-bit COB-ID is formed (CiA 301 pre-defined connection
+/// set: function code + node id).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CobId {
+    /// A broadcast object with a fixed id (SYNC).
+    Fixed(u16),
+    /// Function code plus the id of one node: a PDO.
+    Node {
+        /// The function code (e.g. 0x180 for TPDO1).
+        function_code: u16,
+        /// Whose node id is added.
+        node: NodeRole,
+    },
+    /// Function code plus the id of each node: one frame per node, sent by
+    /// that node (EMCY, heartbeat).
+    EveryNode {
+        /// The function code (0x080 for EMCY, 0x700 for heartbeat).
+        function_code: u16,
+    },
+}
+
+/// Who transmits a message (the DBC `BO_` transmitter).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sender {
+    /// One of the product's CANopen nodes.
+    Node(NodeRole),
+    /// Each node sends its own instance ([`CobId::EveryNode`]).
+    AddressedNode,
+    /// Test automation or another outside tool (DBC node `automation`).
+    TestAutomation,
+}
+
+/// The messages of the protocol, one per layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MessageKind {
+    /// CiA 301 SYNC with counter.
+    Sync,
+    /// Valve RPDO1.
+    ValveCommand,
+    /// Valve TPDO1.
+    ValveStatus,
+    /// Sensor TPDO1.
+    ActuatorPosition,
+    /// Valve TPDO2.
+    ValvePressures,
+    /// Controller RPDO2.
+    PositionSetpoint,
+    /// Controller TPDO1.
+    ControllerStatus,
+    /// CiA 301 heartbeat (every node).
+    Heartbeat,
+    /// CiA 301 EMCY (every node).
+    Emcy,
+}
+
+/// One message: its id rule, sender, data length and signals.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MessageLayout {
+    /// Which message this is.
+    pub kind: MessageKind,
+    /// The DBC name; for [`CobId::EveryNode`] messages the DBC has one
+    /// message per node named `{name}_{node}` (e.g. `heartbeat_valve`).
+    pub name: &'static str,
+    /// How the COB-ID is formed.
+    pub cob_id: CobId,
+    /// Who sends it.
+    pub sender: Sender,
+    /// Data length code: the exact number of data bytes.
+    pub len: u8,
+    /// The signals, in DBC order.
+    pub signals: &'static [SignalLayout],
+}
+
+impl MessageLayout {
+    /// The 11-bit id of this message with node ids `nodes`; for
+    /// [`CobId::EveryNode`] messages, of the instance sent by `node`.
+    pub fn id(&self, nodes: &NodeIds, node: NodeRole) -> u16 {
+        match self.cob_id {
+            CobId::Fixed(id) => id,
+            CobId::Node {
+                function_code,
+                node,
+            } => function_code + u16::from(nodes.get(node)),
+            CobId::EveryNode { function_code } => function_code + u16::from(nodes.get(node)),
+        }
+    }
+
+    /// The signal called `name`, if this message has one.
+    pub fn signal(&self, name: &str) -> Option<&'static SignalLayout> {
+        self.signals.iter().find(|s| s.name == name)
+    }
+}
+
+/// CiA 301 function codes (upper 4 bits of the 11-bit COB-ID).
+pub mod function_code {
+    /// SYNC (with node id 0) and EMCY (with node id 1..=127).
+    pub const SYNC_EMCY: u16 = 0x080;
+    /// Transmit PDO 1.
+    pub const TPDO1: u16 = 0x180;
+    /// Receive PDO 1.
+    pub const RPDO1: u16 = 0x200;
+    /// Transmit PDO 2.
+    pub const TPDO2: u16 = 0x280;
+    /// Receive PDO 2.
+    pub const RPDO2: u16 = 0x300;
+    /// NMT error control (heartbeat).
+    pub const HEARTBEAT: u16 = 0x700;
+}
+
+const fn unsigned(
+    name: &'static str,
+    start_bit: u8,
+    size: u8,
+    raw_min: i64,
+    raw_max: i64,
+) -> SignalLayout {
+    SignalLayout {
+        name,
+        start_bit,
+        size,
+        byte_order: ByteOrder::LittleEndian,
+        signed: false,
+        factor: 1.0,
+        offset: 0.0,
+        raw_min,
+        raw_max,
+        unit: "",
+    }
+}
+
+/// SYNC counter field (1..=240) at `start_bit`.
+const fn sync_counter(start_bit: u8) -> SignalLayout {
+    unsigned("sync_counter", start_bit, 8, 1, 240)
+}
+
+/// A position in metres, 0.1 µm per count, ±10 m, as an INTEGER32.
+const fn position_m(name: &'static str, start_bit: u8) -> SignalLayout {
+    SignalLayout {
+        name,
+        start_bit,
+        size: 32,
+        byte_order: ByteOrder::LittleEndian,
+        signed: true,
+        factor: 1e-7,
+        offset: 0.0,
+        raw_min: -100_000_000,
+        raw_max: 100_000_000,
+        unit: "m",
+    }
+}
+
+/// A gauge pressure in pascals: 1 kPa per count from −100 kPa (vacuum) to
+/// 65.435 MPa, as an UNSIGNED16.
+const fn pressure_pa(name: &'static str, start_bit: u8) -> SignalLayout {
+    SignalLayout {
+        name,
+        start_bit,
+        size: 16,
+        byte_order: ByteOrder::LittleEndian,
+        signed: false,
+        factor: 1000.0,
+        offset: -100_000.0,
+        raw_min: 0,
+        raw_max: 65_535,
+        unit: "Pa",
+    }
+}
+
+/// `sync` (0x080): the SYNC counter.
+pub mod sync {
+    use super::*;
+    /// `sync_counter`: 1..=240.
+    pub const SYNC_COUNTER: SignalLayout = sync_counter(0);
+    /// The message.
+    pub const MESSAGE: MessageLayout = MessageLayout {
+        kind: MessageKind::Sync,
+        name: "sync",
+        cob_id: CobId::Fixed(function_code::SYNC_EMCY),
+        sender: Sender::Node(NodeRole::Controller),
+        len: 1,
+        signals: &[SYNC_COUNTER],
+    };
+}
+
+/// `valve_command` (RPDO1 of the valve).
+pub mod valve_command {
+    use super::*;
+    /// `control_word`: CiA 408-style bits, see
+    /// [`ControlWord`](crate::protocol::ControlWord).
+    pub const CONTROL_WORD: SignalLayout = unsigned("control_word", 0, 16, 0, 0xFFFF);
+    /// `current_setpoint`: torque-motor current, 1 µA per count, ±1 A.
+    pub const CURRENT_SETPOINT: SignalLayout = SignalLayout {
+        name: "current_setpoint",
+        start_bit: 16,
+        size: 32,
+        byte_order: ByteOrder::LittleEndian,
+        signed: true,
+        factor: 1e-6,
+        offset: 0.0,
+        raw_min: -1_000_000,
+        raw_max: 1_000_000,
+        unit: "A",
+    };
+    /// `sync_counter` of the cycle the command belongs to.
+    pub const SYNC_COUNTER: SignalLayout = sync_counter(48);
+    /// The message.
+    pub const MESSAGE: MessageLayout = MessageLayout {
+        kind: MessageKind::ValveCommand,
+        name: "valve_command",
+        cob_id: CobId::Node {
+            function_code: function_code::RPDO1,
+            node: NodeRole::Valve,
+        },
+        sender: Sender::Node(NodeRole::Controller),
+        len: 7,
+        signals: &[CONTROL_WORD, CURRENT_SETPOINT, SYNC_COUNTER],
+    };
+}
+
+/// `valve_status` (TPDO1 of the valve).
+pub mod valve_status {
+    use super::*;
+    /// `status_word`: CiA 408-style bits, see
+    /// [`StatusWord`](crate::protocol::StatusWord).
+    pub const STATUS_WORD: SignalLayout = unsigned("status_word", 0, 16, 0, 0xFFFF);
+    /// `spool_position`: 0.1 µm per count, ±10 mm.
+    pub const SPOOL_POSITION: SignalLayout = SignalLayout {
+        name: "spool_position",
+        start_bit: 16,
+        size: 32,
+        byte_order: ByteOrder::LittleEndian,
+        signed: true,
+        factor: 1e-7,
+        offset: 0.0,
+        raw_min: -100_000,
+        raw_max: 100_000,
+        unit: "m",
+    };
+    /// `sync_counter` of the SYNC answered.
+    pub const SYNC_COUNTER: SignalLayout = sync_counter(48);
+    /// The message.
+    pub const MESSAGE: MessageLayout = MessageLayout {
+        kind: MessageKind::ValveStatus,
+        name: "valve_status",
+        cob_id: CobId::Node {
+            function_code: function_code::TPDO1,
+            node: NodeRole::Valve,
+        },
+        sender: Sender::Node(NodeRole::Valve),
+        len: 7,
+        signals: &[STATUS_WORD, SPOOL_POSITION, SYNC_COUNTER],
+    };
+}
+
+/// `actuator_position` (TPDO1 of the sensor).
+pub mod actuator_position {
+    use super::*;
+    /// `position`: 0.1 µm per count, ±10 m.
+    pub const POSITION: SignalLayout = position_m("position", 0);
+    /// `sync_counter` of the SYNC answered.
+    pub const SYNC_COUNTER: SignalLayout = sync_counter(32);
+    /// The message.
+    pub const MESSAGE: MessageLayout = MessageLayout {
+        kind: MessageKind::ActuatorPosition,
+        name: "actuator_position",
+        cob_id: CobId::Node {
+            function_code: function_code::TPDO1,
+            node: NodeRole::Sensor,
+        },
+        sender: Sender::Node(NodeRole::Sensor),
+        len: 5,
+        signals: &[POSITION, SYNC_COUNTER],
+    };
+}
+
+/// `valve_pressures` (TPDO2 of the valve).
+pub mod valve_pressures {
+    use super::*;
+    /// `supply_pressure`.
+    pub const SUPPLY_PRESSURE: SignalLayout = pressure_pa("supply_pressure", 0);
+    /// `pressure_a`: chamber A.
+    pub const PRESSURE_A: SignalLayout = pressure_pa("pressure_a", 16);
+    /// `pressure_b`: chamber B.
+    pub const PRESSURE_B: SignalLayout = pressure_pa("pressure_b", 32);
+    /// The message.
+    pub const MESSAGE: MessageLayout = MessageLayout {
+        kind: MessageKind::ValvePressures,
+        name: "valve_pressures",
+        cob_id: CobId::Node {
+            function_code: function_code::TPDO2,
+            node: NodeRole::Valve,
+        },
+        sender: Sender::Node(NodeRole::Valve),
+        len: 6,
+        signals: &[SUPPLY_PRESSURE, PRESSURE_A, PRESSURE_B],
+    };
+}
+
+/// `position_setpoint` (RPDO2 of the controller).
+pub mod position_setpoint {
+    use super::*;
+    /// `position`: the reference, 0.1 µm per count, ±10 m.
+    pub const POSITION: SignalLayout = position_m("position", 0);
+    /// The message.
+    pub const MESSAGE: MessageLayout = MessageLayout {
+        kind: MessageKind::PositionSetpoint,
+        name: "position_setpoint",
+        cob_id: CobId::Node {
+            function_code: function_code::RPDO2,
+            node: NodeRole::Controller,
+        },
+        sender: Sender::TestAutomation,
+        len: 4,
+        signals: &[POSITION],
+    };
+}
+
+/// `controller_status` (TPDO1 of the controller).
+pub mod controller_status {
+    use super::*;
+    /// `state`: [`ControllerState`](crate::protocol::ControllerState), 0..=4.
+    pub const STATE: SignalLayout = unsigned("state", 0, 8, 0, 4);
+    /// `fault_code`: an EMCY error code, 0 when none.
+    pub const FAULT_CODE: SignalLayout = unsigned("fault_code", 8, 16, 0, 0xFFFF);
+    /// `scheduled_gain`: A/m, 0.01 A/m per count.
+    pub const SCHEDULED_GAIN: SignalLayout = SignalLayout {
+        name: "scheduled_gain",
+        start_bit: 24,
+        size: 16,
+        byte_order: ByteOrder::LittleEndian,
+        signed: false,
+        factor: 0.01,
+        offset: 0.0,
+        raw_min: 0,
+        raw_max: 0xFFFF,
+        unit: "A/m",
+    };
+    /// `dither_m_omega`: the paper's mΩ, 0.001 per count.
+    pub const DITHER_M_OMEGA: SignalLayout = SignalLayout {
+        name: "dither_m_omega",
+        start_bit: 40,
+        size: 16,
+        byte_order: ByteOrder::LittleEndian,
+        signed: false,
+        factor: 0.001,
+        offset: 0.0,
+        raw_min: 0,
+        raw_max: 0xFFFF,
+        unit: "",
+    };
+    /// `loop_overruns`: count modulo 256.
+    pub const LOOP_OVERRUNS: SignalLayout = unsigned("loop_overruns", 56, 8, 0, 0xFF);
+    /// The message.
+    pub const MESSAGE: MessageLayout = MessageLayout {
+        kind: MessageKind::ControllerStatus,
+        name: "controller_status",
+        cob_id: CobId::Node {
+            function_code: function_code::TPDO1,
+            node: NodeRole::Controller,
+        },
+        sender: Sender::Node(NodeRole::Controller),
+        len: 8,
+        signals: &[
+            STATE,
+            FAULT_CODE,
+            SCHEDULED_GAIN,
+            DITHER_M_OMEGA,
+            LOOP_OVERRUNS,
+        ],
+    };
+}
+
+/// `heartbeat_{node}` (0x700 + node id).
+pub mod heartbeat {
+    use super::*;
+    /// `nmt_state`: [`NmtState`](crate::protocol::NmtState).
+    pub const NMT_STATE: SignalLayout = unsigned("nmt_state", 0, 8, 0, 127);
+    /// The message.
+    pub const MESSAGE: MessageLayout = MessageLayout {
+        kind: MessageKind::Heartbeat,
+        name: "heartbeat",
+        cob_id: CobId::EveryNode {
+            function_code: function_code::HEARTBEAT,
+        },
+        sender: Sender::AddressedNode,
+        len: 1,
+        signals: &[NMT_STATE],
+    };
+}
+
+/// `emcy_{node}` (0x080 + node id), CiA 301 layout.
+pub mod emcy {
+    use super::*;
+    /// `error_code`: [`EmcyCode`](crate::protocol::EmcyCode).
+    pub const ERROR_CODE: SignalLayout = unsigned("error_code", 0, 16, 0, 0xFFFF);
+    /// `error_register`: [`ErrorRegister`](crate::protocol::ErrorRegister).
+    pub const ERROR_REGISTER: SignalLayout = unsigned("error_register", 16, 8, 0, 0xFF);
+    /// `vendor_data`: five manufacturer-specific bytes.
+    pub const VENDOR_DATA: SignalLayout = unsigned("vendor_data", 24, 40, 0, 0xFF_FFFF_FFFF);
+    /// The message.
+    pub const MESSAGE: MessageLayout = MessageLayout {
+        kind: MessageKind::Emcy,
+        name: "emcy",
+        cob_id: CobId::EveryNode {
+            function_code: function_code::SYNC_EMCY,
+        },
+        sender: Sender::AddressedNode,
+        len: 8,
+        signals: &[ERROR_CODE, ERROR_REGISTER, VENDOR_DATA],
+    };
+}
+
+/// Every message of the protocol.
+pub const MESSAGES: &[MessageLayout] = &[
+    sync::MESSAGE,
+    valve_command::MESSAGE,
+    valve_status::MESSAGE,
+    actuator_position::MESSAGE,
+    valve_pressures::MESSAGE,
+    position_setpoint::MESSAGE,
+    controller_status::MESSAGE,
+    heartbeat::MESSAGE,
+    emcy::MESSAGE,
+];
