@@ -1,0 +1,10 @@
+//! `servod`: the daemon and user-facing commands of the servo stack.
+//!
+//! This crate is a shell around `firmware-model`: it parses arguments and
+//! files, prints results, and (for `servod run`) does the I/O. Every number
+//! it prints is computed by `firmware-model`.
+
+pub mod analyze;
+pub mod cli;
+pub mod output;
+pub mod rig_load;

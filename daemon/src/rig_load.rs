@@ -1,0 +1,63 @@
+//! Loading the shared rig file (TOML) with errors that name the file, the
+//! key and the allowed range.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use firmware_model::rig_file::RigFile;
+
+/// Reads and validates a rig file, or returns the built-in Fig. 11 rig when
+/// `path` is `None`.
+pub fn load(path: Option<&Path>) -> Result<RigFile> {
+    let Some(path) = path else {
+        return Ok(RigFile::FIG11);
+    };
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading rig file {}", path.display()))?;
+    parse(&text).with_context(|| format!("in rig file {}", path.display()))
+}
+
+/// Parses and validates rig-file text.
+pub fn parse(text: &str) -> Result<RigFile> {
+    let rig: RigFile =
+        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
+    rig.validate()?;
+    Ok(rig)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FIG11: &str = r#"
+[hydraulics]
+orifice_width_m = 2.0e-3
+discharge_coefficient = 0.61
+oil_density_kg_m3 = 870.0
+piston_area_m2 = 1.374e-4
+supply_pressure_pa = 1.96133e6
+friction_n = 58.8399
+load_mass_kg = 10.0
+spool_stroke_m = 0.6e-3
+"#;
+
+    #[test]
+    fn parses_the_documented_example() {
+        let rig = parse(FIG11).unwrap();
+        assert!((rig.hydraulics.supply_pressure_pa - 1.96133e6).abs() < 1.0);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let text = FIG11.replace("friction_n", "fricton_n");
+        let err = format!("{:#}", parse(&text).unwrap_err());
+        assert!(err.contains("fricton_n"), "{err}");
+    }
+
+    #[test]
+    fn out_of_range_value_is_named() {
+        let text = FIG11.replace("piston_area_m2 = 1.374e-4", "piston_area_m2 = -1.0");
+        let err = format!("{:#}", parse(&text).unwrap_err());
+        assert!(err.contains("piston_area_m2"), "{err}");
+    }
+}
