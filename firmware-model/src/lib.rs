@@ -14,6 +14,7 @@
 #![warn(missing_docs)]
 
 pub mod beta_integral;
+pub mod control;
 pub mod frequency_response;
 pub mod line_fit;
 pub mod normalize;

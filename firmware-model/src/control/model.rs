@@ -1,0 +1,139 @@
+//! What a schedule predicts: the step response of the scheduled model
+//! v = K_v/(1 + T_v s) · y_d, x = v/s, under the same sampled law as the
+//! real loop (y_d = clamp(K_p e, ± spool limit), one cycle of transport
+//! delay and a zero-order hold), and the metrics used to compare it with a
+//! measured response.
+//!
+//! The plant is integrated exactly between command changes (it is linear
+//! with piecewise-constant input), so the prediction has no step-size
+//! error.
+
+use crate::control::schedule::Schedule;
+
+/// Metrics of a step response, accumulated sample by sample (no buffer).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepMetrics {
+    start_m: f64,
+    step_m: f64,
+    band_fraction: f64,
+    t63_s: Option<f64>,
+    last_outside_s: f64,
+    peak_fraction: f64,
+    last_t_s: f64,
+}
+
+impl StepMetrics {
+    /// For a step of `step_m` from `start_m` at t = 0, settling band
+    /// ± `band_fraction` of the step (0.01 for 1 %).
+    pub fn new(start_m: f64, step_m: f64, band_fraction: f64) -> Self {
+        StepMetrics {
+            start_m,
+            step_m,
+            band_fraction,
+            t63_s: None,
+            last_outside_s: 0.0,
+            peak_fraction: 0.0,
+            last_t_s: 0.0,
+        }
+    }
+
+    /// Adds the sample x(t), t ≥ 0 increasing.
+    pub fn add(&mut self, t_s: f64, x_m: f64) {
+        let fraction = (x_m - self.start_m) / self.step_m;
+        if self.t63_s.is_none() && fraction >= crate::step_ramp::ONE_TIME_CONSTANT_FRACTION {
+            self.t63_s = Some(t_s);
+        }
+        if libm::fabs(fraction - 1.0) > self.band_fraction {
+            self.last_outside_s = t_s;
+        }
+        self.peak_fraction = libm::fmax(self.peak_fraction, fraction);
+        self.last_t_s = t_s;
+    }
+
+    /// Time to 63.2 % of the step, s (None if never reached).
+    pub fn t63_s(&self) -> Option<f64> {
+        self.t63_s
+    }
+
+    /// Last time the response was outside the band, s: the settling time
+    /// if the record is long enough (None if it never settled).
+    pub fn settling_s(&self) -> Option<f64> {
+        if self.last_outside_s >= self.last_t_s {
+            None
+        } else {
+            Some(self.last_outside_s)
+        }
+    }
+
+    /// Overshoot beyond the step, fraction of the step (0 if none).
+    pub fn overshoot(&self) -> f64 {
+        libm::fmax(self.peak_fraction - 1.0, 0.0)
+    }
+}
+
+/// Predicts the response to a step of `step_m` at loop rate `loop_hz`,
+/// sampled at every cycle for `duration_s`.
+pub fn predict_step(
+    schedule: &Schedule,
+    step_m: f64,
+    loop_hz: f64,
+    duration_s: f64,
+) -> StepMetrics {
+    let period = 1.0 / loop_hz;
+    let (kv, tv) = (schedule.kv_per_s, schedule.tv_s);
+    let mut metrics = StepMetrics::new(0.0, step_m, 0.01);
+    let (mut x, mut v) = (0.0f64, 0.0f64);
+    // The command applied during this cycle was computed one cycle earlier.
+    let mut applied = 0.0;
+    let cycles = libm::ceil(duration_s * loop_hz) as u64;
+    for k in 0..=cycles {
+        let t = k as f64 * period;
+        metrics.add(t, x);
+        let command =
+            (schedule.kp * (step_m - x)).clamp(-schedule.spool_limit_m, schedule.spool_limit_m);
+        // Exact solution of T_v v' + v = K_v y over one period with y fixed.
+        let target = kv * applied;
+        let decay = libm::exp(-period / tv);
+        x += target * period + (v - target) * tv * (1.0 - decay);
+        v = target + (v - target) * decay;
+        applied = command;
+    }
+    metrics
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::config::ControlConfig;
+    use crate::control::schedule;
+    use crate::plant::PilotConfig;
+    use crate::rig::Rig;
+
+    #[test]
+    fn small_step_of_a_slow_loop_is_first_order_like() {
+        let mut c = ControlConfig::DEFAULT;
+        c.dither.amplitude_a = 0.0;
+        let s = schedule::compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+            (0.0, 0.0)
+        });
+        let m = predict_step(&s, 1e-4, c.loop_hz, 0.5);
+        let t63 = m.t63_s().unwrap();
+        assert!(
+            t63 > 0.5 * s.closed_loop_time_constant_s && t63 < 3.0 * s.closed_loop_time_constant_s
+        );
+        assert!(m.settling_s().is_some());
+        assert!(m.overshoot() < 0.05);
+    }
+
+    #[test]
+    fn saturation_slows_a_large_step() {
+        let mut c = ControlConfig::DEFAULT;
+        c.dither.amplitude_a = 0.0;
+        let s = schedule::compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+            (0.0, 0.0)
+        });
+        let small = predict_step(&s, 1e-4, c.loop_hz, 1.0);
+        let large = predict_step(&s, 0.02, c.loop_hz, 1.0);
+        assert!(large.t63_s().unwrap() > 2.0 * small.t63_s().unwrap());
+    }
+}

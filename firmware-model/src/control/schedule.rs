@@ -1,0 +1,245 @@
+//! Gain scheduling from the equivalent transfer function (Eqs. 33, 49).
+//!
+//! The valve + piston is modelled as v = K_v/(1 + T_v s) · y_d and the
+//! position as x = v/s. A proportional position law y_d = K_p e closes the
+//! loop on `T_v s² + s + K = 0` with loop gain K = K_p K_v, whose damping is
+//! ζ = 1/(2√(K T_v)). The scheduler picks
+//!
+//! ```text
+//! K = min( 1/(4 ζ² T_v),               the configured damping
+//!          φ_budget / T_delay )         the phase the delay may take at crossover
+//! ```
+//!
+//! with T_delay = `delay_cycles` / loop rate. K_v and T_v come from Eq. 33
+//! without dither (with y₀ = the usable stroke: the slowest case) and from
+//! Eq. 49 with dither (α, β at the dither's mΩ), using the measured supply
+//! pressure when there is one. The schedule is recomputed off the real-time
+//! path (supply drift, dither or mass change, reload) and handed over whole.
+
+use crate::control::config::ControlConfig;
+use crate::control::dither_signal::{self, DitherTrapezoid};
+use crate::normalize::Normalization;
+use crate::plant::PilotConfig;
+use crate::rig::Rig;
+use crate::transfer_function;
+
+/// Why the gain was bounded where it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GainLimit {
+    /// The configured damping ratio sets the gain.
+    Damping,
+    /// The transport delay's phase budget sets the gain (the loop is then
+    /// better damped than configured).
+    Delay,
+}
+
+/// α and β of Eqs. 46/49 at a given mΩ: supplied by the caller so that the
+/// real-time path can use a precomputed table.
+pub trait DitherCoefficients {
+    /// (α, β) at `m_omega`.
+    fn alpha_beta(&self, m_omega: f64) -> (f64, f64);
+}
+
+impl<F: Fn(f64) -> (f64, f64)> DitherCoefficients for F {
+    fn alpha_beta(&self, m_omega: f64) -> (f64, f64) {
+        self(m_omega)
+    }
+}
+
+/// One gain schedule: everything the law needs, and what it predicts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Schedule {
+    /// K_v, 1/s.
+    pub kv_per_s: f64,
+    /// T_v, s.
+    pub tv_s: f64,
+    /// The dither's mΩ (0 without dither).
+    pub m_omega: f64,
+    /// The dither's spool trapezoid (height 0 without dither).
+    pub dither: DitherTrapezoid,
+    /// K_p: spool opening per position error, m/m.
+    pub kp: f64,
+    /// The same as a current per position error, A/m.
+    pub gain_a_per_m: f64,
+    /// Loop gain K = K_p K_v, 1/s.
+    pub loop_gain_per_s: f64,
+    /// What bounded the gain.
+    pub limited_by: GainLimit,
+    /// ζ of the closed loop with this gain (≥ the configured one when the
+    /// delay bounds the gain).
+    pub damping_ratio: f64,
+    /// Time constant of the closed loop's slowest pole, s.
+    pub closed_loop_time_constant_s: f64,
+    /// Largest average spool opening |y_d| the law may command, m
+    /// (stroke minus the dither's height).
+    pub spool_limit_m: f64,
+    /// Spool displacement per torque-motor current, m/A.
+    pub gain_m_per_a: f64,
+    /// Supply pressure the schedule was computed for, Pa.
+    pub supply_pressure_pa: f64,
+    /// Load mass the schedule was computed for, kg.
+    pub load_mass_kg: f64,
+}
+
+/// The pilot's spool displacement per current, m/A.
+pub fn pilot_gain_m_per_a(rig: &Rig, pilot: &PilotConfig) -> f64 {
+    rig.spool_stroke_m / pilot.rated_current_a
+}
+
+/// Computes the schedule for `rig` (with `supply_pressure_pa` in place of
+/// the rig's when measured) and `config`.
+pub fn compute(
+    rig: &Rig,
+    pilot: &PilotConfig,
+    config: &ControlConfig,
+    supply_pressure_pa: Option<f64>,
+    coefficients: &impl DitherCoefficients,
+) -> Schedule {
+    let mut rig = *rig;
+    if let Some(p) = supply_pressure_pa {
+        // A measured supply below the friction pressure would make the
+        // analysis meaningless; keep the nominal one then.
+        if p > rig.friction_n / rig.piston_area_m2 * 1.01 {
+            rig.supply_pressure_pa = p;
+        }
+    }
+    let gain_m_per_a = pilot_gain_m_per_a(&rig, pilot);
+    let (kv, tv, m_omega, dither) = if config.dither.is_on() {
+        let trapezoid = dither_signal::trapezoid(
+            config.dither.amplitude_a,
+            config.dither.frequency_hz,
+            gain_m_per_a,
+            pilot.slew_limit_m_s(),
+        );
+        let y0 = trapezoid.equivalent_amplitude_m;
+        let n = Normalization::new(&rig, y0);
+        let m_omega =
+            n.m_omega_from_rad_s(2.0 * core::f64::consts::PI * config.dither.frequency_hz);
+        let (alpha, beta) = coefficients.alpha_beta(m_omega);
+        // Eq. 49.
+        let kv = alpha * rig.tau_per_second();
+        let tv = n.time_from_tau(beta * n.m());
+        (kv, tv, m_omega, trapezoid)
+    } else {
+        let g = transfer_function::sinusoid(&rig, rig.spool_stroke_m);
+        let none = DitherTrapezoid {
+            height_m: 0.0,
+            ramp_angle_rad: 0.0,
+            equivalent_amplitude_m: 0.0,
+        };
+        (g.gain_per_s, g.time_constant_s, 0.0, none)
+    };
+    let zeta = config.damping_ratio;
+    let k_damping = 1.0 / (4.0 * zeta * zeta * tv);
+    let t_delay = config.delay_cycles / config.loop_hz;
+    let k_delay = if t_delay > 0.0 {
+        config.delay_phase_budget_rad / t_delay
+    } else {
+        f64::INFINITY
+    };
+    let (k, limited_by) = if k_damping <= k_delay {
+        (k_damping, GainLimit::Damping)
+    } else {
+        (k_delay, GainLimit::Delay)
+    };
+    let kp = k / kv;
+    let disc = 1.0 - 4.0 * tv * k;
+    let closed_loop_time_constant_s = if disc > 0.0 {
+        2.0 * tv / (1.0 - libm::sqrt(disc))
+    } else {
+        2.0 * tv
+    };
+    Schedule {
+        kv_per_s: kv,
+        tv_s: tv,
+        m_omega,
+        dither,
+        kp,
+        gain_a_per_m: kp / gain_m_per_a,
+        loop_gain_per_s: k,
+        limited_by,
+        damping_ratio: 1.0 / (2.0 * libm::sqrt(k * tv)),
+        closed_loop_time_constant_s,
+        spool_limit_m: libm::fmax(rig.spool_stroke_m - dither.height_m, 0.0),
+        gain_m_per_a,
+        supply_pressure_pa: rig.supply_pressure_pa,
+        load_mass_kg: rig.load_mass_kg,
+    }
+}
+
+impl Schedule {
+    /// Whether a newly measured supply pressure has drifted far enough from
+    /// the one this schedule used to warrant a new schedule.
+    pub fn supply_drifted(&self, measured_pa: f64, fraction: f64) -> bool {
+        libm::fabs(measured_pa - self.supply_pressure_pa) > fraction * self.supply_pressure_pa
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn no_dither() -> ControlConfig {
+        let mut c = ControlConfig::DEFAULT;
+        c.dither.amplitude_a = 0.0;
+        c
+    }
+
+    #[test]
+    fn damping_bound_gives_the_configured_zeta() {
+        let mut c = no_dither();
+        c.delay_cycles = 0.0;
+        let s = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+            (0.0, 0.0)
+        });
+        assert_eq!(s.limited_by, GainLimit::Damping);
+        assert!((s.damping_ratio - c.damping_ratio).abs() < 1e-12);
+        assert!((s.kp * s.kv_per_s - s.loop_gain_per_s).abs() < 1e-9);
+    }
+
+    #[test]
+    fn delay_bound_keeps_the_phase_budget() {
+        let mut c = no_dither();
+        c.loop_hz = 100.0;
+        let s = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+            (0.0, 0.0)
+        });
+        assert_eq!(s.limited_by, GainLimit::Delay);
+        assert!(
+            (s.loop_gain_per_s * c.delay_cycles / c.loop_hz - c.delay_phase_budget_rad).abs()
+                < 1e-12
+        );
+        assert!(s.damping_ratio > c.damping_ratio);
+    }
+
+    #[test]
+    fn supply_pressure_and_mass_change_the_schedule() {
+        let c = no_dither();
+        let base = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+            (0.0, 0.0)
+        });
+        let low = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, Some(1.0e6), &|_| {
+            (0.0, 0.0)
+        });
+        assert!(low.kv_per_s < base.kv_per_s);
+        assert!(base.supply_drifted(1.0e6, 0.05));
+        assert!(!base.supply_drifted(Rig::FIG11.supply_pressure_pa * 1.01, 0.05));
+        let mut heavy = Rig::FIG11;
+        heavy.load_mass_kg *= 4.0;
+        let h = compute(&heavy, &PilotConfig::DEFAULT, &c, None, &|_| (0.0, 0.0));
+        assert!(h.tv_s > 3.9 * base.tv_s);
+    }
+
+    #[test]
+    fn dither_uses_alpha_and_beta_at_its_m_omega() {
+        let c = ControlConfig::DEFAULT;
+        let s = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+            (0.5, 0.25)
+        });
+        assert!(s.m_omega > 0.0);
+        assert!((s.kv_per_s - 0.5 * Rig::FIG11.tau_per_second()).abs() < 1e-9);
+        let n = Normalization::new(&Rig::FIG11, s.dither.equivalent_amplitude_m);
+        assert!((s.tv_s - n.time_from_tau(0.25 * n.m())).abs() < 1e-15);
+        assert!(s.spool_limit_m < Rig::FIG11.spool_stroke_m);
+    }
+}

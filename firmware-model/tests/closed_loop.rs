@@ -1,0 +1,89 @@
+//! Closed-loop behaviour of the controller against the plant, in-process
+//! and deterministic: step responses against what the schedule predicts.
+
+mod common_loop;
+
+use common_loop::{schedule_for, Loop};
+use firmware_model::control::config::ControlConfig;
+use firmware_model::control::cycle::ReferenceSource;
+use firmware_model::control::model::{predict_step, StepMetrics};
+use firmware_model::control::reference::{Basic, Reference};
+use firmware_model::control::supervisor::State;
+use firmware_model::rig_file::RigFile;
+
+struct StepResult {
+    measured: StepMetrics,
+    predicted: StepMetrics,
+}
+
+/// Runs a step of `step_m` at t = 0.1 s of active time and measures it.
+fn step_response(rig: RigFile, config: ControlConfig, step_m: f64, duration_s: f64) -> StepResult {
+    let coefficients = |_m: f64| (0.0, 0.0);
+    let schedule = schedule_for(&rig, &config, &coefficients);
+    let at_s = 0.1;
+    let reference = Reference::single(Basic::Step {
+        amplitude_m: step_m,
+        at_s,
+    });
+    let mut lp = Loop::new(rig, config, schedule, ReferenceSource::Program(reference));
+    let mut measured = None;
+    let mut active_cycles = 0u64;
+    let total = ((at_s + duration_s + 1.0) * config.loop_hz) as u64;
+    for _ in 0..total {
+        let (out, truth) = lp.cycle();
+        if out.state == State::Active {
+            let t = active_cycles as f64 * lp.period_s;
+            active_cycles += 1;
+            if t >= at_s {
+                let m = measured
+                    .get_or_insert_with(|| StepMetrics::new(truth.piston_position_m, step_m, 0.01));
+                m.add(t - at_s, truth.piston_position_m);
+            }
+        }
+        if active_cycles as f64 * lp.period_s > at_s + duration_s {
+            break;
+        }
+    }
+    StepResult {
+        measured: measured.expect("the loop became active"),
+        predicted: predict_step(&schedule, step_m, config.loop_hz, duration_s),
+    }
+}
+
+fn no_dither() -> ControlConfig {
+    let mut c = ControlConfig::DEFAULT;
+    c.dither.amplitude_a = 0.0;
+    c
+}
+
+fn report(label: &str, r: &StepResult) {
+    println!(
+        "{label}: t63 measured {:.2} ms predicted {:.2} ms; 1 % settling measured {:.1} ms predicted {:.1} ms; overshoot {:.2} % (model {:.2} %)",
+        r.measured.t63_s().unwrap_or(f64::NAN) * 1e3,
+        r.predicted.t63_s().unwrap_or(f64::NAN) * 1e3,
+        r.measured.settling_s().unwrap_or(f64::NAN) * 1e3,
+        r.predicted.settling_s().unwrap_or(f64::NAN) * 1e3,
+        r.measured.overshoot() * 100.0,
+        r.predicted.overshoot() * 100.0,
+    );
+}
+
+#[test]
+fn five_mm_step_without_dither_settles_as_predicted() {
+    let config = no_dither();
+    let r = step_response(RigFile::FIG11, config, 0.005, 0.5);
+    report("5 mm, no dither", &r);
+    let settle = r.measured.settling_s().expect("settled within 1 %");
+    let predicted = r.predicted.settling_s().expect("model settles");
+    assert!(
+        settle <= 1.25 * predicted,
+        "settled in {settle} s, predicted {predicted} s"
+    );
+    let zeta = config.damping_ratio;
+    let allowed = (-std::f64::consts::PI * zeta / (1.0 - zeta * zeta).sqrt()).exp();
+    assert!(
+        r.measured.overshoot() <= allowed,
+        "overshoot {}",
+        r.measured.overshoot()
+    );
+}
