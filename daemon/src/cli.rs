@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use crate::analyze;
+use crate::{analyze, design};
 
 /// Electro-hydraulic servo control over CAN, after Sawamura & Hanafusa (1961).
 #[derive(Debug, Parser)]
@@ -19,6 +19,9 @@ enum Command {
     /// Analysis of the valve by the paper's exact solutions: trapezoid,
     /// step, ramp, frequency response, response to a recorded input.
     Analyze(analyze::AnalyzeArgs),
+    /// Valve dimensions from the performance (Sec. 5, Eqs. 50-56): A_a or
+    /// p_s, K_q and the orifice width b, without or with dither.
+    Design(design::Args),
 }
 
 /// Parses the command line, runs the command, and maps errors to a message
@@ -27,6 +30,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Analyze(args) => analyze::run(args),
+        Command::Design(args) => design::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,5 +6,6 @@
 
 pub mod analyze;
 pub mod cli;
+pub mod design;
 pub mod output;
 pub mod rig_load;

@@ -15,6 +15,8 @@
 
 pub mod beta_integral;
 pub mod control;
+pub mod design;
+pub mod dither;
 pub mod frequency_response;
 pub mod line_fit;
 pub mod normalize;
@@ -26,6 +28,7 @@ pub mod response;
 pub mod rig;
 pub mod rig_file;
 pub mod segment;
+pub mod static_load;
 pub mod step_ramp;
 pub mod transfer_function;
 pub mod trapezoid;

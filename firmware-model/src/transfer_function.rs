@@ -1,14 +1,31 @@
 //! The equivalent first-order transfer functions G_v(s) = K_v/(1 + T_v s)
 //! from spool displacement to piston velocity, in one place: step (Eq. 15),
-//! ramp (Eq. 18), sinusoid (Eq. 33).
+//! ramp (Eq. 18), sinusoid (Eq. 33) and dither (Eq. 49).
 //!
 //! All take a valid [`Rig`] and the reference spool displacement y₀ of the
-//! input (the step height, or the sinusoid's amplitude).
+//! input (the step height, the sinusoid's amplitude, or the dither's
+//! amplitude).
+//!
+//! **Dither at run time.** Eq. 49 needs α(mΩ) (Fig. 8) and β(mΩ) (Fig. 10)
+//! at the dither's mΩ. Computing them exactly ([`exact_dither_coefficients`])
+//! takes a few dozen closed-form half-wave solutions; the gain scheduler
+//! instead calls [`dither_coefficients`], which interpolates a precomputed
+//! `static` table: ln α and ln β at 129 points, 32 per decade, log-spaced
+//! over 0.01 ≤ mΩ ≤ 100, cubic (four-point Lagrange) in ln mΩ. A test
+//! regenerates the table from the exact functions (and prints it for pasting
+//! if it no longer matches) and measures the worst relative interpolation
+//! error over the range on 7 points per table interval: **3.2e-7 for α and
+//! 7.4e-7 for β** (both < 1e-6). A lookup is one `ln`, two `exp` and a dozen
+//! multiplications, with no allocation.
 
 use core::f64::consts::SQRT_2;
 
+use thiserror::Error;
+
+use crate::dither::{Dither, DitherError};
 use crate::normalize::Normalization;
 use crate::rig::Rig;
+use crate::static_load;
 use crate::step_ramp::{ramp_q_over_nu_tau, step_t63_over_m};
 
 /// A first-order lag from spool displacement (m) to piston velocity (m/s).
@@ -83,9 +100,377 @@ pub fn ramp_gain_per_s(rig: &Rig, spool_speed_m_s: f64) -> f64 {
     ramp_q_over_nu_tau(m_nu) * rig.tau_per_second()
 }
 
+/// α and β of Eqs. 46 and 49 at one mΩ.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DitherCoefficients {
+    /// α, the DC gain with dither (Fig. 8): q_T per y_d/y₀.
+    pub alpha: f64,
+    /// β, the load slope (Fig. 10): −∂q_T/∂λ.
+    pub beta: f64,
+}
+
+/// Why a dither transfer function cannot be given.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum TransferFunctionError {
+    /// mΩ lies outside the precomputed table (use
+    /// [`exact_dither_coefficients`] there).
+    #[error(
+        "m_omega = {m_omega} lies outside the precomputed dither table \
+         [{DITHER_TABLE_MIN_M_OMEGA}, {DITHER_TABLE_MAX_M_OMEGA}]"
+    )]
+    OutsideDitherTable {
+        /// The rejected mΩ.
+        m_omega: f64,
+    },
+    /// The dither amplitude y₀ must be finite and > 0, m.
+    #[error("dither amplitude y0 = {amplitude_m} m must be a finite number > 0")]
+    InvalidAmplitude {
+        /// The rejected y₀, m.
+        amplitude_m: f64,
+    },
+    /// The dither angular frequency must be finite and > 0, rad/s.
+    #[error(
+        "dither angular frequency omega = {frequency_rad_s} rad/s must be a finite number > 0"
+    )]
+    InvalidFrequency {
+        /// The rejected ω, rad/s.
+        frequency_rad_s: f64,
+    },
+    /// α or β could not be computed.
+    #[error(transparent)]
+    Dither(#[from] DitherError),
+}
+
+/// α and β computed exactly at mΩ ([`Dither::alpha`], [`static_load::beta`]).
+pub fn exact_dither_coefficients(
+    dither: &Dither,
+    m_omega: f64,
+) -> Result<DitherCoefficients, DitherError> {
+    Ok(DitherCoefficients {
+        alpha: dither.alpha(m_omega)?,
+        beta: static_load::beta(dither, m_omega)?,
+    })
+}
+
+/// Smallest mΩ of the dither table.
+pub const DITHER_TABLE_MIN_M_OMEGA: f64 = 0.01;
+/// Largest mΩ of the dither table.
+pub const DITHER_TABLE_MAX_M_OMEGA: f64 = 100.0;
+/// Table points per decade of mΩ.
+pub const DITHER_TABLE_POINTS_PER_DECADE: usize = 32;
+/// Number of table points: 4 decades × 32 + 1.
+pub const DITHER_TABLE_LEN: usize = 4 * DITHER_TABLE_POINTS_PER_DECADE + 1;
+
+/// mΩ of table point `k`: 0.01 · 10^(k/32).
+pub fn dither_table_m_omega(k: usize) -> f64 {
+    DITHER_TABLE_MIN_M_OMEGA * libm::pow(10.0, k as f64 / DITHER_TABLE_POINTS_PER_DECADE as f64)
+}
+
+/// α and β from the precomputed table (see the module doc: worst relative
+/// error 3.2e-7 for α, 7.4e-7 for β over 0.01 ≤ mΩ ≤ 100).
+pub fn dither_coefficients(m_omega: f64) -> Result<DitherCoefficients, TransferFunctionError> {
+    // The tiny margin lets the range ends, whose logarithms round, through.
+    let margin = 1e-12;
+    if !(m_omega.is_finite()
+        && m_omega >= DITHER_TABLE_MIN_M_OMEGA * (1.0 - margin)
+        && m_omega <= DITHER_TABLE_MAX_M_OMEGA * (1.0 + margin))
+    {
+        return Err(TransferFunctionError::OutsideDitherTable { m_omega });
+    }
+    let per_decade = DITHER_TABLE_POINTS_PER_DECADE as f64;
+    let u = libm::log10(m_omega / DITHER_TABLE_MIN_M_OMEGA) * per_decade;
+    // Four-point stencil k−1 … k+2 around the interval [k, k+1], shifted
+    // inwards at the ends; `u` is in [0, LEN − 1] by the check above.
+    let k = (libm::floor(u) as usize).clamp(1, DITHER_TABLE_LEN - 3);
+    let t = u - k as f64;
+    let weights = [
+        -t * (t - 1.0) * (t - 2.0) / 6.0,
+        (t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0,
+        -(t + 1.0) * t * (t - 2.0) / 2.0,
+        (t + 1.0) * t * (t - 1.0) / 6.0,
+    ];
+    let (mut ln_alpha, mut ln_beta) = (0.0, 0.0);
+    for (w, row) in weights.iter().zip(&DITHER_TABLE[k - 1..k + 3]) {
+        ln_alpha += w * row[0];
+        ln_beta += w * row[1];
+    }
+    Ok(DitherCoefficients {
+        alpha: libm::exp(ln_alpha),
+        beta: libm::exp(ln_beta),
+    })
+}
+
+/// Eq. 49: the dither of amplitude `y0_m` with coefficients α, β at its mΩ:
+/// K_v = α K_q √Δ / A_a, T_v = β K_q y₀ M_l / (A_a² √Δ) = β m/(K_q √Δ/A_a).
+/// The input of this G_v is the offset y_d (the average spool position).
+pub fn dither(rig: &Rig, y0_m: f64, coefficients: DitherCoefficients) -> FirstOrder {
+    let n = Normalization::new(rig, y0_m);
+    FirstOrder {
+        gain_per_s: coefficients.alpha * rig.tau_per_second(),
+        time_constant_s: n.time_from_tau(coefficients.beta * n.m()),
+    }
+}
+
+/// The dither transfer function as the gain scheduler needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScheduledDither {
+    /// mΩ of the dither (Eq. 26 with y₀ = the dither amplitude).
+    pub m_omega: f64,
+    /// α and β from the table.
+    pub coefficients: DitherCoefficients,
+    /// K_v and T_v of Eq. 49.
+    pub first_order: FirstOrder,
+}
+
+/// Eq. 49 for a dither of amplitude `y0_m` and angular frequency
+/// `frequency_rad_s`: mΩ from [`Normalization`], α and β from the table.
+pub fn dither_scheduled(
+    rig: &Rig,
+    y0_m: f64,
+    frequency_rad_s: f64,
+) -> Result<ScheduledDither, TransferFunctionError> {
+    if !(y0_m.is_finite() && y0_m > 0.0) {
+        return Err(TransferFunctionError::InvalidAmplitude { amplitude_m: y0_m });
+    }
+    if !(frequency_rad_s.is_finite() && frequency_rad_s > 0.0) {
+        return Err(TransferFunctionError::InvalidFrequency { frequency_rad_s });
+    }
+    let m_omega = Normalization::new(rig, y0_m).m_omega_from_rad_s(frequency_rad_s);
+    let coefficients = dither_coefficients(m_omega)?;
+    Ok(ScheduledDither {
+        m_omega,
+        coefficients,
+        first_order: dither(rig, y0_m, coefficients),
+    })
+}
+
+/// [ln α, ln β] at mΩ = 0.01 · 10^(k/32), k = 0 … 128, generated by the test
+/// `dither_table_matches_the_exact_coefficients` from
+/// [`exact_dither_coefficients`] (it prints a replacement if they differ).
+#[rustfmt::skip]
+static DITHER_TABLE: [[f64; 2]; DITHER_TABLE_LEN] = [
+    [-0.3465837783082013, -1.500168927545885],
+    [-0.3465853524963173, -1.5001677326542868],
+    [-0.34658716968419345, -1.5001663538161978],
+    [-0.34658926732715795, -1.5001647627983625],
+    [-0.34659168864007706, -1.500162927058442],
+    [-0.3465944834801143, -1.5001608090823806],
+    [-0.34659770936394685, -1.500158365643515],
+    [-0.3466014326405917, -1.500155546929442],
+    [-0.3466057298396442, -1.500152295551924],
+    [-0.3466106892276912, -1.500148545408833],
+    [-0.3466164125992137, -1.500144220366979],
+    [-0.3466230173372469, -1.5001392327701328],
+    [-0.3466306387896358, -1.5001334817022505],
+    [-0.34663943299784605, -1.5001268510204846],
+    [-0.34664957984279043, -1.5001192070806475],
+    [-0.3466612866601583, -1.5001103961480733],
+    [-0.34667479239888976, -1.5001002414228743],
+    [-0.3466903724020884, -1.5000885396433077],
+    [-0.3467083439038464, -1.5000750571992303],
+    [-0.3467290723413372, -1.5000595256969502],
+    [-0.3467529786104598, -1.5000416368893281],
+    [-0.3467805473900225, -1.5000210369082247],
+    [-0.34681233670143397, -1.4999973196795324],
+    [-0.34684898887425225, -1.49997001943674],
+    [-0.3468912431230276, -1.4999386022134484],
+    [-0.3469399499608562, -1.4999024561723482],
+    [-0.3469960877186215, -1.499860880648061],
+    [-0.3470607814591816, -1.4998130737373372],
+    [-0.34713532462989327, -1.4997581182620086],
+    [-0.3472212038304675, -1.499694965922643],
+    [-0.3473201271342441, -1.4996224194458891],
+    [-0.34743405644993497, -1.4995391124972652],
+    [-0.34756524448173265, -1.4994434871263265],
+    [-0.3477162769092882, -1.4993337685168184],
+    [-0.34789012050307755, -1.4992079367575473],
+    [-0.3480901779696359, -1.4990636953948067],
+    [-0.34832035042680315, -1.4988984364774018],
+    [-0.348585108528897, -1.4987092018457426],
+    [-0.3488895733826266, -1.4984926403860677],
+    [-0.3492396085410644, -1.4982449610618247],
+    [-0.3496419245117441, -1.4979618814940057],
+    [-0.3501041973935212, -1.4976385720406804],
+    [-0.3506352033802406, -1.4972695953854898],
+    [-0.3512449710337256, -1.4968488420263382],
+    [-0.3519449532363227, -1.496369462396403],
+    [-0.35274822066667044, -1.4958237972082236],
+    [-0.3536696783236683, -1.4952033087491976],
+    [-0.3547263060202385, -1.4944985175664602],
+    [-0.3559374227915665, -1.4936989513869492],
+    [-0.35732497379799644, -1.4927931160154757],
+    [-0.35891383656500514, -1.4917685015655633],
+    [-0.3607321414021186, -1.490611641132723],
+    [-0.36281159870317387, -1.4893082427458806],
+    [-0.3651878237953875, -1.4878434186541247],
+    [-0.3679006482292399, -1.4862020380667018],
+    [-0.37099440504934106, -1.4843692300144398],
+    [-0.37451817478792465, -1.482331061497824],
+    [-0.3785259786452744, -1.4800754122720106],
+    [-0.38307690556256274, -1.4775930611673627],
+    [-0.388235160452558, -1.4748789898744432],
+    [-0.3940700217106826, -1.4719338984577137],
+    [-0.40065569702446746, -1.468765912819383],
+    [-0.408071067436546, -1.465392448196717],
+    [-0.4163993105738216, -1.4618421749452062],
+    [-0.4257273949212875, -1.4581570140808209],
+    [-0.4361454382920191, -1.4543940711998533],
+    [-0.44774592528952833, -1.4506273997449861],
+    [-0.4606227810505503, -1.4469494695558898],
+    [-0.47487030208815006, -1.4434722063958205],
+    [-0.49058195001502725, -1.4403274645436734],
+    [-0.5078490204986306, -1.4376668003027382],
+    [-0.5267592080637495, -1.4356604315032984],
+    [-0.5473950970361378, -1.434495298799677],
+    [-0.5698326195338308, -1.4343721897466428],
+    [-0.5941395319088116, -1.4355019456723326],
+    [-0.6203739701508966, -1.4381008413039937],
+    [-0.6485831508572197, -1.4423853028485323],
+    [-0.6788022858492799, -1.4485662031988968],
+    [-0.7110537740257667, -1.4568430337041165],
+    [-0.7453467229357333, -1.4673982897808662],
+    [-0.7816768351243704, -1.480392414084491],
+    [-0.8200266718998397, -1.4959596112781077],
+    [-0.8603662822471017, -1.5142047834629293],
+    [-0.9026541601204561, -1.5352017424938085],
+    [-0.9468384723998333, -1.5589927467044093],
+    [-0.9928584849688966, -1.5855893005076118],
+    [-1.0406461071018418, -1.6149740603318175],
+    [-1.090127474973814, -1.6471036210590477],
+    [-1.1412245025931014, -1.6819119192112684],
+    [-1.1938563410492005, -1.7193139832384712],
+    [-1.2479407023300992, -1.759209782001797],
+    [-1.303395019993602, -1.801487962827196],
+    [-1.3601374337887908, -1.8460293206291993],
+    [-1.4180875977228227, -1.8927098922821686],
+    [-1.4771673205169862, -1.9414036187064831],
+    [-1.5373010536831662, -1.9919845575651907],
+    [-1.5984162460440743, -2.044328660114111],
+    [-1.6604435847904422, -2.098315146685119],
+    [-1.7233171427994987, -2.153827527400134],
+    [-1.7869744504691483, -2.210754320214316],
+    [-1.851356508161167, -2.268989518289674],
+    [-1.916407753059241, -2.3284328557252887],
+    [-1.9820759917963282, -2.3889899152500096],
+    [-2.0483123080843946, -2.450572115375352],
+    [-2.1150709526250813, -2.513096608514828],
+    [-2.182309220954326, -2.576486115056629],
+    [-2.2499873235398167, -2.640668713836886],
+    [-2.318068251390917, -2.705577604297861],
+    [-2.3865176396343437, -2.7711508522278945],
+    [-2.4553036308378386, -2.837331127776053],
+    [-2.5243967394379445, -2.904065442328812],
+    [-2.593769718265263, -2.971304887958592],
+    [-2.663397427904014, -3.0390043838385123],
+    [-2.7332567094306324, -3.10712243016819],
+    [-2.8033262609750063, -3.1756208720206116],
+    [-2.873586518410206, -3.244464673814882],
+    [-2.944019540435567, -3.313621703382627],
+    [-3.0146088982343815, -3.3830625278831823],
+    [-3.085339569838637, -3.452760220239305],
+    [-3.1561978393268677, -3.5226901752984334],
+    [-3.227171200887411, -3.5928299369637156],
+    [-3.2982482677963505, -3.66315903560241],
+    [-3.369418686286024, -3.733658834909932],
+    [-3.4406730542998285, -3.804312386943794],
+    [-3.5120028450182206, -3.8751042981886004],
+    [-3.5834003351214925, -3.946020603645424],
+    [-3.654858537650129, -4.017048646813279],
+    [-3.726371139320625, -4.0881769732745985],
+    [-3.797932442186755, -4.159395224328881],
+];
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The table as Rust source, from the exact coefficients.
+    fn generate_table() -> ([[f64; 2]; DITHER_TABLE_LEN], std::string::String) {
+        use std::fmt::Write;
+        let d = Dither::new();
+        let mut table = [[0.0; 2]; DITHER_TABLE_LEN];
+        let mut text = std::string::String::new();
+        for (k, row) in table.iter_mut().enumerate() {
+            let c = exact_dither_coefficients(&d, dither_table_m_omega(k)).unwrap();
+            *row = [libm::log(c.alpha), libm::log(c.beta)];
+            writeln!(text, "    [{:?}, {:?}],", row[0], row[1]).unwrap();
+        }
+        (table, text)
+    }
+
+    #[test]
+    fn dither_table_matches_the_exact_coefficients() {
+        let (table, text) = generate_table();
+        let matches = table
+            .iter()
+            .zip(DITHER_TABLE.iter())
+            .all(|(a, b)| (a[0] - b[0]).abs() < 1e-13 && (a[1] - b[1]).abs() < 1e-13);
+        assert!(
+            matches,
+            "DITHER_TABLE is stale; replace its rows with:\n{text}"
+        );
+    }
+
+    #[test]
+    fn dither_table_interpolation_error_is_below_the_documented_figure() {
+        let d = Dither::new();
+        let (mut worst_alpha, mut worst_beta) = (0.0f64, 0.0f64);
+        let per_interval = 7;
+        let steps = (DITHER_TABLE_LEN - 1) * per_interval;
+        for j in 0..=steps {
+            let m_omega = DITHER_TABLE_MIN_M_OMEGA
+                * libm::pow(
+                    10.0,
+                    (j as f64 + 0.5 * (j < steps) as u8 as f64)
+                        / (per_interval * DITHER_TABLE_POINTS_PER_DECADE) as f64,
+                );
+            let table = dither_coefficients(m_omega).unwrap();
+            let exact = exact_dither_coefficients(&d, m_omega).unwrap();
+            worst_alpha = worst_alpha.max((table.alpha / exact.alpha - 1.0).abs());
+            worst_beta = worst_beta.max((table.beta / exact.beta - 1.0).abs());
+        }
+        std::println!("worst relative error: alpha {worst_alpha:.2e}, beta {worst_beta:.2e}");
+        assert!(worst_alpha < 3.3e-7, "alpha {worst_alpha:e}");
+        assert!(worst_beta < 7.5e-7, "beta {worst_beta:e}");
+        // The ends of the range are table points.
+        for m_omega in [DITHER_TABLE_MIN_M_OMEGA, DITHER_TABLE_MAX_M_OMEGA] {
+            let t = dither_coefficients(m_omega).unwrap();
+            let e = exact_dither_coefficients(&d, m_omega).unwrap();
+            assert!((t.alpha / e.alpha - 1.0).abs() < 1e-12);
+        }
+        for bad in [0.009, 101.0, f64::NAN, -1.0] {
+            assert!(matches!(
+                dither_coefficients(bad),
+                Err(TransferFunctionError::OutsideDitherTable { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn eq_49_written_out() {
+        let rig = Rig::FIG11;
+        let y0 = 0.05e-3;
+        let c = DitherCoefficients {
+            alpha: 0.3,
+            beta: 0.2,
+        };
+        let (kq, a, m) = (
+            rig.orifice_coefficient(),
+            rig.piston_area_m2,
+            rig.load_mass_kg,
+        );
+        let sd = libm::sqrt(rig.effective_pressure_pa());
+        let g = dither(&rig, y0, c);
+        assert!((g.gain_per_s / (c.alpha * kq * sd / a) - 1.0).abs() < 1e-12);
+        assert!((g.time_constant_s / (c.beta * kq * y0 * m / (a * a * sd)) - 1.0).abs() < 1e-12);
+        let omega = Normalization::new(&rig, y0).rad_s_from_m_omega(5.0);
+        let s = dither_scheduled(&rig, y0, omega).unwrap();
+        assert!((s.m_omega - 5.0).abs() < 1e-12);
+        assert!(matches!(
+            dither_scheduled(&rig, 0.0, omega),
+            Err(TransferFunctionError::InvalidAmplitude { .. })
+        ));
+    }
 
     #[test]
     fn eq_18_written_out() {

@@ -4,10 +4,14 @@
 //! `--json`. Bad input gives one message naming the value and exit code 1
 //! (2 for malformed arguments, from clap).
 
+pub mod dither;
 mod freq_response;
+pub mod plot;
 mod ramp;
 mod response;
+mod static_load;
 mod step;
+mod transfer_function;
 mod trapezoid;
 
 use anyhow::Result;
@@ -35,6 +39,17 @@ enum AnalyzeCommand {
     /// Piston velocity and displacement for a recorded spool motion (CSV),
     /// by the exact solutions on each straight piece (Sec. 3).
     Response(response::Args),
+    /// Dither (Eqs. 34-42, Figs. 7, 8, 10): zeta, q_T, alpha and beta
+    /// against m Omega, and the printed constants of Eqs. 35-40.
+    Dither(dither::Args),
+    /// Static load with dither (Eqs. 43-46, Fig. 9): q_T against lambda and
+    /// y_d/y_m at one m Omega.
+    StaticLoad(static_load::Args),
+    /// Equivalent transfer function K_v/(1 + T_v s) of a rig, without
+    /// dither (Eq. 33) or with one (Eq. 49).
+    TransferFunction(transfer_function::Args),
+    /// Draw one of the paper's figures (1, 2, 4, 5, 7, 8, 9, 10) as SVG.
+    Plot(plot::Args),
 }
 
 /// Runs one analysis subcommand.
@@ -45,6 +60,10 @@ pub fn run(args: AnalyzeArgs) -> Result<()> {
         AnalyzeCommand::Ramp(a) => ramp::run(a),
         AnalyzeCommand::FreqResponse(a) => freq_response::run(a),
         AnalyzeCommand::Response(a) => response::run(a),
+        AnalyzeCommand::Dither(a) => dither::run(a),
+        AnalyzeCommand::StaticLoad(a) => static_load::run(a),
+        AnalyzeCommand::TransferFunction(a) => transfer_function::run(a),
+        AnalyzeCommand::Plot(a) => plot::run(a),
     }
 }
 

@@ -1,0 +1,172 @@
+//! `servod analyze dither`: ζ, q_T, α and β against mΩ (Eqs. 34–46,
+//! Figs. 7, 8, 10), and the printed constants of Eqs. 35–40.
+
+use anyhow::Result;
+use firmware_model::dither::Dither;
+use firmware_model::static_load;
+use serde::Serialize;
+
+use crate::output::{print_json, sig, Table};
+
+/// Arguments of `servod analyze dither`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Values of m Omega of the dither (Eq. 26 with y0 = the dither
+    /// amplitude), comma-separated, each > 0.
+    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_negative_numbers = true, value_parser = super::positive_number)]
+    m_omega: Vec<f64>,
+    /// Offset ratio y_d/y_m (Fig. 7's parameter) for the zeta and q_T
+    /// columns, |y_d/y_m| <= 1.
+    #[arg(long, value_name = "R", default_value_t = 0.1, allow_negative_numbers = true, value_parser = offset_ratio)]
+    offset_ratio: f64,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// A clap value parser for y_d/y_m: a finite number with |y_d/y_m| <= 1.
+pub fn offset_ratio(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{text}' is not a number"))?;
+    if !value.is_finite() || value.abs() > 1.0 {
+        return Err(format!(
+            "{value} must be a finite number with |y_d/y_m| <= 1 (the spool must pass through zero in every dither period)"
+        ));
+    }
+    Ok(value)
+}
+
+#[derive(Serialize)]
+struct Point {
+    m_omega: f64,
+    alpha: f64,
+    beta: f64,
+    offset_ratio: f64,
+    offset_over_amplitude: f64,
+    zeta_a: f64,
+    zeta_b: f64,
+    zeta_c: f64,
+    zeta: f64,
+    zeta_negative_half: f64,
+    q_t: f64,
+    q_t_linear: f64,
+}
+
+#[derive(Serialize)]
+struct Constant {
+    what: &'static str,
+    printed: f64,
+    computed: f64,
+    from_printed_eq23: f64,
+    relative_difference: f64,
+}
+
+#[derive(Serialize)]
+struct Report {
+    theta_s_deg: f64,
+    y_m_over_y0: f64,
+    points: Vec<Point>,
+    constants: Vec<Constant>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let d = Dither::new();
+    let r = args.offset_ratio;
+    let mut points = Vec::with_capacity(args.m_omega.len());
+    for &m_omega in &args.m_omega {
+        let alpha = d.alpha(m_omega)?;
+        let z = d.zeta(m_omega, r)?;
+        let negative = d.zeta(m_omega, -r)?.total();
+        let offset_over_amplitude = d.offset_over_amplitude(r);
+        points.push(Point {
+            m_omega,
+            alpha,
+            beta: static_load::beta(&d, m_omega)?,
+            offset_ratio: r,
+            offset_over_amplitude,
+            zeta_a: z.zeta_a,
+            zeta_b: z.zeta_b,
+            zeta_c: z.zeta_c,
+            zeta: z.total(),
+            zeta_negative_half: negative,
+            q_t: z.total() - negative,
+            q_t_linear: alpha * offset_over_amplitude,
+        });
+    }
+    let t = d.trapezoid();
+    let report = Report {
+        theta_s_deg: t.ramp_angle_deg(),
+        y_m_over_y0: t.height_ratio,
+        points,
+        constants: d
+            .printed_constants()
+            .iter()
+            .map(|c| Constant {
+                what: c.what,
+                printed: c.printed,
+                computed: c.computed,
+                from_printed_eq23: c.from_printed_eq23,
+                relative_difference: c.relative_difference(),
+            })
+            .collect(),
+    };
+    if args.json {
+        return print_json(&report);
+    }
+    println!(
+        "Dither by the optimal trapezoid (Sec. 4): y_d/y_m = {r}, y_d/y0 = {:.6}\n",
+        d.offset_over_amplitude(r)
+    );
+    let mut table = Table::new(&[
+        "m Omega",
+        "alpha (Fig. 8)",
+        "beta (Fig. 10)",
+        "zeta_A",
+        "zeta_B",
+        "zeta_C",
+        "zeta (Fig. 7)",
+        "zeta(-r)",
+        "q_T",
+        "alpha y_d/y0",
+    ]);
+    for p in &report.points {
+        table.row(vec![
+            sig(p.m_omega, 4),
+            format!("{:.6}", p.alpha),
+            format!("{:.6}", p.beta),
+            format!("{:.6}", p.zeta_a),
+            format!("{:.6}", p.zeta_b),
+            format!("{:.6}", p.zeta_c),
+            format!("{:.6}", p.zeta),
+            format!("{:.6}", p.zeta_negative_half),
+            format!("{:.6}", p.q_t),
+            format!("{:.6}", p.q_t_linear),
+        ]);
+    }
+    table.print();
+    println!(
+        "\nalpha = dq_T/d(y_d/y0) and beta = -dq_T/dlambda at y_d = 0, lambda = 0 \
+         (symmetric differences, one Richardson step)."
+    );
+    println!("\nConstants of Eqs. 35-40 from theta_s and y_m/y0\n");
+    let mut table = Table::new(&[
+        "constant",
+        "printed",
+        "computed",
+        "relative difference",
+        "from printed Eq. 23",
+    ]);
+    for c in &report.constants {
+        table.row(vec![
+            c.what.into(),
+            format!("{}", c.printed),
+            format!("{:.6}", c.computed),
+            format!("{:+.2e}", c.relative_difference),
+            format!("{:.6}", c.from_printed_eq23),
+        ]);
+    }
+    table.print();
+    Ok(())
+}

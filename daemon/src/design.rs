@@ -1,0 +1,186 @@
+//! `servod design`: valve dimensions from performance (Sec. 5,
+//! Eqs. 50–56), and the check that the designed rig meets them.
+
+use anyhow::Result;
+use clap::ArgGroup;
+use firmware_model::design::{
+    design, design_with_dither, DitherDesign, Sizing, Specification, DEFAULT_DISCHARGE_COEFFICIENT,
+    DEFAULT_OIL_DENSITY_KG_M3,
+};
+use firmware_model::dither::Dither;
+use firmware_model::transfer_function;
+use serde::Serialize;
+
+use crate::analyze::{non_negative_number, positive_number};
+use crate::output::{print_json, sig, Table};
+
+/// Arguments of `servod design`.
+#[derive(Debug, clap::Args)]
+#[command(group(ArgGroup::new("sizing").required(true).args(["supply_pressure_pa", "piston_area_m2"])))]
+pub struct Args {
+    /// v_m, the maximum piston speed, m/s.
+    #[arg(long, value_name = "M_S", allow_negative_numbers = true, value_parser = positive_number)]
+    max_speed_m_s: f64,
+    /// y_a, the maximum spool displacement (reached at v_m), m.
+    #[arg(long, value_name = "M", allow_negative_numbers = true, value_parser = positive_number)]
+    max_spool_m: f64,
+    /// omega_m, the angular frequency of the -3 dB point, rad/s.
+    #[arg(long, value_name = "RAD_S", allow_negative_numbers = true, value_parser = positive_number)]
+    bandwidth_rad_s: f64,
+    /// M_l, the load mass, kg.
+    #[arg(long, value_name = "KG", allow_negative_numbers = true, value_parser = positive_number)]
+    load_mass_kg: f64,
+    /// F_l, the Coulomb friction, N.
+    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = non_negative_number)]
+    friction_n: f64,
+    /// The supply pressure p_s, Pa (the design gives A_a).
+    #[arg(long, value_name = "PA", allow_negative_numbers = true, value_parser = positive_number)]
+    supply_pressure_pa: Option<f64>,
+    /// The piston area A_a, m^2 (the design gives p_s).
+    #[arg(long, value_name = "M2", allow_negative_numbers = true, value_parser = positive_number)]
+    piston_area_m2: Option<f64>,
+    /// Design with a dither at this m Omega (Eqs. 55-56) instead of without
+    /// (Eqs. 52-53).
+    #[arg(long, value_name = "M", allow_negative_numbers = true, value_parser = positive_number)]
+    dither_m_omega: Option<f64>,
+    /// The dither amplitude y0, m (default: y_a, the case of the printed
+    /// Eq. 56).
+    #[arg(long, value_name = "M", requires = "dither_m_omega", allow_negative_numbers = true, value_parser = positive_number)]
+    dither_amplitude_m: Option<f64>,
+    /// C_q, the orifice discharge coefficient.
+    #[arg(long, value_name = "CQ", default_value_t = DEFAULT_DISCHARGE_COEFFICIENT, allow_negative_numbers = true, value_parser = positive_number)]
+    discharge_coefficient: f64,
+    /// rho, the oil density, kg/m^3.
+    #[arg(long, value_name = "KG_M3", default_value_t = DEFAULT_OIL_DENSITY_KG_M3, allow_negative_numbers = true, value_parser = positive_number)]
+    oil_density_kg_m3: f64,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize)]
+struct DitherReport {
+    m_omega: f64,
+    alpha: f64,
+    beta: f64,
+    amplitude_m: f64,
+    frequency_rad_s: f64,
+    frequency_hz: f64,
+}
+
+#[derive(Serialize)]
+struct Report {
+    equations: &'static str,
+    piston_area_m2: f64,
+    supply_pressure_pa: f64,
+    stall_force_n: f64,
+    effective_pressure_pa: f64,
+    orifice_coefficient: f64,
+    orifice_width_m: f64,
+    dither: Option<DitherReport>,
+    /// v_m and omega_m of the designed rig through its transfer function.
+    check_max_speed_m_s: f64,
+    check_bandwidth_rad_s: f64,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let spec = Specification {
+        max_speed_m_s: args.max_speed_m_s,
+        max_spool_m: args.max_spool_m,
+        bandwidth_rad_s: args.bandwidth_rad_s,
+        load_mass_kg: args.load_mass_kg,
+        friction_n: args.friction_n,
+        discharge_coefficient: args.discharge_coefficient,
+        oil_density_kg_m3: args.oil_density_kg_m3,
+    };
+    let sizing = match (args.supply_pressure_pa, args.piston_area_m2) {
+        (Some(p), _) => Sizing::SupplyPressure(p),
+        (None, Some(a)) => Sizing::PistonArea(a),
+        // clap's required group makes this unreachable; say so if not.
+        (None, None) => anyhow::bail!("give --supply-pressure-pa or --piston-area-m2"),
+    };
+    let (d, equations) = match args.dither_m_omega {
+        None => (design(&spec, sizing)?, "52-54 (no dither)"),
+        Some(m_omega) => (
+            design_with_dither(
+                &spec,
+                sizing,
+                DitherDesign {
+                    m_omega,
+                    amplitude_m: args.dither_amplitude_m,
+                },
+                &Dither::new(),
+            )?,
+            "54-56 (dither)",
+        ),
+    };
+    let rig = d.rig(&spec)?;
+    let g = match &d.dither {
+        None => transfer_function::sinusoid(&rig, spec.max_spool_m),
+        Some(dr) => transfer_function::dither(&rig, dr.amplitude_m, dr.coefficients),
+    };
+    let report = Report {
+        equations,
+        piston_area_m2: d.piston_area_m2,
+        supply_pressure_pa: d.supply_pressure_pa,
+        stall_force_n: d.stall_force_n,
+        effective_pressure_pa: d.effective_pressure_pa,
+        orifice_coefficient: d.orifice_coefficient,
+        orifice_width_m: d.orifice_width_m,
+        dither: d.dither.map(|dr| DitherReport {
+            m_omega: dr.m_omega,
+            alpha: dr.coefficients.alpha,
+            beta: dr.coefficients.beta,
+            amplitude_m: dr.amplitude_m,
+            frequency_rad_s: dr.frequency_rad_s,
+            frequency_hz: dr.frequency_hz(),
+        }),
+        check_max_speed_m_s: g.gain_per_s * spec.max_spool_m,
+        check_bandwidth_rad_s: 1.0 / g.time_constant_s,
+    };
+    if args.json {
+        return print_json(&report);
+    }
+    println!("Valve design by Eqs. {}\n", report.equations);
+    let mut t = Table::new(&["quantity", "value"]);
+    t.row(vec!["A_a, m^2".into(), sig(report.piston_area_m2, 6)]);
+    t.row(vec!["p_s, Pa".into(), sig(report.supply_pressure_pa, 6)]);
+    t.row(vec!["A_a p_s, N".into(), sig(report.stall_force_n, 6)]);
+    t.row(vec![
+        "p_s - F_l/A_a, Pa".into(),
+        sig(report.effective_pressure_pa, 6),
+    ]);
+    t.row(vec!["K_q".into(), sig(report.orifice_coefficient, 6)]);
+    t.row(vec![
+        "b (Eq. 54), mm".into(),
+        sig(report.orifice_width_m * 1e3, 6),
+    ]);
+    if let Some(dr) = &report.dither {
+        t.row(vec!["dither m Omega".into(), sig(dr.m_omega, 5)]);
+        t.row(vec![
+            "alpha, beta".into(),
+            format!("{:.6}, {:.6}", dr.alpha, dr.beta),
+        ]);
+        t.row(vec![
+            "dither amplitude y0, m".into(),
+            sig(dr.amplitude_m, 5),
+        ]);
+        t.row(vec!["dither frequency, Hz".into(), sig(dr.frequency_hz, 6)]);
+    }
+    t.row(vec![
+        "check: v_m from K_v, m/s".into(),
+        sig(report.check_max_speed_m_s, 6),
+    ]);
+    t.row(vec![
+        "check: omega_m = 1/T_v, rad/s".into(),
+        sig(report.check_bandwidth_rad_s, 6),
+    ]);
+    t.print();
+    match report.dither {
+        None => println!("\nEq. 53: A_a p_s = (sqrt2/3) M_l v_m omega_m + F_l; Eq. 52: K_q; Eq. 54: b."),
+        Some(_) => println!(
+            "\nEq. 56: A_a p_s = (beta/alpha)(y0/y_a) M_l v_m omega_m + F_l (printed without y0/y_a, i.e. y0 = y_a); Eq. 55: K_q; Eq. 54: b."
+        ),
+    }
+    Ok(())
+}
