@@ -1,0 +1,293 @@
+//! The thin SocketCAN shell: opens the interface, reads frames and the
+//! monotonic clock, and hands both to the sans-IO node and fault layer;
+//! writes what they return.
+//!
+//! * One raw CAN socket, close-on-exec, with kernel receive filters set
+//!   once at start for exactly the ids the nodes consume (SYNC and the
+//!   valve's RPDO1, 11-bit data frames only): the kernel drops the rest of
+//!   the bus traffic before it reaches the process.
+//! * The receive wait is `SO_RCVTIMEO` (microsecond resolution) set to the
+//!   next deadline (heartbeat, receive timeout, delayed frame), at most
+//!   50 ms so that SIGINT/SIGTERM are seen promptly; `read_frame_timeout`
+//!   is not used because it rounds to whole milliseconds.
+//! * Writes have a 1 ms timeout. A full transmit queue (`ENOBUFS`) or a
+//!   write that would block is a dropped frame: counted, logged once per
+//!   1000, never retried in a loop.
+//! * An error frame the kernel refuses is replaced by the valve EMCY that
+//!   reports the same condition.
+
+use std::io::{BufWriter, ErrorKind};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use firmware_model::protocol::layout::function_code;
+use firmware_model::protocol::{Codec, Frame};
+use hil_sim::faults::{FaultLayer, WireFrame};
+use hil_sim::node::{Node, Output};
+use hil_sim::record::Recorder;
+use socketcan::id::{CAN_EFF_FLAG, CAN_RTR_FLAG, CAN_SFF_MASK};
+use socketcan::{
+    CanDataFrame, CanErrorFrame, CanFilter, CanFrame, CanSocket, EmbeddedFrame, Socket,
+    SocketOptions, StandardId,
+};
+
+/// Longest single receive wait, so that signals and `--duration-s` are
+/// noticed.
+const MAX_WAIT: Duration = Duration::from_millis(50);
+
+/// What the shell counts (the node and the fault layer count the rest).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ShellCounters {
+    /// Frames read.
+    pub rx_frames: u64,
+    /// Error frames read (only if an error mask were set; none by default).
+    pub rx_error_frames: u64,
+    /// Frames written.
+    pub tx_frames: u64,
+    /// Frames dropped because the transmit queue was full (ENOBUFS) or the
+    /// write timed out.
+    pub tx_dropped: u64,
+    /// Frames that failed to send otherwise.
+    pub tx_errors: u64,
+    /// Error frames replaced by an EMCY.
+    pub error_frames_as_emcy: u64,
+}
+
+/// The shell's settings.
+pub struct Shell {
+    /// Interface name.
+    pub iface: String,
+    /// `--record`.
+    pub record: Option<PathBuf>,
+    /// `--duration-s`.
+    pub duration: Option<Duration>,
+}
+
+struct Io {
+    socket: CanSocket,
+    codec: Codec,
+    counters: ShellCounters,
+}
+
+impl Io {
+    fn write(&mut self, frame: &WireFrame) {
+        let result = match frame {
+            WireFrame::Data(f) => match to_socketcan(f) {
+                Some(data) => self.socket.write_frame(&CanFrame::Data(data)),
+                None => return,
+            },
+            WireFrame::Error(e) => match CanErrorFrame::new_error(e.class_bits, &e.data) {
+                Ok(err) => match self.socket.write_frame(&CanFrame::Error(err)) {
+                    Ok(()) => Ok(()),
+                    Err(io) => {
+                        tracing::warn!(
+                            error = %io,
+                            "the interface refused the error frame; sending an EMCY instead"
+                        );
+                        self.counters.error_frames_as_emcy += 1;
+                        match self.codec.emit(&e.fallback_emcy()) {
+                            Ok(emcy) => return self.write(&WireFrame::Data(emcy)),
+                            Err(_) => return,
+                        }
+                    }
+                },
+                Err(_) => return,
+            },
+        };
+        match result {
+            Ok(()) => self.counters.tx_frames += 1,
+            Err(e)
+                if e.raw_os_error() == Some(libc::ENOBUFS)
+                    || e.kind() == ErrorKind::WouldBlock
+                    || e.kind() == ErrorKind::TimedOut =>
+            {
+                self.counters.tx_dropped += 1;
+                if self.counters.tx_dropped % 1000 == 1 {
+                    tracing::warn!(
+                        error = %e,
+                        dropped = self.counters.tx_dropped,
+                        "transmit queue full: frame dropped (raise txqueuelen?)"
+                    );
+                }
+            }
+            Err(e) => {
+                self.counters.tx_errors += 1;
+                if self.counters.tx_errors % 1000 == 1 {
+                    tracing::warn!(error = %e, errors = self.counters.tx_errors, "write failed");
+                }
+            }
+        }
+    }
+}
+
+fn to_socketcan(frame: &Frame) -> Option<CanDataFrame> {
+    CanDataFrame::new(StandardId::new(frame.id())?, frame.data())
+}
+
+impl Shell {
+    /// Runs until `stop` is set or `--duration-s` has passed.
+    pub fn run(&self, mut node: Node, mut faults: FaultLayer, stop: Arc<AtomicBool>) -> Result<()> {
+        let iface = &self.iface;
+        let socket = CanSocket::open(iface).with_context(|| {
+            format!(
+                "opening CAN interface `{iface}` (socket(AF_CAN) needs a kernel with CAN and \
+                 the interface up: `ip link add dev vcan0 type vcan && ip link set up vcan0`)"
+            )
+        })?;
+        socket
+            .as_raw_socket()
+            .set_cloexec(true)
+            .context("setting FD_CLOEXEC on the CAN socket")?;
+        let nodes = node.config().nodes;
+        let exact = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
+        let command_id = u32::from(function_code::RPDO1 + u16::from(nodes.valve()));
+        socket
+            .set_filters(&[
+                CanFilter::new(u32::from(function_code::SYNC_EMCY), exact),
+                CanFilter::new(command_id, exact),
+            ])
+            .context("setting the receive filters")?;
+        socket
+            .set_write_timeout(Duration::from_millis(1))
+            .context("setting the write timeout")?;
+        let mut recorder = match &self.record {
+            Some(path) => {
+                let file = std::fs::File::create(path)
+                    .with_context(|| format!("creating the record file {}", path.display()))?;
+                Some(
+                    Recorder::new(BufWriter::new(file))
+                        .with_context(|| format!("writing the record file {}", path.display()))?,
+                )
+            }
+            None => None,
+        };
+        tracing::info!(
+            iface = %iface,
+            valve_node = format_args!("{:#04x}", nodes.valve()),
+            sensor_node = format_args!("{:#04x}", nodes.sensor()),
+            clock = ?node.config().clock,
+            command_timeout_s = node.config().command_timeout_s,
+            filters = format_args!("0x080, {command_id:#05x}"),
+            "hil-sim running"
+        );
+        let start = Instant::now();
+        let mut io = Io {
+            socket,
+            codec: *node.codec(),
+            counters: ShellCounters::default(),
+        };
+        let mut wire: Vec<WireFrame> = Vec::with_capacity(32);
+        let mut emit = |out: Output,
+                        now: Duration,
+                        node: &Node,
+                        faults: &mut FaultLayer,
+                        io: &mut Io,
+                        recorder: &mut Option<Recorder<BufWriter<std::fs::File>>>|
+         -> Result<()> {
+            wire.clear();
+            faults.handle(now, node.sim_time_s(), out.frames(), &mut wire);
+            for frame in &wire {
+                io.write(frame);
+            }
+            if let (Some(rec), Some(sample)) = (recorder.as_mut(), out.sample) {
+                rec.write(&sample).context("writing the record file")?;
+            }
+            Ok(())
+        };
+        // Boot-up messages.
+        let out = node.on_tick(Duration::ZERO);
+        emit(
+            out,
+            Duration::ZERO,
+            &node,
+            &mut faults,
+            &mut io,
+            &mut recorder,
+        )?;
+        loop {
+            let now = start.elapsed();
+            if stop.load(Ordering::Relaxed) {
+                tracing::info!("signal received, stopping");
+                break;
+            }
+            if self.duration.is_some_and(|d| now >= d) {
+                tracing::info!("--duration-s reached, stopping");
+                break;
+            }
+            let mut deadline = node.poll_timeout();
+            if let Some(t) = faults.poll_timeout() {
+                deadline = deadline.min(t);
+            }
+            if now >= deadline {
+                let out = node.on_tick(now);
+                emit(out, now, &node, &mut faults, &mut io, &mut recorder)?;
+                continue;
+            }
+            // SO_RCVTIMEO of zero would mean "forever": at least 1 µs.
+            let wait = (deadline - now).clamp(Duration::from_micros(1), MAX_WAIT);
+            io.socket
+                .set_read_timeout(wait)
+                .context("setting the receive timeout")?;
+            match io.socket.read_frame() {
+                Ok(CanFrame::Error(_)) => io.counters.rx_error_frames += 1,
+                Ok(frame) => {
+                    io.counters.rx_frames += 1;
+                    let now = start.elapsed();
+                    let out = node.on_frame(now, &frame);
+                    emit(out, now, &node, &mut faults, &mut io, &mut recorder)?;
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                    ) => {}
+                Err(e) => {
+                    return Err(e).with_context(|| format!("reading from CAN interface `{iface}`"))
+                }
+            }
+        }
+        if let Some(rec) = recorder.as_mut() {
+            rec.flush().context("writing the record file")?;
+            tracing::info!(rows = rec.rows(), "record file written");
+        }
+        let c = node.counters();
+        let s = io.counters;
+        let f = faults.counters();
+        tracing::info!(
+            syncs = c.syncs,
+            commands = c.commands,
+            command_counter_mismatches = c.command_counter_mismatches,
+            wrong_length = c.wrong_length,
+            unknown_id = c.unknown_id,
+            malformed = c.malformed,
+            ignored = c.ignored,
+            timeouts = c.timeouts,
+            rx_frames = s.rx_frames,
+            tx_frames = s.tx_frames,
+            tx_dropped = s.tx_dropped,
+            tx_errors = s.tx_errors,
+            fault_dropped = f.dropped,
+            fault_silenced = f.silenced,
+            fault_delayed = f.delayed,
+            fault_corrupted = f.corrupted,
+            fault_error_frames = f.error_frames,
+            error_frames_as_emcy = s.error_frames_as_emcy,
+            "hil-sim stopped"
+        );
+        Ok(())
+    }
+}
+
+/// Whether `e` is the "address family not supported" of a kernel without
+/// CAN (for a clearer message).
+pub fn is_no_can_kernel(e: &anyhow::Error) -> bool {
+    e.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .and_then(std::io::Error::raw_os_error)
+            == Some(libc::EAFNOSUPPORT)
+    })
+}

@@ -1,0 +1,20 @@
+//! `hil-sim`: the two-stage servo valve and actuator of Sawamura &
+//! Hanafusa's Fig. 11 as CANopen nodes, for hardware-in-the-loop tests of a
+//! controller over SocketCAN.
+//!
+//! quinn-proto style: everything here is sans-IO. The [`node`] state
+//! machine takes the time and the received frames as arguments and returns
+//! the frames to send, with the plant (`firmware_model::plant`) stepped to
+//! that time; the [`faults`] layer sits between it and the socket; the
+//! [`harness`] wires a minimal controller to them in process. The binary
+//! (`src/main.rs`, `src/can.rs`) is the thin shell that reads the clock and
+//! the socket. The [`experiment`] reproduces the paper's Fig. 12 on the
+//! simulated rig without CAN.
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod experiment;
+pub mod faults;
+pub mod harness;
+pub mod node;
+pub mod record;

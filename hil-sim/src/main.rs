@@ -1,0 +1,305 @@
+//! `hil-sim`: the binary, a thin shell over the `hil_sim` library. See
+//! `hil-sim --help` and docs/hil-sim.md.
+
+mod bench;
+mod can;
+mod cli;
+mod rig_load;
+
+use std::io::Write;
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use firmware_model::protocol::NodeIds;
+use hil_sim::experiment::{self, Drive, ExperimentConfig, MeasuredPoint};
+use hil_sim::faults::FaultLayer;
+use hil_sim::node::{Clock, FaultReset, Node, NodeConfig};
+use serde_json::json;
+
+use crate::cli::{
+    BenchArgs, Cli, ClockArg, Command, DriveArg, Experiment, FaultResetArg, FrequencyResponseArgs,
+    RunArgs,
+};
+
+fn main() -> ExitCode {
+    init_logging();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => run_nodes(&cli.run),
+        Some(Command::Experiment {
+            which: Experiment::FrequencyResponse(args),
+        }) => frequency_response(&args),
+        Some(Command::Bench(args)) => bench_command(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if is_broken_pipe(&e) {
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("hil-sim: error: {e:#}");
+            if can::is_no_can_kernel(&e) {
+                eprintln!(
+                    "hil-sim: this kernel has no SocketCAN (socket(AF_CAN) is not supported); \
+                     run it where CAN exists, e.g. through tests/vm/run-on-vcan"
+                );
+            }
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn init_logging() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+fn run_nodes(args: &RunArgs) -> Result<()> {
+    // clap requires --iface unless a subcommand is given.
+    let Some(iface) = args.iface.clone() else {
+        bail!("--iface IFACE is required (see hil-sim --help)");
+    };
+    let mut file = rig_load::load(args.rig.as_deref(), args.fidelity.map(Into::into))?;
+    file.faults = args.faults.apply(file.faults);
+    file.validate().context("the fault options")?;
+    let nodes = NodeIds::new(args.controller_node, args.valve_node, args.sensor_node)
+        .context("the node ids")?;
+    if !(args.command_timeout_ms.is_finite() && args.command_timeout_ms > 0.0) {
+        bail!(
+            "--command-timeout-ms must be > 0, got {}",
+            args.command_timeout_ms
+        );
+    }
+    if args.sync_period_us == 0 || args.heartbeat_ms == 0 {
+        bail!("--sync-period-us and --heartbeat-ms must be > 0");
+    }
+    let config = NodeConfig {
+        nodes,
+        clock: match args.clock {
+            ClockArg::Wall => Clock::Wall,
+            ClockArg::Sync => Clock::Sync {
+                period_s: args.sync_period_us as f64 * 1e-6,
+            },
+        },
+        command_timeout_s: args.command_timeout_ms * 1e-3,
+        heartbeat_period: Duration::from_millis(args.heartbeat_ms),
+        fault_reset: match args.fault_reset {
+            FaultResetArg::Command => FaultReset::Command,
+            FaultResetArg::Auto => FaultReset::Auto,
+        },
+    };
+    let node = Node::new(config, &file, Duration::ZERO).context("building the nodes")?;
+    if let Clock::Sync { .. } = config.clock {
+        tracing::info!(
+            timeout_syncs = node.timeout_syncs(),
+            "--clock sync: the receive timeout counts SYNC periods"
+        );
+    }
+    let faults = FaultLayer::new(file.faults, nodes);
+    if file.faults.any() {
+        tracing::info!(faults = ?file.faults, "fault injection configured");
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&stop))
+            .context("installing the signal handlers")?;
+    }
+    let duration = match args.duration_s {
+        Some(s) if s.is_finite() && s >= 0.0 => Some(Duration::from_secs_f64(s)),
+        Some(s) => bail!("--duration-s must be >= 0, got {s}"),
+        None => None,
+    };
+    can::Shell {
+        iface,
+        record: args.record.clone(),
+        duration,
+    }
+    .run(node, faults, stop)
+}
+
+fn frequency_response(args: &FrequencyResponseArgs) -> Result<()> {
+    if args.m_omega.is_empty() {
+        bail!("--m-omega needs at least one value");
+    }
+    for &m in &args.m_omega {
+        if !(m.is_finite() && m > 0.0) {
+            bail!("--m-omega values must be finite numbers > 0, got {m}");
+        }
+    }
+    let file = rig_load::load(args.rig.as_deref(), args.fidelity.map(Into::into))?;
+    if file.hydraulics.static_load_n != 0.0 {
+        tracing::warn!(
+            static_load_n = file.hydraulics.static_load_n,
+            "the analytic gain is for no static load; with one the piston drifts and the \
+             comparison does not hold"
+        );
+    }
+    let config = ExperimentConfig {
+        drive: match args.drive {
+            DriveArg::Override => Drive::Override,
+            DriveArg::Current => Drive::Current,
+        },
+        settle_periods: args.settle_periods,
+        measure_periods: args.measure_periods,
+        samples_per_period: args.samples_per_period,
+        ..ExperimentConfig::default()
+    };
+    let fidelity = experiment::fidelity_name(file.plant.fidelity);
+    let drive = match config.drive {
+        Drive::Override => "override",
+        Drive::Current => "current",
+    };
+    let total = args.m_omega.len();
+    let start = Instant::now();
+    let mut points: Vec<MeasuredPoint> = Vec::with_capacity(total);
+    for (i, &m_omega) in args.m_omega.iter().enumerate() {
+        let t0 = Instant::now();
+        let p = experiment::measure_point(&file, m_omega, &config)
+            .with_context(|| format!("measuring m_omega = {m_omega}"))?;
+        if !args.quiet {
+            eprintln!(
+                "[{}/{total}] m_omega = {m_omega}: {:.2} Hz, measured q1 = {:.5}, analytic {:.5} \
+                 (rel. diff {:+.2e}), {} periods settled, {:.2} s",
+                i + 1,
+                p.frequency_hz,
+                p.measured_gain,
+                p.analytic_gain,
+                p.relative_difference(),
+                p.settle_periods,
+                t0.elapsed().as_secs_f64()
+            );
+            if p.stroke_lengthened {
+                eprintln!(
+                    "      the excursion needs a longer piston: stroke {:.1} mm used for this point",
+                    p.piston_stroke_m * 1e3
+                );
+            }
+        }
+        points.push(p);
+    }
+    if !args.quiet {
+        eprintln!("done in {:.2} s", start.elapsed().as_secs_f64());
+    }
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        let value = json!({
+            "fidelity": fidelity,
+            "drive": drive,
+            "points": points.iter().map(|p| json!({
+                "m_omega": p.m_omega,
+                "measured_gain": p.measured_gain,
+                "analytic_gain": p.analytic_gain,
+                "relative_difference": p.relative_difference(),
+                "frequency_hz": p.frequency_hz,
+                "measured_phase_deg": p.measured_phase_rad.to_degrees(),
+                "analytic_phase_deg": p.analytic_phase_rad.to_degrees(),
+                "piston_stroke_m": p.piston_stroke_m,
+                "max_excursion_m": p.max_excursion_m,
+            })).collect::<Vec<_>>(),
+        });
+        writeln!(out, "{}", serde_json::to_string_pretty(&value)?)?;
+    } else {
+        writeln!(
+            out,
+            "Frequency response (Fig. 12): fundamental of the piston velocity per unit y0\n\
+             fidelity {fidelity}, spool drive {drive}; analytic = trapezoid method (Eqs. 24-33)\n"
+        )?;
+        writeln!(
+            out,
+            "{:>7}  {:>8}  {:>11}  {:>11}  {:>10}  {:>14}  {:>14}",
+            "m Omega",
+            "f, Hz",
+            "measured q1",
+            "analytic q1",
+            "rel. diff",
+            "meas. phi, deg",
+            "anal. phi, deg"
+        )?;
+        writeln!(
+            out,
+            "{:->7}  {:->8}  {:->11}  {:->11}  {:->10}  {:->14}  {:->14}",
+            "", "", "", "", "", "", ""
+        )?;
+        for p in &points {
+            writeln!(
+                out,
+                "{:>7}  {:>8.2}  {:>11.5}  {:>11.5}  {:>+10.2e}  {:>14.2}  {:>14.2}",
+                p.m_omega,
+                p.frequency_hz,
+                p.measured_gain,
+                p.analytic_gain,
+                p.relative_difference(),
+                p.measured_phase_rad.to_degrees(),
+                p.analytic_phase_rad.to_degrees()
+            )?;
+        }
+    }
+    out.flush()?;
+    Ok(())
+}
+
+fn bench_command(args: &BenchArgs) -> Result<()> {
+    if !(args.sim_seconds.is_finite() && args.sim_seconds > 0.0) {
+        bail!("--sim-seconds must be > 0, got {}", args.sim_seconds);
+    }
+    if args.sync_period_us == 0 {
+        bail!("--sync-period-us must be > 0");
+    }
+    let file = rig_load::load(args.rig.as_deref(), None)?;
+    let period_s = args.sync_period_us as f64 * 1e-6;
+    if cfg!(debug_assertions) {
+        eprintln!("hil-sim bench: this is a debug build; use --release for meaningful figures");
+    }
+    let results = bench::run(&file, args.sim_seconds, period_s)?;
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&results)?)?;
+    } else {
+        writeln!(
+            out,
+            "Simulated seconds per wall-clock second, --clock sync, SYNC period {} us, \
+             internal step {} us\n",
+            args.sync_period_us,
+            file.plant.internal_step_s * 1e6
+        )?;
+        writeln!(
+            out,
+            "{:>12}  {:>10}  {:>22}  {:>18}  {:>14}",
+            "fidelity", "sim, s", "node (SYNC+command)", "plant alone", "us per cycle"
+        )?;
+        writeln!(
+            out,
+            "{:->12}  {:->10}  {:->22}  {:->18}  {:->14}",
+            "", "", "", "", ""
+        )?;
+        for r in &results {
+            writeln!(
+                out,
+                "{:>12}  {:>10.3}  {:>21.1}x  {:>17.1}x  {:>14.2}",
+                r.fidelity,
+                r.sim_s,
+                r.node_sim_s_per_wall_s,
+                r.plant_sim_s_per_wall_s,
+                r.node_us_per_cycle
+            )?;
+        }
+    }
+    out.flush()?;
+    Ok(())
+}

@@ -1,0 +1,175 @@
+//! The binary as a user runs it: help, argument errors, the experiment's
+//! JSON, the benchmark, and a clear error where there is no CAN.
+
+use assert_cmd::Command;
+
+fn hil_sim() -> Command {
+    let mut cmd = Command::cargo_bin("hil-sim").unwrap();
+    cmd.env("RUST_LOG", "warn");
+    cmd
+}
+
+fn stdout_of(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn help_explains_the_options() {
+    let help = stdout_of(hil_sim().arg("--help"));
+    for needle in [
+        "--iface",
+        "--clock",
+        "--sync-period-us",
+        "--command-timeout-ms",
+        "--valve-node",
+        "--sensor-node",
+        "--record",
+        "--drop-fraction",
+        "--silent-after-s",
+        "--silent-nodes",
+        "--error-frame-at-s",
+        "experiment",
+        "bench",
+    ] {
+        assert!(help.contains(needle), "--help lacks {needle}:\n{help}");
+    }
+    let help = stdout_of(hil_sim().args(["experiment", "frequency-response", "--help"]));
+    for needle in ["--m-omega", "--fidelity", "--drive", "--json", "--rig"] {
+        assert!(help.contains(needle), "{needle}:\n{help}");
+    }
+}
+
+#[test]
+fn iface_is_required_and_bad_values_are_named() {
+    let out = hil_sim().output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--iface"));
+    let out = hil_sim()
+        .args(["--iface", "vcan0", "--valve-node", "200"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("200"));
+    let out = hil_sim()
+        .args(["--iface", "vcan0", "--drop-fraction", "1.5"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("faults.drop_fraction"), "{err}");
+    let out = hil_sim()
+        .args(["--iface", "vcan0", "--valve-node", "0x20"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("share node id"));
+}
+
+#[test]
+fn opening_an_interface_that_is_no_can_interface_fails_cleanly() {
+    // `lo` exists everywhere and is no CAN interface: without kernel CAN
+    // socket(AF_CAN) fails, with it bind() does. Either way: exit 1, one
+    // message, no panic.
+    let out = hil_sim()
+        .args(["--iface", "lo", "--duration-s", "0.1"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("opening CAN interface `lo`"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn experiment_prints_json_and_a_table() {
+    let text = stdout_of(hil_sim().args([
+        "experiment",
+        "frequency-response",
+        "--m-omega",
+        "0.3,3,20",
+        "--json",
+        "--quiet",
+    ]));
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["fidelity"], "paper");
+    assert_eq!(v["drive"], "override");
+    let points = v["points"].as_array().unwrap();
+    assert_eq!(points.len(), 3);
+    for (p, m) in points.iter().zip([0.3, 3.0, 20.0]) {
+        assert_eq!(p["m_omega"].as_f64(), Some(m));
+        let measured = p["measured_gain"].as_f64().unwrap();
+        let analytic = p["analytic_gain"].as_f64().unwrap();
+        assert!((measured / analytic - 1.0).abs() < 0.01, "{p}");
+    }
+    let out = hil_sim()
+        .args([
+            "experiment",
+            "frequency-response",
+            "--m-omega",
+            "1",
+            "--fidelity",
+            "compressible",
+            "--drive",
+            "current",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let table = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        table.contains("fidelity compressible, spool drive current"),
+        "{table}"
+    );
+    let progress = String::from_utf8(out.stderr).unwrap();
+    assert!(progress.contains("[1/1] m_omega = 1"), "{progress}");
+    let out = hil_sim()
+        .args(["experiment", "frequency-response", "--m-omega", "0,1"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+}
+
+#[test]
+fn bench_prints_both_fidelities() {
+    let text = stdout_of(hil_sim().args(["bench", "--sim-seconds", "0.02", "--json"]));
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let rows = v.as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0]["fidelity"], "paper");
+    assert_eq!(rows[1]["fidelity"], "compressible");
+    for r in rows {
+        assert!(r["node_sim_s_per_wall_s"].as_f64().unwrap() > 0.0);
+        assert_eq!(r["cycles"].as_u64(), Some(20));
+    }
+}
+
+#[test]
+fn faults_in_the_rig_file_are_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rig.toml");
+    std::fs::write(
+        &path,
+        "[hydraulics]\norifice_width_m = 2.0e-3\ndischarge_coefficient = 0.61\n\
+         oil_density_kg_m3 = 870.0\npiston_area_m2 = 1.374e-4\nsupply_pressure_pa = 1.96133e6\n\
+         friction_n = 58.8399\nload_mass_kg = 10.0\nspool_stroke_m = 0.6e-3\n\n\
+         [faults]\nsilent_nodes = \"everything\"\n",
+    )
+    .unwrap();
+    let out = hil_sim()
+        .args(["--iface", "vcan0", "--rig"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("everything") && err.contains("rig.toml"),
+        "{err}"
+    );
+}

@@ -1,0 +1,488 @@
+//! The sans-IO nodes in process, deterministic: SYNC answers with the
+//! counter, bad frames change nothing, the control word, the receive
+//! timeout, heartbeats, node ids, the zero-order hold.
+
+use std::time::Duration;
+
+use firmware_model::plant::SensorConfig;
+use firmware_model::protocol::{
+    Codec, ControlWord, EmcyCode, Frame, Heartbeat, Message, NmtState, NodeIds, NodeRole,
+    StatusWord, SyncCounter, SyncObject, ValveCommand,
+};
+use firmware_model::rig_file::RigFile;
+use hil_sim::faults::WireFrame;
+use hil_sim::harness::Harness;
+use hil_sim::node::{Clock, DeviceState, FaultReset, Node, NodeConfig};
+
+const MS: Duration = Duration::from_millis(1);
+
+fn ideal() -> RigFile {
+    let mut f = RigFile::FIG11;
+    f.sensors = SensorConfig::IDEAL;
+    f
+}
+
+fn sync_config() -> NodeConfig {
+    NodeConfig {
+        clock: Clock::Sync { period_s: 1e-3 },
+        ..NodeConfig::default()
+    }
+}
+
+fn rated() -> f64 {
+    RigFile::FIG11.pilot.rated_current_a
+}
+
+/// The frames sent since index `from`, as (id, data).
+fn frames_since(h: &Harness, from: usize) -> Vec<Frame> {
+    h.received[from..]
+        .iter()
+        .filter_map(|r| match r.frame {
+            WireFrame::Data(f) => Some(f),
+            WireFrame::Error(_) => None,
+        })
+        .collect()
+}
+
+#[test]
+fn boot_up_then_heartbeats_every_100_ms() {
+    let mut h = Harness::new(NodeConfig::default(), &ideal()).unwrap();
+    let boot: Vec<_> = h.messages();
+    assert_eq!(
+        boot,
+        vec![
+            (
+                Duration::ZERO,
+                Message::Heartbeat(Heartbeat {
+                    node: NodeRole::Valve,
+                    state: NmtState::BootUp
+                })
+            ),
+            (
+                Duration::ZERO,
+                Message::Heartbeat(Heartbeat {
+                    node: NodeRole::Sensor,
+                    state: NmtState::BootUp
+                })
+            ),
+        ]
+    );
+    assert_eq!(
+        h.received[0].frame,
+        WireFrame::Data(Frame::new(0x710, &[0]).unwrap())
+    );
+    assert_eq!(
+        h.received[1].frame,
+        WireFrame::Data(Frame::new(0x720, &[0]).unwrap())
+    );
+    // One second, with SYNCs and commands at 1 kHz meanwhile.
+    for _ in 0..1000 {
+        h.cycle(Some((ControlWord::ACTIVE, 0.0)), MS);
+    }
+    let beats: Vec<(Duration, NodeRole)> = h
+        .messages()
+        .into_iter()
+        .filter_map(|(at, m)| match m {
+            Message::Heartbeat(Heartbeat {
+                node,
+                state: NmtState::Operational,
+            }) => Some((at, node)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(beats.len(), 20, "{beats:?}");
+    for (k, pair) in beats.chunks(2).enumerate() {
+        let due = Duration::from_millis(100 * (k as u64 + 1));
+        assert_eq!(pair[0], (due, NodeRole::Valve));
+        assert_eq!(pair[1], (due, NodeRole::Sensor));
+    }
+    assert_eq!(h.node.state().next_heartbeat, Duration::from_millis(1100));
+}
+
+#[test]
+fn every_sync_is_answered_with_its_counter() {
+    for config in [NodeConfig::default(), sync_config()] {
+        let mut h = Harness::new(config, &ideal()).unwrap();
+        let codec = h.codec;
+        // 300 cycles: across the counter's wrap from 240 to 1.
+        for k in 0..300 {
+            let before = h.received.len();
+            let counter = h.sync();
+            let frames = frames_since(&h, before);
+            let answers: Vec<_> = frames
+                .iter()
+                .map(|f| codec.parse(f.id(), f.data()).unwrap())
+                .filter(|m| !matches!(m, Message::Heartbeat(_)))
+                .collect();
+            assert_eq!(answers.len(), 3, "cycle {k}: {answers:?}");
+            match (&answers[0], &answers[1], &answers[2]) {
+                (
+                    Message::ValveStatus(s),
+                    Message::ActuatorPosition(p),
+                    Message::ValvePressures(_),
+                ) => {
+                    assert_eq!(s.sync_counter, counter);
+                    assert_eq!(p.sync_counter, counter);
+                }
+                other => panic!("cycle {k}: {other:?}"),
+            }
+            h.command(counter, ControlWord::ACTIVE, 0.5 * rated());
+            h.advance(MS);
+        }
+        assert_eq!(h.node.counters().syncs, 300);
+        assert_eq!(h.node.counters().commands, 300);
+        assert_eq!(h.node.counters().command_counter_mismatches, 0);
+        assert_eq!(h.samples.len(), 300);
+        assert_eq!(h.samples[240].sync_counter, SyncCounter::FIRST);
+    }
+}
+
+#[test]
+fn sync_clock_advances_one_period_per_sync() {
+    let mut h = Harness::new(sync_config(), &ideal()).unwrap();
+    for k in 1..=50u32 {
+        // Wall time between SYNCs does not matter with the SYNC clock.
+        h.cycle(Some((ControlWord::ACTIVE, rated())), MS * (k % 7));
+        assert!((h.node.sim_time_s() - f64::from(k) * 1e-3).abs() < 1e-12);
+    }
+    // Deterministic: the same inputs give the same frames, bit for bit.
+    let run = || {
+        let mut file = RigFile::FIG11; // with sensor noise
+        file.sensors.seed = 42;
+        let mut h = Harness::new(sync_config(), &file).unwrap();
+        for k in 0..200u32 {
+            let i = if (k / 20).is_multiple_of(2) {
+                2.0
+            } else {
+                -2.0
+            } * rated();
+            h.cycle(Some((ControlWord::ACTIVE, i)), MS);
+        }
+        h.received
+    };
+    assert_eq!(run(), run());
+}
+
+/// A warm node: ACTIVE, piston moving, heartbeats going.
+fn warm(config: NodeConfig) -> Harness {
+    let mut h = Harness::new(config, &RigFile::FIG11).unwrap();
+    for _ in 0..37 {
+        h.cycle(Some((ControlWord::ACTIVE, 0.7 * rated())), MS);
+    }
+    h
+}
+
+#[test]
+fn bad_frames_change_nothing() {
+    for config in [NodeConfig::default(), sync_config()] {
+        let mut h = warm(config);
+        let codec = h.codec;
+        let sync = codec
+            .emit(&Message::Sync(SyncObject {
+                counter: SyncCounter::FIRST,
+            }))
+            .unwrap();
+        let command = codec
+            .emit(&Message::ValveCommand(ValveCommand {
+                control_word: ControlWord::DISABLED,
+                current_setpoint_a: 0.0,
+                sync_counter: SyncCounter::FIRST,
+            }))
+            .unwrap();
+        let bad: Vec<(Frame, &str)> = vec![
+            (Frame::new(0x080, &[]).unwrap(), "wrong_length"),
+            (Frame::new(0x080, &[1, 0]).unwrap(), "wrong_length"),
+            (
+                Frame::new(0x210, &command.data()[..6]).unwrap(),
+                "wrong_length",
+            ),
+            (
+                Frame::new(0x210, &[0, 0, 0, 0, 0, 0, 1, 0]).unwrap(),
+                "wrong_length",
+            ),
+            (Frame::new(0x123, sync.data()).unwrap(), "unknown_id"),
+            (Frame::new(0x211, command.data()).unwrap(), "unknown_id"),
+            (Frame::new(0x7FF, &[0; 8]).unwrap(), "unknown_id"),
+            // Counter 0, and a reserved control-word bit.
+            (Frame::new(0x080, &[0]).unwrap(), "malformed"),
+            (
+                Frame::new(0x210, &[0x10, 0, 0, 0, 0, 0, 1]).unwrap(),
+                "malformed",
+            ),
+        ];
+        let state = *h.node.state();
+        let counters = *h.node.counters();
+        let sent = h.received.len();
+        for (frame, _) in &bad {
+            // Also later in wall time: nothing may advance on a bad frame.
+            h.now += MS;
+            assert_eq!(h.send(frame), 0, "{frame:?}");
+        }
+        // Remote and extended frames (socketcan's frame types).
+        use socketcan::{CanFrame, EmbeddedFrame, ExtendedId, StandardId};
+        let remote = CanFrame::new_remote(StandardId::new(0x080).unwrap(), 1).unwrap();
+        let extended = CanFrame::new(ExtendedId::new(0x080).unwrap(), &[1]).unwrap();
+        for frame in [remote, extended] {
+            let out = h.node.on_frame(h.now, &frame);
+            assert!(out.is_empty() && out.sample.is_none());
+        }
+        assert_eq!(*h.node.state(), state, "state changed by a bad frame");
+        assert_eq!(h.received.len(), sent);
+        let c = h.node.counters();
+        assert_eq!(c.wrong_length, counters.wrong_length + 4);
+        assert_eq!(c.unknown_id, counters.unknown_id + 3);
+        assert_eq!(c.malformed, counters.malformed + 4);
+        assert_eq!((c.syncs, c.commands), (counters.syncs, counters.commands));
+        // Valid frames of the protocol that the nodes do not consume.
+        let heartbeat = codec
+            .emit(&Message::Heartbeat(Heartbeat {
+                node: NodeRole::Controller,
+                state: NmtState::Operational,
+            }))
+            .unwrap();
+        assert_eq!(h.send(&heartbeat), 0);
+        assert_eq!(*h.node.state(), state);
+        assert_eq!(h.node.counters().ignored, counters.ignored + 1);
+    }
+}
+
+#[test]
+fn disabled_control_word_returns_the_spool_to_centre() {
+    let mut h = Harness::new(sync_config(), &ideal()).unwrap();
+    let stroke = RigFile::FIG11.hydraulics.spool_stroke_m;
+    for _ in 0..5 {
+        h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+    }
+    let s = h.samples.last().unwrap();
+    assert_eq!(s.outputs.spool_m, stroke, "at the stopper");
+    assert_eq!(s.state, DeviceState::Active);
+    let status = |h: &Harness| -> StatusWord {
+        h.messages()
+            .iter()
+            .rev()
+            .find_map(|(_, m)| match m {
+                Message::ValveStatus(s) => Some(s.status_word),
+                _ => None,
+            })
+            .unwrap()
+    };
+    assert_eq!(
+        status(&h).0,
+        StatusWord::ENABLED
+            | StatusWord::HOLD
+            | StatusWord::ACTIVE
+            | StatusWord::READY
+            | StatusWord::LIMIT
+    );
+    // DISABLED, with a current setpoint that must be ignored (it acts from
+    // the SYNC before the first sample below).
+    for _ in 0..4 {
+        h.cycle(Some((ControlWord::DISABLED, 2.0 * rated())), MS);
+    }
+    // First-order return after the slew: 0.3 mm e^(-2.75 ms / 0.25 ms).
+    assert!(h.samples.len() == 9);
+    let s = h.samples.last().unwrap();
+    assert!(s.outputs.spool_m.abs() < 1e-8, "back at centre: {s:?}");
+    assert!(!s.enabled);
+    assert_eq!(s.current_a, 0.0);
+    assert_eq!(status(&h).0, StatusWord::READY);
+    // HOLD: enabled, zero current, the spool stays centred.
+    for _ in 0..3 {
+        h.cycle(Some((ControlWord::HOLD, 2.0 * rated())), MS);
+    }
+    let s = h.samples.last().unwrap();
+    assert!(s.outputs.spool_m.abs() < 1e-12 && s.enabled, "{s:?}");
+    assert_eq!(s.state, DeviceState::Hold);
+    assert_eq!(
+        status(&h).0,
+        StatusWord::ENABLED | StatusWord::HOLD | StatusWord::READY
+    );
+}
+
+fn emcys(h: &Harness) -> Vec<(Duration, EmcyCode)> {
+    h.messages()
+        .into_iter()
+        .filter_map(|(at, m)| match m {
+            Message::Emcy(e) => {
+                assert_eq!(e.node, NodeRole::Valve);
+                Some((at, e.error_code))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn receive_timeout_trips_to_fail_safe_with_the_sync_clock() {
+    let mut h = Harness::new(sync_config(), &ideal()).unwrap();
+    assert_eq!(h.node.timeout_syncs(), 20);
+    for _ in 0..10 {
+        h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+    }
+    // The commands stop; the SYNCs go on.
+    for k in 1..=20 {
+        h.cycle(None, MS);
+        assert_eq!(
+            h.samples.last().unwrap().state,
+            DeviceState::Active,
+            "after {k} missed"
+        );
+    }
+    assert!(emcys(&h).is_empty());
+    h.cycle(None, MS);
+    let s = *h.samples.last().unwrap();
+    assert_eq!(
+        s.state,
+        DeviceState::Fault,
+        "the 21st SYNC without a command"
+    );
+    assert_eq!(emcys(&h), vec![(h.now - MS, EmcyCode::FEEDBACK_TIMEOUT)]);
+    assert_eq!(h.node.counters().timeouts, 1);
+    // Fail-safe: spool back to centre (slew, then the pilot's lag) and the
+    // piston stops.
+    for _ in 0..5 {
+        h.cycle(None, MS);
+    }
+    let s = *h.samples.last().unwrap();
+    assert!(s.outputs.spool_m.abs() < 1e-9, "{s:?}");
+    assert!(s.outputs.piston_velocity_m_s.abs() < 1e-6, "{s:?}");
+    let faulted = |h: &Harness| {
+        h.messages().iter().rev().find_map(|(_, m)| match m {
+            Message::ValveStatus(s) => Some(s.status_word.0 == StatusWord::FAULT),
+            _ => None,
+        })
+    };
+    assert_eq!(faulted(&h), Some(true));
+    // Latched: commands without a rising edge of R change nothing.
+    for _ in 0..5 {
+        h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+    }
+    assert_eq!(h.samples.last().unwrap().state, DeviceState::Fault);
+    assert!(h.samples.last().unwrap().outputs.spool_m.abs() < 1e-9);
+    // Reset: EMCY 0, and the word's state is taken.
+    h.cycle(
+        Some((ControlWord::ACTIVE.with_reset_fault(), 2.0 * rated())),
+        MS,
+    );
+    assert_eq!(emcys(&h).last().map(|e| e.1), Some(EmcyCode::NO_ERROR));
+    h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+    assert_eq!(h.samples.last().unwrap().state, DeviceState::Active);
+    assert_eq!(faulted(&h), Some(false));
+}
+
+#[test]
+fn receive_timeout_trips_on_wall_time_without_any_sync() {
+    let config = NodeConfig {
+        fault_reset: FaultReset::Auto,
+        ..NodeConfig::default()
+    };
+    let mut h = Harness::new(config, &ideal()).unwrap();
+    for _ in 0..10 {
+        h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+    }
+    let last_command = h.now - MS;
+    // Everything stops: only the timer can trip it.
+    h.advance(Duration::from_millis(50));
+    let trips = emcys(&h);
+    assert_eq!(trips.len(), 1, "{trips:?}");
+    assert_eq!(trips[0].1, EmcyCode::FEEDBACK_TIMEOUT);
+    let expected = last_command + Duration::from_millis(20);
+    let lag = trips[0].0.abs_diff(expected);
+    assert!(
+        lag < Duration::from_micros(2),
+        "tripped at {:?}",
+        trips[0].0
+    );
+    assert_eq!(h.node.state().valve.state, DeviceState::Fault);
+    // The plant was stepped to the deadline and then with the valve off.
+    assert!((h.node.sim_time_s() - trips[0].0.as_secs_f64()).abs() < 1e-9);
+    // Auto reset: the next command clears it.
+    h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+    assert_eq!(h.node.state().valve.state, DeviceState::Active);
+    assert_eq!(emcys(&h).last().map(|e| e.1), Some(EmcyCode::NO_ERROR));
+}
+
+#[test]
+fn a_disabled_valve_does_not_time_out() {
+    let mut h = Harness::new(sync_config(), &ideal()).unwrap();
+    for _ in 0..5 {
+        h.cycle(Some((ControlWord::DISABLED, 0.0)), MS);
+    }
+    for _ in 0..100 {
+        h.cycle(None, MS);
+    }
+    assert!(emcys(&h).is_empty());
+    assert_eq!(h.node.state().valve.state, DeviceState::Disabled);
+}
+
+#[test]
+fn wall_clock_applies_each_command_when_it_arrives() {
+    // Zero-order hold: a command 0.3 ms after the SYNC acts from then on.
+    let mut a = Harness::new(NodeConfig::default(), &ideal()).unwrap();
+    let c = a.sync();
+    a.advance(Duration::from_micros(300));
+    a.command(c, ControlWord::ACTIVE, 2.0 * rated());
+    a.advance(Duration::from_micros(700));
+    a.sync();
+    let s = *a.samples.last().unwrap();
+    assert!((s.time_s - 1e-3).abs() < 1e-12);
+    // Slewing at 1.2 m/s from 0.3 ms: 0.6 mm at 0.8 ms, i.e. at the stop by
+    // 1 ms; at 0.5 ms it would be 0.24 mm if applied at the SYNC.
+    let stroke = RigFile::FIG11.hydraulics.spool_stroke_m;
+    assert_eq!(s.outputs.spool_m, stroke);
+    let mut b = Harness::new(NodeConfig::default(), &ideal()).unwrap();
+    let c = b.sync();
+    b.advance(Duration::from_micros(300));
+    b.command(c, ControlWord::ACTIVE, 2.0 * rated());
+    b.advance(Duration::from_micros(200));
+    b.sync();
+    let s = *b.samples.last().unwrap();
+    assert!((s.outputs.spool_m - 1.2 * 0.2e-3).abs() < 1e-12, "{s:?}");
+}
+
+#[test]
+fn configured_node_ids_move_the_frames() {
+    let nodes = NodeIds::new(0x05, 0x11, 0x22).unwrap();
+    let config = NodeConfig {
+        nodes,
+        ..sync_config()
+    };
+    let mut h = Harness::new(config, &ideal()).unwrap();
+    let ids: Vec<u16> = frames_since(&h, 0).iter().map(Frame::id).collect();
+    assert_eq!(ids, vec![0x711, 0x722]);
+    let before = h.received.len();
+    let counter = h.sync();
+    let ids: Vec<u16> = frames_since(&h, before).iter().map(Frame::id).collect();
+    assert_eq!(ids, vec![0x191, 0x1A2, 0x291]);
+    // A command to the default valve id is not for this valve.
+    let default_codec = Codec::new(NodeIds::DEFAULT);
+    let foreign = default_codec
+        .emit(&Message::ValveCommand(ValveCommand {
+            control_word: ControlWord::ACTIVE,
+            current_setpoint_a: rated(),
+            sync_counter: counter,
+        }))
+        .unwrap();
+    let state = *h.node.state();
+    h.send(&foreign);
+    assert_eq!(*h.node.state(), state);
+    h.command(counter, ControlWord::ACTIVE, rated());
+    assert_eq!(h.node.state().valve.state, DeviceState::Active);
+}
+
+#[test]
+fn invalid_configuration_is_rejected() {
+    let bad = NodeConfig {
+        command_timeout_s: 0.0,
+        ..NodeConfig::default()
+    };
+    assert!(Node::new(bad, &RigFile::FIG11, Duration::ZERO).is_err());
+    let bad = NodeConfig {
+        clock: Clock::Sync { period_s: f64::NAN },
+        ..NodeConfig::default()
+    };
+    assert!(Node::new(bad, &RigFile::FIG11, Duration::ZERO).is_err());
+    let mut file = RigFile::FIG11;
+    file.hydraulics.load_mass_kg = -1.0;
+    assert!(Node::new(NodeConfig::default(), &file, Duration::ZERO).is_err());
+}
