@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use crate::{analyze, design};
+use crate::{analyze, bench, check_config, design, run};
 
 /// Electro-hydraulic servo control over CAN, after Sawamura & Hanafusa (1961).
 #[derive(Debug, Parser)]
@@ -19,6 +19,17 @@ enum Command {
     /// Analysis of the valve by the paper's exact solutions: trapezoid,
     /// step, ramp, frequency response, response to a recorded input.
     Analyze(analyze::AnalyzeArgs),
+    /// Close the position loop over SocketCAN: SYNC-driven, fixed rate,
+    /// with dither and gain scheduling. SIGTERM ramps the current down;
+    /// SIGHUP reloads the config; SIGUSR1 logs the counters; SIGUSR2 resets
+    /// a fault.
+    Run(run::RunArgs),
+    /// Validate a configuration and print what servod derives from it
+    /// (K_q, K_v, T_v, m Omega, gains, bus load).
+    CheckConfig(check_config::Args),
+    /// Benchmarks that print figures: `servod bench loop` runs the real
+    /// cycle against an in-process simulated rig.
+    Bench(bench::Args),
     /// Valve dimensions from the performance (Sec. 5, Eqs. 50-56): A_a or
     /// p_s, K_q and the orifice width b, without or with dither.
     Design(design::Args),
@@ -30,6 +41,12 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Analyze(args) => analyze::run(args),
+        Command::Run(args) => run::run(args),
+        Command::CheckConfig(args) => check_config::run(args),
+        Command::Bench(args) => {
+            crate::logging::init(false);
+            bench::run(args)
+        }
         Command::Design(args) => design::run(args),
     };
     match result {
@@ -37,8 +54,11 @@ pub fn main() -> ExitCode {
         // A closed pipe (`servod … | head`) is the reader's choice, not an error.
         Err(error)
             if error.chain().any(|e| {
+                let pipe = std::io::ErrorKind::BrokenPipe;
                 e.downcast_ref::<std::io::Error>()
-                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+                    .is_some_and(|io| io.kind() == pipe)
+                    || e.downcast_ref::<serde_json::Error>()
+                        .is_some_and(|j| j.io_error_kind() == Some(pipe))
             }) =>
         {
             ExitCode::SUCCESS

@@ -5,7 +5,11 @@
 //! it prints is computed by `firmware-model`.
 
 pub mod analyze;
+pub mod bench;
+pub mod check_config;
 pub mod cli;
 pub mod design;
+pub mod logging;
 pub mod output;
 pub mod rig_load;
+pub mod run;

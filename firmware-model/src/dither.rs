@@ -248,6 +248,16 @@ impl Dither {
         }
     }
 
+    /// For a trapezoid of another shape: the dither whose spool motion the
+    /// pilot rounds into a trapezoid with other sides than the optimum
+    /// (see `control::dither_signal`).
+    pub fn with_trapezoid(trapezoid: Trapezoid) -> Self {
+        Dither {
+            trapezoid,
+            rule: GaussLegendre::new(),
+        }
+    }
+
     /// The trapezoid that stands for the dither sinusoid.
     pub fn trapezoid(&self) -> Trapezoid {
         self.trapezoid

@@ -135,7 +135,12 @@ impl<'a> Propagator<'a> {
             _ => return None,
         };
         let nu = (end.eta - start.eta) / (end.tau - start.tau);
-        let eta_here = start.eta + nu * (self.tau - start.tau);
+        let mut eta_here = start.eta + nu * (self.tau - start.tau);
+        // Resuming right after a split at a zero: that zero is exact.
+        let scale = libm::fmax(libm::fabs(start.eta), libm::fabs(end.eta));
+        if libm::fabs(eta_here) <= 1e-12 * scale {
+            eta_here = 0.0;
+        }
         let mut piece_end = end.tau;
         // Split at a zero of η strictly inside the rest of the line.
         if eta_here * end.eta < 0.0 {
@@ -268,6 +273,39 @@ mod tests {
         assert!(pieces[1].segment.q_end() < 0.0);
         // ξ is continuous across pieces.
         assert!((pieces[1].xi_start - pieces[0].xi_at(1.0)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn many_crossings_in_a_row_propagate() {
+        // A trapezoid wave about an offset crosses zero twice per period;
+        // rounding at each split must not leave a sliver that "crosses".
+        let mut bps = [Breakpoint { tau: 0.0, eta: 0.0 }; 33];
+        for p in 0..8 {
+            let t0 = p as f64 * 0.7;
+            bps[4 * p] = Breakpoint {
+                tau: t0,
+                eta: -0.615,
+            };
+            bps[4 * p + 1] = Breakpoint {
+                tau: t0 + 0.07,
+                eta: 1.385,
+            };
+            bps[4 * p + 2] = Breakpoint {
+                tau: t0 + 0.35,
+                eta: 1.385,
+            };
+            bps[4 * p + 3] = Breakpoint {
+                tau: t0 + 0.42,
+                eta: -0.615,
+            };
+        }
+        bps[32] = Breakpoint {
+            tau: 5.6,
+            eta: -0.615,
+        };
+        for piece in Propagator::new(&bps, 0.45, 0.0, 0.0).unwrap() {
+            piece.unwrap();
+        }
     }
 
     #[test]

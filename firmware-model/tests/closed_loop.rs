@@ -18,7 +18,7 @@ struct StepResult {
 
 /// Runs a step of `step_m` at t = 0.1 s of active time and measures it.
 fn step_response(rig: RigFile, config: ControlConfig, step_m: f64, duration_s: f64) -> StepResult {
-    let coefficients = |_m: f64| (0.0, 0.0);
+    let coefficients = |_m: f64, _t: f64| (0.0, 0.0);
     let schedule = schedule_for(&rig, &config, &coefficients);
     let at_s = 0.1;
     let reference = Reference::single(Basic::Step {
@@ -86,4 +86,90 @@ fn five_mm_step_without_dither_settles_as_predicted() {
         "overshoot {}",
         r.measured.overshoot()
     );
+}
+
+/// α and β exactly, for the trapezoid that stands for the dither.
+fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
+    use firmware_model::trapezoid::{height_ratio, Trapezoid};
+    let d = firmware_model::dither::Dither::with_trapezoid(Trapezoid {
+        ramp_angle_rad,
+        height_ratio: height_ratio(ramp_angle_rad),
+    });
+    (
+        d.alpha(m_omega).unwrap(),
+        firmware_model::static_load::beta(&d, m_omega).unwrap(),
+    )
+}
+
+fn step_response_with(
+    rig: RigFile,
+    config: ControlConfig,
+    step_m: f64,
+    duration_s: f64,
+) -> StepResult {
+    let schedule = schedule_for(&rig, &config, &alpha_beta);
+    let at_s = 0.1;
+    let reference = Reference::single(Basic::Step {
+        amplitude_m: step_m,
+        at_s,
+    });
+    let mut lp = Loop::new(rig, config, schedule, ReferenceSource::Program(reference));
+    let mut measured = None;
+    let mut active_cycles = 0u64;
+    let total = ((at_s + duration_s + 1.0) * config.loop_hz) as u64;
+    for _ in 0..total {
+        let (out, truth) = lp.cycle();
+        if out.state == State::Active {
+            let t = active_cycles as f64 * lp.period_s;
+            active_cycles += 1;
+            if t >= at_s {
+                let m = measured
+                    .get_or_insert_with(|| StepMetrics::new(truth.piston_position_m, step_m, 0.01));
+                m.add(t - at_s, truth.piston_position_m);
+            }
+        }
+        if active_cycles as f64 * lp.period_s > at_s + duration_s {
+            break;
+        }
+    }
+    StepResult {
+        measured: measured.expect("the loop became active"),
+        predicted: predict_step(&schedule, step_m, config.loop_hz, duration_s),
+    }
+}
+
+/// With dither the valve is linearized near the origin (Eq. 49) but its
+/// static map steepens towards Eq. 33's K_v for offsets beyond the dither's
+/// height; the scheduled model includes that map. The figures are printed
+/// (see README, "Closed-loop figures"); the assertions bound what the
+/// comparison currently supports: a stable loop whose 63 % time is within a
+/// factor 2.5 of the model's, and limited overshoot.
+#[test]
+fn dither_steps_against_the_scheduled_model() {
+    let config = ControlConfig::DEFAULT;
+    for (label, mass, step) in [
+        ("1 mm", 10.0, 0.001),
+        ("5 mm", 10.0, 0.005),
+        ("1 mm, 40 kg", 40.0, 0.001),
+    ] {
+        let mut rig = RigFile::FIG11;
+        rig.hydraulics.load_mass_kg = mass;
+        let with = step_response_with(rig.clone(), config, step, 0.5);
+        report(&format!("{label}, dither"), &with);
+        let without = step_response(rig, no_dither(), step, 0.5);
+        report(&format!("{label}, no dither"), &without);
+        let (m, p) = (
+            with.measured.t63_s().unwrap(),
+            with.predicted.t63_s().unwrap(),
+        );
+        assert!(
+            m / p > 0.4 && m / p < 2.5,
+            "{label}: t63 measured {m} s, model {p} s"
+        );
+        assert!(
+            with.measured.overshoot() < 0.3,
+            "{label}: overshoot {}",
+            with.measured.overshoot()
+        );
+    }
 }

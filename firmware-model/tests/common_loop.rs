@@ -28,7 +28,7 @@ pub struct Loop {
 pub fn schedule_for(
     rig: &RigFile,
     config: &ControlConfig,
-    coefficients: &impl schedule::DitherCoefficients,
+    coefficients: &impl schedule::AlphaBeta,
 ) -> Schedule {
     schedule::compute(&rig.hydraulics, &rig.pilot, config, None, coefficients)
 }
@@ -91,9 +91,9 @@ impl Loop {
                 sync_counter: counter,
             }),
             Message::ValvePressures(ValvePressures {
-                supply_pressure_pa: m.supply_pressure_pa,
-                pressure_a_pa: m.pressure_a_pa.max(0.0),
-                pressure_b_pa: m.pressure_b_pa.max(0.0),
+                supply_pressure_pa: m.supply_pressure_pa.clamp(0.0, 65.0e6),
+                pressure_a_pa: m.pressure_a_pa.clamp(0.0, 65.0e6),
+                pressure_b_pa: m.pressure_b_pa.clamp(0.0, 65.0e6),
             }),
         ];
         if !self.sensor_silent {

@@ -4,6 +4,7 @@
 //! `--json`. Bad input gives one message naming the value and exit code 1
 //! (2 for malformed arguments, from clap).
 
+mod bus_load;
 pub mod dither;
 mod freq_response;
 pub mod plot;
@@ -36,6 +37,9 @@ enum AnalyzeCommand {
     /// Frequency response by trapezoids (Eqs. 24-33, Fig. 5): gain q1 and
     /// phase phi1 against m Omega, and the computed -3 dB point.
     FreqResponse(freq_response::Args),
+    /// Worst-case CAN bus load of one control cycle and the highest loop
+    /// rate under a load limit.
+    BusLoad(bus_load::Args),
     /// Piston velocity and displacement for a recorded spool motion (CSV),
     /// by the exact solutions on each straight piece (Sec. 3).
     Response(response::Args),
@@ -60,6 +64,7 @@ pub fn run(args: AnalyzeArgs) -> Result<()> {
         AnalyzeCommand::Ramp(a) => ramp::run(a),
         AnalyzeCommand::FreqResponse(a) => freq_response::run(a),
         AnalyzeCommand::Response(a) => response::run(a),
+        AnalyzeCommand::BusLoad(a) => bus_load::run(a),
         AnalyzeCommand::Dither(a) => dither::run(a),
         AnalyzeCommand::StaticLoad(a) => static_load::run(a),
         AnalyzeCommand::TransferFunction(a) => transfer_function::run(a),

@@ -117,6 +117,7 @@ pub struct Controller {
     node_emcy: bool,
     bus_setpoint_m: Option<f64>,
     origin_m: f64,
+    hold_m: f64,
     active_since: u64,
     shutdown: bool,
     reset: bool,
@@ -149,6 +150,7 @@ impl Controller {
             node_emcy: false,
             bus_setpoint_m: None,
             origin_m: 0.0,
+            hold_m: 0.0,
             active_since: 0,
             shutdown: false,
             reset: false,
@@ -272,8 +274,14 @@ impl Controller {
         if let Some(x) = self.position_m {
             self.last_position_m = x;
         }
+        // Hold where the actuator is when the valve is first enabled, and
+        // where it is when the shutdown ramp starts.
         if before == State::Init && decision.state == State::Ready {
             self.origin_m = self.last_position_m;
+            self.hold_m = self.last_position_m;
+        }
+        if before != State::Stopping && decision.state == State::Stopping {
+            self.hold_m = self.last_position_m;
         }
         if decision.activated {
             self.origin_m = self.last_position_m;
@@ -293,7 +301,7 @@ impl Controller {
                 }
             }
         } else {
-            (self.origin_m, 0.0)
+            (self.hold_m, 0.0)
         };
         let dither_on = self.config.dither.is_on() && decision.run_law;
         let dither_sign = if dither_on {
@@ -410,6 +418,19 @@ impl Controller {
             dither_m_omega: self.schedule.m_omega.clamp(0.0, 65.535),
             loop_overruns: (self.counters.overruns % 256) as u8,
         }
+    }
+
+    /// Whether this cycle's position and valve status have both arrived (the
+    /// receive window may close early then).
+    pub fn feedback_complete(&self) -> bool {
+        self.position_m.is_some() && self.valve.is_some()
+    }
+
+    /// Replaces the configuration and the schedule together (a reload).
+    /// The loop rate cannot change while running; the caller checks that.
+    pub fn reconfigure(&mut self, config: ControlConfig, schedule: Schedule) {
+        self.config = config;
+        self.set_schedule(schedule);
     }
 
     /// Requests the shutdown ramp (SIGTERM).

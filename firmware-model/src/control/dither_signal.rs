@@ -1,57 +1,133 @@
-//! The rectangular dither current and the spool trapezoid it produces.
+//! The rectangular dither current and the spool motion it produces.
 //!
 //! The controller adds ± `amplitude_a` to the current, flipping every half
-//! period. The pilot stage moves the spool towards each new target at its
-//! slew limit, so the spool traces a trapezoid (Sec. 6: "when a rectangular
-//! pulse current is applied to the torque motor, the spool moves in the
-//! shape of a trapezoidal pulse train"). Its height is h = gain · amplitude;
-//! one side (from −h to +h) takes 2h/v_slew, i.e. θ_s = ω h / v_slew of
-//! phase, or the wave becomes a triangle of height v_slew π/(2ω) when that
-//! exceeds π/2.
+//! period. The pilot stage follows each new target with its first-order lag
+//! τ, limited to its slew rate (firmware-model's `plant::PilotStage`), so
+//! the spool traces a rounded trapezoid (Sec. 6: "when a rectangular pulse
+//! current is applied to the torque motor, the spool moves in the shape of a
+//! trapezoidal pulse train").
 //!
-//! The analysis (Sec. 4) works with the sinusoid y₀ sin ωt whose trapezoid
-//! has the same fundamental (Eq. 20): y₀ = (4h/π) sin θ_s / θ_s. That y₀ and
-//! ω give the dither's mΩ (Eq. 26). The pilot's first-order lag rounds the
-//! corners; it is ignored here (its corner frequency is well above the
-//! dither's for the Fig. 11 pilot).
+//! The analysis of Sec. 4 needs a trapezoid. Following the paper's own
+//! principle (Sec. 3: the approximation of least integrated squared error),
+//! [`trapezoid`] fits the steady periodic spool motion by the trapezoid
+//! that rises from −H at the current's flip to +H in 2θ_s of phase and stays
+//! there: H in closed form for each θ_s, θ_s by golden-section search. The
+//! sinusoid that trapezoid stands for has the same fundamental (Eq. 20),
+//! y₀ = (4H/π) sin θ_s/θ_s; y₀ and ω give the dither's mΩ (Eq. 26), and
+//! α, β follow for that trapezoid's shape.
+//!
+//! Measured on the default Fig. 11 plant (1.5 mA at 250 Hz, τ = 0.25 ms):
+//! the fit gives θ_s = 19.5°, and α of that trapezoid is 0.2546 where the
+//! simulated valve's average velocity gives 0.256; the optimal trapezoid's
+//! α at the same mΩ would be 0.389, a slew-only trapezoid's 0.163.
 
 use core::f64::consts::{FRAC_PI_2, PI};
 
-/// The spool motion that a rectangular dither current produces.
+use crate::quadrature::GaussLegendre;
+
+/// The trapezoid that stands for the spool's dither motion.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DitherTrapezoid {
-    /// Height h of the trapezoid (half its peak-to-peak), m.
+    /// Height H of the trapezoid (half its peak-to-peak), m.
     pub height_m: f64,
-    /// θ_s: phase taken by one side from 0 to h, rad (π/2: a triangle).
+    /// θ_s: phase taken by one side from 0 to H, rad.
     pub ramp_angle_rad: f64,
     /// y₀ of the sinusoid with the same fundamental (Eq. 20), m.
     pub equivalent_amplitude_m: f64,
 }
 
-/// The trapezoid for a dither of `amplitude_a` at `frequency_hz` through a
-/// pilot of `gain_m_per_a` and slew limit `slew_m_s`.
-pub fn trapezoid(
-    amplitude_a: f64,
-    frequency_hz: f64,
-    gain_m_per_a: f64,
-    slew_m_s: f64,
-) -> DitherTrapezoid {
-    let omega = 2.0 * PI * frequency_hz;
-    let mut height = amplitude_a * gain_m_per_a;
-    let mut theta = omega * height / slew_m_s;
-    if theta > FRAC_PI_2 {
-        theta = FRAC_PI_2;
-        height = slew_m_s * FRAC_PI_2 / omega;
+/// The pilot as the dither sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PilotResponse {
+    /// Spool displacement per current, m/A.
+    pub gain_m_per_a: f64,
+    /// First-order time constant, s.
+    pub time_constant_s: f64,
+    /// Slew limit, m/s.
+    pub slew_m_s: f64,
+}
+
+impl PilotResponse {
+    /// y(t) after the target jumps to `target` from `start`: slewing while
+    /// the error exceeds v·τ, then exponential.
+    fn response(&self, start: f64, target: f64, t: f64) -> f64 {
+        let e0 = target - start;
+        let dir = if e0 >= 0.0 { 1.0 } else { -1.0 };
+        let band = self.slew_m_s * self.time_constant_s;
+        let (slew_end, e1) = if libm::fabs(e0) > band {
+            ((libm::fabs(e0) - band) / self.slew_m_s, band)
+        } else {
+            (0.0, libm::fabs(e0))
+        };
+        if t <= slew_end {
+            start + dir * self.slew_m_s * t
+        } else {
+            target - dir * e1 * libm::exp(-(t - slew_end) / self.time_constant_s)
+        }
     }
-    let fundamental = if theta > 0.0 {
-        4.0 * height / PI * libm::sin(theta) / theta
-    } else {
-        4.0 * height / PI
+}
+
+/// The dither's spool motion through `pilot`, fitted by a trapezoid.
+pub fn trapezoid(amplitude_a: f64, frequency_hz: f64, pilot: &PilotResponse) -> DitherTrapezoid {
+    let omega = 2.0 * PI * frequency_hz;
+    let half_s = 0.5 / frequency_hz;
+    let target = amplitude_a * pilot.gain_m_per_a;
+    // Steady periodic start: y(0) = −y(T/2).
+    let mut start = -target;
+    for _ in 0..50 {
+        start = -pilot.response(start, target, half_s);
+    }
+    let wave = |phase: f64| pilot.response(start, target, phase / omega);
+    let rule = GaussLegendre::<12>::new();
+    // ∫ over [0, π] split at the trapezoid's corner 2θ.
+    let integral = |theta: f64, f: &dyn Fn(f64) -> f64| {
+        let corner = libm::fmin(2.0 * theta, PI);
+        rule.integrate_panels(0.0, corner, 8, f) + rule.integrate_panels(corner, PI, 8, f)
     };
+    let shape = |theta: f64, phase: f64| {
+        if phase < 2.0 * theta {
+            -1.0 + phase / theta
+        } else {
+            1.0
+        }
+    };
+    // Least-squares H for a given θ, and the error left.
+    let fit = |theta: f64| {
+        let ws = integral(theta, &|p| wave(p) * shape(theta, p));
+        let ss = integral(theta, &|p| shape(theta, p) * shape(theta, p));
+        let h = ws / ss;
+        let err = integral(theta, &|p| {
+            let d = wave(p) - h * shape(theta, p);
+            d * d
+        });
+        (h, err)
+    };
+    // Golden-section search on θ in (0, π/2].
+    let (mut a, mut b) = (1e-4, FRAC_PI_2);
+    let g = 0.5 * (libm::sqrt(5.0) - 1.0);
+    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+    let (mut fc, mut fd) = (fit(c).1, fit(d).1);
+    for _ in 0..80 {
+        if fc < fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - g * (b - a);
+            fc = fit(c).1;
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + g * (b - a);
+            fd = fit(d).1;
+        }
+    }
+    let theta = 0.5 * (a + b);
+    let (height, _) = fit(theta);
     DitherTrapezoid {
         height_m: height,
         ramp_angle_rad: theta,
-        equivalent_amplitude_m: fundamental,
+        equivalent_amplitude_m: 4.0 * height / PI * libm::sin(theta) / theta,
     }
 }
 
@@ -70,17 +146,33 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_slow_slew_gives_a_triangle_a_fast_one_a_square() {
-        let tri = trapezoid(1e-3, 250.0, 0.06, 0.01);
-        assert_eq!(tri.ramp_angle_rad, FRAC_PI_2);
-        assert!((tri.height_m - 0.01 * FRAC_PI_2 / (2.0 * PI * 250.0)).abs() < 1e-15);
-        let square = trapezoid(1e-3, 250.0, 0.06, 1e6);
-        assert!((square.equivalent_amplitude_m - 4.0 / PI * 6e-5).abs() < 1e-9);
-        // The optimal trapezoid of Eq. 23: θ_s = 62.01°, y_m/y₀ = 0.962617.
-        let h = 6e-5;
-        let slew = 2.0 * PI * 250.0 * h / 1.082_276_5;
-        let opt = trapezoid(1e-3, 250.0, 0.06, slew);
-        assert!((h / opt.equivalent_amplitude_m - 0.962_617).abs() < 1e-6);
+    fn a_slew_limited_pilot_gives_back_its_trapezoid() {
+        // τ → 0: pure slew limit; the spool is an exact trapezoid with
+        // θ_s = ω H / v.
+        let pilot = PilotResponse {
+            gain_m_per_a: 0.06,
+            time_constant_s: 1e-9,
+            slew_m_s: 0.2,
+        };
+        let t = trapezoid(1.5e-3, 250.0, &pilot);
+        let omega = 2.0 * PI * 250.0;
+        assert!((t.height_m - 9e-5).abs() < 1e-9, "{t:?}");
+        assert!(
+            (t.ramp_angle_rad - omega * 9e-5 / 0.2).abs() < 1e-4,
+            "{t:?}"
+        );
+    }
+
+    #[test]
+    fn the_default_pilot_rounds_the_dither_into_a_19_degree_trapezoid() {
+        let pilot = PilotResponse {
+            gain_m_per_a: 0.06,
+            time_constant_s: 2.5e-4,
+            slew_m_s: 1.2,
+        };
+        let t = trapezoid(1.5e-3, 250.0, &pilot);
+        assert!((t.ramp_angle_rad.to_degrees() - 19.5).abs() < 0.5, "{t:?}");
+        assert!(t.height_m < 9e-5 && t.height_m > 8e-5, "{t:?}");
     }
 
     #[test]

@@ -1,5 +1,7 @@
 //! What a schedule predicts: the step response of the scheduled model
-//! v = K_v/(1 + T_v s) · y_d, x = v/s, under the same sampled law as the
+//! T_v v' + v = V(y_d), x = v/s, where V is the valve's static map with the
+//! dither ([`Schedule::steady_velocity`], slope K_v at the origin), under
+//! the same sampled law as the
 //! real loop (y_d = clamp(K_p e, ± spool limit), one cycle of transport
 //! delay and a zero-order hold), and the metrics used to compare it with a
 //! measured response.
@@ -20,6 +22,7 @@ pub struct StepMetrics {
     last_outside_s: f64,
     peak_fraction: f64,
     last_t_s: f64,
+    last_fraction: f64,
 }
 
 impl StepMetrics {
@@ -34,23 +37,34 @@ impl StepMetrics {
             last_outside_s: 0.0,
             peak_fraction: 0.0,
             last_t_s: 0.0,
+            last_fraction: 0.0,
         }
     }
 
     /// Adds the sample x(t), t ≥ 0 increasing.
     pub fn add(&mut self, t_s: f64, x_m: f64) {
         let fraction = (x_m - self.start_m) / self.step_m;
-        if self.t63_s.is_none() && fraction >= crate::step_ramp::ONE_TIME_CONSTANT_FRACTION {
-            self.t63_s = Some(t_s);
+        let target = crate::step_ramp::ONE_TIME_CONSTANT_FRACTION;
+        if self.t63_s.is_none() && fraction >= target {
+            // Interpolate between the samples around the crossing.
+            let span = fraction - self.last_fraction;
+            let t = if span > 0.0 && t_s > self.last_t_s {
+                self.last_t_s + (t_s - self.last_t_s) * (target - self.last_fraction) / span
+            } else {
+                t_s
+            };
+            self.t63_s = Some(t);
         }
         if libm::fabs(fraction - 1.0) > self.band_fraction {
             self.last_outside_s = t_s;
         }
         self.peak_fraction = libm::fmax(self.peak_fraction, fraction);
         self.last_t_s = t_s;
+        self.last_fraction = fraction;
     }
 
-    /// Time to 63.2 % of the step, s (None if never reached).
+    /// Time to 63.2 % of the step, s, interpolated between samples (None if
+    /// never reached).
     pub fn t63_s(&self) -> Option<f64> {
         self.t63_s
     }
@@ -80,7 +94,7 @@ pub fn predict_step(
     duration_s: f64,
 ) -> StepMetrics {
     let period = 1.0 / loop_hz;
-    let (kv, tv) = (schedule.kv_per_s, schedule.tv_s);
+    let tv = schedule.tv_s;
     let mut metrics = StepMetrics::new(0.0, step_m, 0.01);
     let (mut x, mut v) = (0.0f64, 0.0f64);
     // The command applied during this cycle was computed one cycle earlier.
@@ -92,7 +106,7 @@ pub fn predict_step(
         let command =
             (schedule.kp * (step_m - x)).clamp(-schedule.spool_limit_m, schedule.spool_limit_m);
         // Exact solution of T_v v' + v = K_v y over one period with y fixed.
-        let target = kv * applied;
+        let target = schedule.steady_velocity(applied);
         let decay = libm::exp(-period / tv);
         x += target * period + (v - target) * tv * (1.0 - decay);
         v = target + (v - target) * decay;
@@ -113,7 +127,7 @@ mod tests {
     fn small_step_of_a_slow_loop_is_first_order_like() {
         let mut c = ControlConfig::DEFAULT;
         c.dither.amplitude_a = 0.0;
-        let s = schedule::compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+        let s = schedule::compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_, _| {
             (0.0, 0.0)
         });
         let m = predict_step(&s, 1e-4, c.loop_hz, 0.5);
@@ -129,7 +143,7 @@ mod tests {
     fn saturation_slows_a_large_step() {
         let mut c = ControlConfig::DEFAULT;
         c.dither.amplitude_a = 0.0;
-        let s = schedule::compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+        let s = schedule::compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_, _| {
             (0.0, 0.0)
         });
         let small = predict_step(&s, 1e-4, c.loop_hz, 1.0);

@@ -17,9 +17,10 @@
 //! path (supply drift, dither or mass change, reload) and handed over whole.
 
 use crate::control::config::ControlConfig;
-use crate::control::dither_signal::{self, DitherTrapezoid};
+use crate::control::dither_signal::{self, DitherTrapezoid, PilotResponse};
 use crate::normalize::Normalization;
 use crate::plant::PilotConfig;
+use crate::response::{Breakpoint, Propagator, Sampler};
 use crate::rig::Rig;
 use crate::transfer_function;
 
@@ -33,16 +34,17 @@ pub enum GainLimit {
     Delay,
 }
 
-/// α and β of Eqs. 46/49 at a given mΩ: supplied by the caller so that the
-/// real-time path can use a precomputed table.
-pub trait DitherCoefficients {
-    /// (α, β) at `m_omega`.
-    fn alpha_beta(&self, m_omega: f64) -> (f64, f64);
+/// α and β of Eqs. 46/49 at a given mΩ for a dither trapezoid whose sides
+/// take `ramp_angle_rad`: supplied by the caller (the daemon computes them
+/// exactly off the real-time path, tests may pass fixed values).
+pub trait AlphaBeta {
+    /// (α, β) at `m_omega` for the trapezoid of side `ramp_angle_rad`.
+    fn alpha_beta(&self, m_omega: f64, ramp_angle_rad: f64) -> (f64, f64);
 }
 
-impl<F: Fn(f64) -> (f64, f64)> DitherCoefficients for F {
-    fn alpha_beta(&self, m_omega: f64) -> (f64, f64) {
-        self(m_omega)
+impl<F: Fn(f64, f64) -> (f64, f64)> AlphaBeta for F {
+    fn alpha_beta(&self, m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
+        self(m_omega, ramp_angle_rad)
     }
 }
 
@@ -79,6 +81,102 @@ pub struct Schedule {
     pub supply_pressure_pa: f64,
     /// Load mass the schedule was computed for, kg.
     pub load_mass_kg: f64,
+    /// Average piston velocity (m/s) at the spool offsets
+    /// y_d = k · `spool_limit_m` / 16, k = 0..=16: the valve's static map
+    /// with the dither, from the exact solutions (see [`steady_velocity_map`]).
+    pub steady_velocity_m_s: [f64; STEADY_MAP_POINTS],
+}
+
+/// Points of [`Schedule::steady_velocity_m_s`].
+pub const STEADY_MAP_POINTS: usize = 17;
+
+/// Periods propagated before averaging one (the mass's transient from rest
+/// decays well within them).
+const MAP_PERIODS: usize = 8;
+
+/// The valve's static map with the dither: the average piston velocity over
+/// one period of the periodic response to the spool motion y_d + trapezoid
+/// (height `dither.height_m`, sides `dither.ramp_angle_rad`, at
+/// `frequency_hz`), for each offset of the map. Exact solutions on every
+/// straight piece ([`crate::response`]); where the offset exceeds the
+/// dither's height the spool no longer crosses zero and the map tends to
+/// Eq. 33's K_v (no dither). Without dither it is exactly v = K_v y_d.
+pub fn steady_velocity_map(
+    rig: &Rig,
+    dither: &DitherTrapezoid,
+    frequency_hz: f64,
+    spool_limit_m: f64,
+) -> [f64; STEADY_MAP_POINTS] {
+    let mut map = [0.0; STEADY_MAP_POINTS];
+    let kv0 = transfer_function::no_dither_gain_per_s(rig);
+    if dither.height_m <= 0.0 {
+        for (k, v) in map.iter_mut().enumerate() {
+            *v = kv0 * spool_limit_m * k as f64 / (STEADY_MAP_POINTS - 1) as f64;
+        }
+        return map;
+    }
+    let n = Normalization::new(rig, dither.height_m);
+    let omega_tau = n.omega_from_rad_s(2.0 * core::f64::consts::PI * frequency_hz);
+    let period_tau = 2.0 * core::f64::consts::PI / omega_tau;
+    let side_tau = 2.0 * dither.ramp_angle_rad / omega_tau;
+    for (k, slot) in map.iter_mut().enumerate().skip(1) {
+        let offset = n.eta_from_spool(spool_limit_m * k as f64 / (STEADY_MAP_POINTS - 1) as f64);
+        // Corners of MAP_PERIODS periods: −1 → +1 over 2θ, hold, +1 → −1, hold.
+        let mut bps = [Breakpoint { tau: 0.0, eta: 0.0 }; 4 * MAP_PERIODS + 1];
+        for p in 0..MAP_PERIODS {
+            let t0 = p as f64 * period_tau;
+            bps[4 * p] = Breakpoint {
+                tau: t0,
+                eta: offset - 1.0,
+            };
+            bps[4 * p + 1] = Breakpoint {
+                tau: t0 + side_tau,
+                eta: offset + 1.0,
+            };
+            bps[4 * p + 2] = Breakpoint {
+                tau: t0 + 0.5 * period_tau,
+                eta: offset + 1.0,
+            };
+            bps[4 * p + 3] = Breakpoint {
+                tau: t0 + 0.5 * period_tau + side_tau,
+                eta: offset - 1.0,
+            };
+        }
+        bps[4 * MAP_PERIODS] = Breakpoint {
+            tau: MAP_PERIODS as f64 * period_tau,
+            eta: offset - 1.0,
+        };
+        let Ok(propagator) = Propagator::new(&bps, n.m(), rig.load_ratio(), 0.0) else {
+            continue;
+        };
+        let mut sampler = Sampler::new(propagator);
+        let last = (MAP_PERIODS - 1) as f64 * period_tau;
+        let xi = |s: &mut Sampler<'_>, tau: f64| s.sample(tau).and_then(|r| r.ok()).map(|(_, x)| x);
+        if let (Some(a), Some(b)) = (
+            xi(&mut sampler, last),
+            xi(&mut sampler, MAP_PERIODS as f64 * period_tau),
+        ) {
+            *slot = n.velocity_from_q((b - a) / period_tau);
+        }
+    }
+    map
+}
+
+impl Schedule {
+    /// The average piston velocity at spool offset `y_d_m` (odd; linear
+    /// between map points, m/s).
+    pub fn steady_velocity(&self, y_d_m: f64) -> f64 {
+        let x = libm::fabs(y_d_m) / self.spool_limit_m * (STEADY_MAP_POINTS - 1) as f64;
+        let i = (libm::floor(x) as usize).min(STEADY_MAP_POINTS - 2);
+        let w = libm::fmin(x - i as f64, 1.0);
+        let v = self.steady_velocity_m_s[i]
+            + w * (self.steady_velocity_m_s[i + 1] - self.steady_velocity_m_s[i]);
+        if y_d_m < 0.0 {
+            -v
+        } else {
+            v
+        }
+    }
 }
 
 /// The pilot's spool displacement per current, m/A.
@@ -93,7 +191,7 @@ pub fn compute(
     pilot: &PilotConfig,
     config: &ControlConfig,
     supply_pressure_pa: Option<f64>,
-    coefficients: &impl DitherCoefficients,
+    coefficients: &impl AlphaBeta,
 ) -> Schedule {
     let mut rig = *rig;
     if let Some(p) = supply_pressure_pa {
@@ -108,14 +206,17 @@ pub fn compute(
         let trapezoid = dither_signal::trapezoid(
             config.dither.amplitude_a,
             config.dither.frequency_hz,
-            gain_m_per_a,
-            pilot.slew_limit_m_s(),
+            &PilotResponse {
+                gain_m_per_a,
+                time_constant_s: pilot.time_constant_s,
+                slew_m_s: pilot.slew_limit_m_s(),
+            },
         );
         let y0 = trapezoid.equivalent_amplitude_m;
         let n = Normalization::new(&rig, y0);
         let m_omega =
             n.m_omega_from_rad_s(2.0 * core::f64::consts::PI * config.dither.frequency_hz);
-        let (alpha, beta) = coefficients.alpha_beta(m_omega);
+        let (alpha, beta) = coefficients.alpha_beta(m_omega, trapezoid.ramp_angle_rad);
         // Eq. 49.
         let kv = alpha * rig.tau_per_second();
         let tv = n.time_from_tau(beta * n.m());
@@ -144,6 +245,9 @@ pub fn compute(
     };
     let kp = k / kv;
     let disc = 1.0 - 4.0 * tv * k;
+    let spool_limit_m = libm::fmax(rig.spool_stroke_m - dither.height_m, 0.0);
+    let steady_velocity_m_s =
+        steady_velocity_map(&rig, &dither, config.dither.frequency_hz, spool_limit_m);
     let closed_loop_time_constant_s = if disc > 0.0 {
         2.0 * tv / (1.0 - libm::sqrt(disc))
     } else {
@@ -160,10 +264,11 @@ pub fn compute(
         limited_by,
         damping_ratio: 1.0 / (2.0 * libm::sqrt(k * tv)),
         closed_loop_time_constant_s,
-        spool_limit_m: libm::fmax(rig.spool_stroke_m - dither.height_m, 0.0),
+        spool_limit_m,
         gain_m_per_a,
         supply_pressure_pa: rig.supply_pressure_pa,
         load_mass_kg: rig.load_mass_kg,
+        steady_velocity_m_s,
     }
 }
 
@@ -189,7 +294,7 @@ mod tests {
     fn damping_bound_gives_the_configured_zeta() {
         let mut c = no_dither();
         c.delay_cycles = 0.0;
-        let s = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+        let s = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_, _| {
             (0.0, 0.0)
         });
         assert_eq!(s.limited_by, GainLimit::Damping);
@@ -201,7 +306,7 @@ mod tests {
     fn delay_bound_keeps_the_phase_budget() {
         let mut c = no_dither();
         c.loop_hz = 100.0;
-        let s = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+        let s = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_, _| {
             (0.0, 0.0)
         });
         assert_eq!(s.limited_by, GainLimit::Delay);
@@ -215,25 +320,29 @@ mod tests {
     #[test]
     fn supply_pressure_and_mass_change_the_schedule() {
         let c = no_dither();
-        let base = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+        let base = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_, _| {
             (0.0, 0.0)
         });
-        let low = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, Some(1.0e6), &|_| {
-            (0.0, 0.0)
-        });
+        let low = compute(
+            &Rig::FIG11,
+            &PilotConfig::DEFAULT,
+            &c,
+            Some(1.0e6),
+            &|_, _| (0.0, 0.0),
+        );
         assert!(low.kv_per_s < base.kv_per_s);
         assert!(base.supply_drifted(1.0e6, 0.05));
         assert!(!base.supply_drifted(Rig::FIG11.supply_pressure_pa * 1.01, 0.05));
         let mut heavy = Rig::FIG11;
         heavy.load_mass_kg *= 4.0;
-        let h = compute(&heavy, &PilotConfig::DEFAULT, &c, None, &|_| (0.0, 0.0));
+        let h = compute(&heavy, &PilotConfig::DEFAULT, &c, None, &|_, _| (0.0, 0.0));
         assert!(h.tv_s > 3.9 * base.tv_s);
     }
 
     #[test]
     fn dither_uses_alpha_and_beta_at_its_m_omega() {
         let c = ControlConfig::DEFAULT;
-        let s = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_| {
+        let s = compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_, _| {
             (0.5, 0.25)
         });
         assert!(s.m_omega > 0.0);

@@ -1,0 +1,61 @@
+//! What the real-time cycle needs of a CAN bus: send a frame, and receive
+//! frames until an absolute deadline. Two implementations: SocketCAN
+//! ([`crate::run::socketcan_bus`]) and an in-process loopback to a simulated
+//! rig ([`crate::run::loopback`]), so that `servod bench loop` runs the same
+//! cycle on a machine without CAN.
+
+use firmware_model::protocol::Frame;
+
+use crate::run::rt_sys::Nanos;
+
+/// A received frame: raw 11-bit id (or a marker for error/extended/remote
+/// frames) and up to 8 data bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RxFrame {
+    /// The 11-bit id.
+    pub id: u16,
+    /// Data length.
+    pub len: u8,
+    /// Data bytes (past `len`: zero).
+    pub data: [u8; 8],
+    /// What kind of frame it was.
+    pub kind: RxKind,
+}
+
+/// Frames other than classic 11-bit data frames are counted, not parsed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RxKind {
+    /// A classic data frame with an 11-bit id.
+    Data,
+    /// A CAN error frame (bus error, controller problem, bus-off …).
+    Error,
+    /// An extended-id or remote frame: not of this protocol.
+    Foreign,
+}
+
+impl RxFrame {
+    /// The data bytes.
+    pub fn data(&self) -> &[u8] {
+        &self.data[..usize::from(self.len.min(8))]
+    }
+}
+
+/// Result of a send.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SendOutcome {
+    /// Queued to the interface.
+    Sent,
+    /// The interface's transmit queue was full (ENOBUFS) or the bus
+    /// unavailable: the frame is dropped and counted.
+    Dropped,
+}
+
+/// A CAN bus as the real-time cycle sees it. Implementations must not
+/// allocate, lock or block beyond the given deadline.
+pub trait Bus {
+    /// Sends one frame without blocking.
+    fn send(&mut self, frame: &Frame) -> SendOutcome;
+    /// The next received frame, waiting at most until `deadline_ns`
+    /// (CLOCK_MONOTONIC); `None` when the deadline passes first.
+    fn recv_until(&mut self, deadline_ns: Nanos) -> Option<RxFrame>;
+}

@@ -1,0 +1,209 @@
+//! `servod.toml`: the daemon's configuration, with the shared rig file.
+//! Every key is documented in `servod.example.toml`; unknown keys and
+//! out-of-range values are errors that name the key.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use firmware_model::control::config::ControlConfig;
+use firmware_model::protocol::NodeIds;
+use firmware_model::rig_file::RigFile;
+use serde::Deserialize;
+
+use crate::rig_load;
+
+/// The `[can]` table.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CanConfig {
+    /// Interface name (overridden by `--iface`).
+    pub iface: String,
+    /// Bit rate of the bus, bit/s (for the bus-load check).
+    pub bitrate_bps: f64,
+    /// Highest acceptable worst-case bus load, fraction (0, 1].
+    pub bus_load_limit: f64,
+}
+
+impl Default for CanConfig {
+    fn default() -> Self {
+        CanConfig {
+            iface: "can0".into(),
+            bitrate_bps: 1_000_000.0,
+            bus_load_limit: 0.7,
+        }
+    }
+}
+
+/// The `[realtime]` table.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeConfig {
+    /// SCHED_FIFO priority 1..=99; 0 = the normal scheduler.
+    pub priority: i32,
+    /// CPU to pin the loop thread to (none: not pinned).
+    pub cpu: Option<usize>,
+    /// Lock all memory (`mlockall`).
+    pub lock_memory: bool,
+    /// Receive window, fraction of the period.
+    pub receive_deadline_fraction: f64,
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        RealtimeConfig {
+            priority: 80,
+            cpu: None,
+            lock_memory: true,
+            receive_deadline_fraction: 0.6,
+        }
+    }
+}
+
+/// The whole file.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServodConfig {
+    /// Path of the shared rig file, relative to this file (none: Fig. 11).
+    pub rig: Option<PathBuf>,
+    /// The bus.
+    pub can: CanConfig,
+    /// CANopen node ids.
+    pub nodes: NodeIds,
+    /// The loop thread.
+    pub realtime: RealtimeConfig,
+    /// The controller.
+    pub control: ControlConfig,
+}
+
+/// Configuration and rig, validated.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    /// The file's contents (or defaults).
+    pub config: ServodConfig,
+    /// The rig.
+    pub rig: RigFile,
+    /// Where the config came from (for reloads).
+    pub path: Option<PathBuf>,
+}
+
+impl ServodConfig {
+    /// Checks every key.
+    pub fn validate(&self) -> Result<()> {
+        self.control.validate()?;
+        self.nodes.validate()?;
+        let rt = &self.realtime;
+        if !(0..=99).contains(&rt.priority) {
+            bail!(
+                "`realtime.priority` = {} is out of range: must be 0 (normal scheduler) or 1..=99",
+                rt.priority
+            );
+        }
+        if !(rt.receive_deadline_fraction > 0.0 && rt.receive_deadline_fraction < 1.0) {
+            bail!(
+                "`realtime.receive_deadline_fraction` = {} is out of range: must be in (0, 1)",
+                rt.receive_deadline_fraction
+            );
+        }
+        if !(self.can.bitrate_bps.is_finite() && self.can.bitrate_bps > 0.0) {
+            bail!(
+                "`can.bitrate_bps` = {} is out of range: must be > 0",
+                self.can.bitrate_bps
+            );
+        }
+        if !(self.can.bus_load_limit > 0.0 && self.can.bus_load_limit <= 1.0) {
+            bail!(
+                "`can.bus_load_limit` = {} is out of range: must be in (0, 1]",
+                self.can.bus_load_limit
+            );
+        }
+        if self.control.current_limit_a > 1.0 {
+            bail!(
+                "`control.current_limit_a` = {} is out of range: the protocol carries at most 1 A",
+                self.control.current_limit_a
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Parses config text (the rig path is resolved against `base`).
+pub fn parse(
+    text: &str,
+    base: Option<&Path>,
+    rig_override: Option<&Path>,
+) -> Result<(ServodConfig, RigFile)> {
+    let config: ServodConfig =
+        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
+    config.validate()?;
+    let rig_path = rig_override.map(Path::to_path_buf).or_else(|| {
+        config.rig.as_ref().map(|p| {
+            base.and_then(Path::parent)
+                .map_or(p.clone(), |dir| dir.join(p))
+        })
+    });
+    let rig = rig_load::load(rig_path.as_deref())?;
+    Ok((config, rig))
+}
+
+/// Loads `--config` (or the defaults) and the rig.
+pub fn load(path: Option<&Path>, rig_override: Option<&Path>) -> Result<Loaded> {
+    let (config, rig) = match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading config {}", p.display()))?;
+            parse(&text, Some(p), rig_override)
+                .with_context(|| format!("in config {}", p.display()))?
+        }
+        None => {
+            let config = ServodConfig::default();
+            config.validate()?;
+            (config, rig_load::load(rig_override)?)
+        }
+    };
+    Ok(Loaded {
+        config,
+        rig,
+        path: path.map(Path::to_path_buf),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_example_file_is_valid_and_equals_the_defaults() {
+        let text = include_str!("../../../servod.example.toml");
+        let (config, rig) = parse(text, None, None).unwrap();
+        let mut expected = ServodConfig::default();
+        expected.can.iface = "vcan0".into();
+        assert_eq!(config, expected);
+        assert_eq!(rig, RigFile::FIG11);
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let e = format!(
+            "{:#}",
+            parse("[control]\nloop_hz = -5\n", None, None).unwrap_err()
+        );
+        assert!(e.contains("control.loop_hz"), "{e}");
+        let e = format!(
+            "{:#}",
+            parse("[control]\nloop_hzz = 5\n", None, None).unwrap_err()
+        );
+        assert!(e.contains("loop_hzz"), "{e}");
+        let e = format!(
+            "{:#}",
+            parse("[realtime]\npriority = 120\n", None, None).unwrap_err()
+        );
+        assert!(e.contains("realtime.priority"), "{e}");
+        let e = format!(
+            "{:#}",
+            parse("[control.dither]\nfrequency_hz = 300\n", None, None).unwrap_err()
+        );
+        assert!(e.contains("control.dither.frequency_hz"), "{e}");
+        let e = format!("{:#}", parse("[control\n", None, None).unwrap_err());
+        assert!(e.contains("TOML") || e.contains("expected"), "{e}");
+    }
+}

@@ -1,0 +1,291 @@
+//! The real-time thread: one fixed-rate cycle on absolute deadlines.
+//!
+//! It does no allocation, takes no lock, writes no log and makes no systemd
+//! call. It talks to the rest of the daemon through atomics
+//! ([`Shared`]) and two lock-free single-producer rings (records out,
+//! schedules in). Each cycle:
+//!
+//! 1. sleep until `start + k·T` (`clock_nanosleep`, `TIMER_ABSTIME`);
+//! 2. send SYNC; receive until this cycle's position and valve status are
+//!    in, or until the receive deadline `start + k·T + f·T`;
+//! 3. run the controller, send `valve_command` (+ EMCY/status/heartbeat);
+//! 4. publish the record and the counters.
+//!
+//! A cycle that ends after the next deadline is an overrun; the loop then
+//! skips to the next future slot instead of bursting to catch up.
+
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, AtomicU8, Ordering};
+
+use firmware_model::control::config::ControlConfig;
+use firmware_model::control::cycle::{Controller, CycleRecord};
+use firmware_model::control::schedule::Schedule;
+use firmware_model::control::supervisor::State;
+
+use crate::run::bus::{Bus, RxKind, SendOutcome};
+use crate::run::rt_sys::{self, Nanos};
+
+/// Scheduling of the real-time thread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RtSettings {
+    /// SCHED_FIFO priority (1..=99), or `None` for the normal scheduler.
+    pub priority: Option<i32>,
+    /// CPU to pin the thread to.
+    pub cpu: Option<usize>,
+    /// Whether to `mlockall`.
+    pub lock_memory: bool,
+    /// Receive window as a fraction of the period (0 < f < 1).
+    pub receive_deadline_fraction: f64,
+    /// Stop after this many cycles (benchmarks); `None`: until stopped.
+    pub max_cycles: Option<u64>,
+}
+
+/// One cycle as published to the rest of the daemon.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TimedRecord {
+    /// The controller's record.
+    pub record: CycleRecord,
+    /// Scheduled wake time since the loop's start, s.
+    pub time_s: f64,
+    /// Actual minus scheduled wake time, ns.
+    pub wakeup_latency_ns: i64,
+    /// From sending SYNC to the last feedback frame of the cycle, ns
+    /// (−1 when the feedback was incomplete).
+    pub receive_latency_ns: i64,
+    /// From the end of the receive window to the last frame sent, ns.
+    pub compute_ns: u64,
+    /// This cycle ended after the next deadline.
+    pub overrun: bool,
+}
+
+/// A new configuration and schedule for the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reconfigure {
+    /// The control configuration (same loop rate).
+    pub config: ControlConfig,
+    /// The schedule computed for it.
+    pub schedule: Schedule,
+}
+
+/// Names of the counters in [`Shared::counters`], in order.
+pub const COUNTER_NAMES: [&str; 16] = [
+    "cycles",
+    "frames_received",
+    "fresh",
+    "stale",
+    "repeated",
+    "future",
+    "unknown_id",
+    "wrong_length",
+    "malformed",
+    "ignored",
+    "missing_feedback",
+    "emcy_received",
+    "overruns",
+    "schedules",
+    "bus_errors",
+    "tx_dropped",
+];
+
+/// What the real-time thread and the rest share: atomics only.
+#[derive(Debug, Default)]
+pub struct Shared {
+    /// Cycles completed: the loop's heartbeat, for the watchdog.
+    pub heartbeat: AtomicU64,
+    /// `controller_status.state` of the last cycle.
+    pub state: AtomicU8,
+    /// Fault code of the last cycle.
+    pub fault: AtomicU64,
+    /// Set by the signal handler: ramp down and stop.
+    pub shutdown: AtomicBool,
+    /// Set by an operator: reset a fault.
+    pub reset: AtomicBool,
+    /// Set by the thread when it has sent its last command.
+    pub stopped: AtomicBool,
+    /// Counters, see [`COUNTER_NAMES`].
+    pub counters: [AtomicU64; 16],
+    /// Latest measured supply pressure (f64 bits; NaN when none).
+    pub supply_pressure_bits: AtomicU64,
+    /// Records that did not fit the ring (the consumer fell behind).
+    pub records_lost: AtomicU64,
+    /// 1 if SCHED_FIFO is in effect, 0 if not, −errno if it failed.
+    pub fifo: AtomicI32,
+    /// 1 if mlockall is in effect, 0 if not requested, −errno if it failed.
+    pub mlock: AtomicI32,
+    /// 1 if pinned, 0 if not requested, −errno if it failed.
+    pub pinned: AtomicI32,
+}
+
+impl Shared {
+    /// A counter by name (for reports).
+    pub fn counter(&self, name: &str) -> u64 {
+        COUNTER_NAMES
+            .iter()
+            .position(|n| *n == name)
+            .map_or(0, |i| self.counters[i].load(Ordering::Relaxed))
+    }
+
+    /// The latest measured supply pressure, Pa.
+    pub fn supply_pressure_pa(&self) -> Option<f64> {
+        let v = f64::from_bits(self.supply_pressure_bits.load(Ordering::Relaxed));
+        v.is_finite().then_some(v)
+    }
+}
+
+fn errno_code(e: &std::io::Error) -> i32 {
+    -e.raw_os_error().unwrap_or(1)
+}
+
+/// Applies the thread settings; results land in `shared` for the
+/// supervisor to report (this thread does not log).
+pub fn setup_thread(settings: &RtSettings, shared: &Shared) {
+    if settings.lock_memory {
+        let r = rt_sys::lock_memory();
+        shared
+            .mlock
+            .store(r.as_ref().map_or_else(errno_code, |_| 1), Ordering::Relaxed);
+    }
+    if let Some(cpu) = settings.cpu {
+        let r = rt_sys::pin_to_cpu(cpu);
+        shared
+            .pinned
+            .store(r.as_ref().map_or_else(errno_code, |_| 1), Ordering::Relaxed);
+    }
+    if let Some(p) = settings.priority {
+        let r = rt_sys::set_fifo_priority(p);
+        shared
+            .fifo
+            .store(r.as_ref().map_or_else(errno_code, |_| 1), Ordering::Relaxed);
+    }
+    rt_sys::prefault_stack(256 * 1024);
+}
+
+/// Runs the cycle until the controller reaches `stopped` (or
+/// `max_cycles`). Call [`setup_thread`] first on the same thread.
+#[allow(clippy::too_many_arguments)]
+pub fn run_loop(
+    bus: &mut impl Bus,
+    controller: &mut Controller,
+    settings: &RtSettings,
+    shared: &Shared,
+    records: &mut rtrb::Producer<TimedRecord>,
+    reconfigure: &mut rtrb::Consumer<Reconfigure>,
+    external: Option<&[(f64, f64)]>,
+) {
+    let period_ns = (1e9 / controller.config().loop_hz).round() as Nanos;
+    let window_ns = (settings.receive_deadline_fraction * period_ns as f64) as Nanos;
+    let start = rt_sys::now_ns() + period_ns;
+    let mut k: u64 = 0;
+    let mut overrun = false;
+    let mut shutdown_sent = false;
+    let mut bus_errors = 0u64;
+    let mut tx_dropped = 0u64;
+    let mut active_cycles = 0usize;
+    loop {
+        let deadline = start + k * period_ns;
+        rt_sys::sleep_until(deadline);
+        let wake = rt_sys::now_ns();
+        while let Ok(r) = reconfigure.pop() {
+            controller.reconfigure(r.config, r.schedule);
+        }
+        if !shutdown_sent && shared.shutdown.load(Ordering::Relaxed) {
+            controller.request_shutdown();
+            shutdown_sent = true;
+        }
+        if shared.reset.swap(false, Ordering::Relaxed) {
+            controller.request_reset();
+        }
+        let sync = controller.begin_cycle();
+        if bus.send(&sync) == SendOutcome::Dropped {
+            tx_dropped += 1;
+        }
+        let sync_sent = rt_sys::now_ns();
+        let mut receive_latency_ns = -1i64;
+        let rx_deadline = deadline + window_ns;
+        while let Some(frame) = bus.recv_until(rx_deadline) {
+            match frame.kind {
+                RxKind::Data => controller.on_frame(frame.id, frame.data()),
+                RxKind::Error => bus_errors += 1,
+                RxKind::Foreign => controller.on_frame(0xFFFF, &[]),
+            }
+            if controller.feedback_complete() {
+                receive_latency_ns = (rt_sys::now_ns() - sync_sent) as i64;
+                break;
+            }
+        }
+        let compute_start = rt_sys::now_ns();
+        let sample = external.map(|table| {
+            let i = active_cycles.min(table.len().saturating_sub(1));
+            table.get(i).copied().unwrap_or((0.0, 0.0))
+        });
+        let out = controller.end_cycle(overrun, sample);
+        if out.state == State::Active {
+            active_cycles += 1;
+        }
+        for frame in out.frames.iter().flatten() {
+            if bus.send(frame) == SendOutcome::Dropped {
+                tx_dropped += 1;
+            }
+        }
+        let end = rt_sys::now_ns();
+        let next_deadline = deadline + period_ns;
+        overrun = end > next_deadline;
+        let timed = TimedRecord {
+            record: out.record,
+            time_s: (deadline - start) as f64 * 1e-9,
+            wakeup_latency_ns: wake as i64 - deadline as i64,
+            receive_latency_ns,
+            compute_ns: end - compute_start,
+            overrun,
+        };
+        if records.push(timed).is_err() {
+            shared.records_lost.fetch_add(1, Ordering::Relaxed);
+        }
+        publish(shared, controller, bus_errors, tx_dropped);
+        shared.state.store(out.record.state, Ordering::Relaxed);
+        shared
+            .fault
+            .store(u64::from(controller.fault().0), Ordering::Relaxed);
+        shared.heartbeat.fetch_add(1, Ordering::Release);
+        if out.state == State::Stopped {
+            break;
+        }
+        k += 1;
+        if settings.max_cycles.is_some_and(|m| k >= m) {
+            break;
+        }
+        if overrun {
+            // Skip to the next slot in the future: no burst catch-up.
+            k = (end - start) / period_ns + 1;
+        }
+    }
+    shared.stopped.store(true, Ordering::Release);
+}
+
+fn publish(shared: &Shared, controller: &Controller, bus_errors: u64, tx_dropped: u64) {
+    let c = controller.counters();
+    let values = [
+        c.cycles,
+        c.frames_received,
+        c.fresh,
+        c.stale,
+        c.repeated,
+        c.future,
+        c.unknown_id,
+        c.wrong_length,
+        c.malformed,
+        c.ignored,
+        c.missing_feedback,
+        c.emcy_received,
+        c.overruns,
+        c.schedules,
+        bus_errors,
+        tx_dropped,
+    ];
+    for (slot, v) in shared.counters.iter().zip(values) {
+        slot.store(v, Ordering::Relaxed);
+    }
+    let supply = controller.measured_supply_pressure_pa().unwrap_or(f64::NAN);
+    shared
+        .supply_pressure_bits
+        .store(supply.to_bits(), Ordering::Relaxed);
+}

@@ -1,0 +1,199 @@
+//! The consumer side of the real-time thread's record ring: the `--record`
+//! CSV, latency histograms, tracking error, state-change logs. Runs on the
+//! supervisor thread, never on the real-time one.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use firmware_model::protocol::ControllerState;
+use hdrhistogram::Histogram;
+use serde::Serialize;
+
+use crate::run::rt::TimedRecord;
+
+/// Percentiles of one latency, µs.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+    /// Samples.
+    pub count: u64,
+}
+
+fn percentiles(h: &Histogram<u64>) -> Percentiles {
+    let us = |ns: u64| ns as f64 / 1000.0;
+    Percentiles {
+        p50: us(h.value_at_quantile(0.5)),
+        p99: us(h.value_at_quantile(0.99)),
+        p999: us(h.value_at_quantile(0.999)),
+        max: us(h.max()),
+        count: h.len(),
+    }
+}
+
+/// Tracking error while active, m.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Default)]
+pub struct Tracking {
+    /// Root mean square of reference − position.
+    pub rms_m: f64,
+    /// Largest |reference − position|.
+    pub max_abs_m: f64,
+    /// Active cycles with a position.
+    pub samples: u64,
+}
+
+/// Consumes records.
+pub struct Telemetry {
+    records: rtrb::Consumer<TimedRecord>,
+    csv: Option<BufWriter<File>>,
+    wake: Histogram<u64>,
+    receive: Histogram<u64>,
+    compute: Histogram<u64>,
+    sum_sq: f64,
+    max_abs: f64,
+    samples: u64,
+    /// Records consumed.
+    pub consumed: u64,
+    /// Cycles that overran.
+    pub overruns: u64,
+    last_state: Option<u8>,
+    /// The last record seen.
+    pub last: Option<TimedRecord>,
+}
+
+/// The CSV header of `--record`.
+pub const RECORD_HEADER: &str = "time_s,cycle,sync_counter,state,reference_m,position_m,spool_m,spool_demand_m,current_a,dither_sign,gain_a_per_m,wakeup_latency_us,receive_latency_us,compute_us";
+
+impl Telemetry {
+    /// Wraps the ring; `record` is the optional CSV path.
+    pub fn new(records: rtrb::Consumer<TimedRecord>, record: Option<&Path>) -> Result<Self> {
+        let csv = match record {
+            Some(p) => {
+                let mut w = BufWriter::new(
+                    File::create(p)
+                        .with_context(|| format!("creating record file {}", p.display()))?,
+                );
+                writeln!(w, "{RECORD_HEADER}")?;
+                Some(w)
+            }
+            None => None,
+        };
+        let hist = || {
+            Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).expect("valid histogram bounds")
+        };
+        Ok(Telemetry {
+            records,
+            csv,
+            wake: hist(),
+            receive: hist(),
+            compute: hist(),
+            sum_sq: 0.0,
+            max_abs: 0.0,
+            samples: 0,
+            consumed: 0,
+            overruns: 0,
+            last_state: None,
+            last: None,
+        })
+    }
+
+    /// Drains every record available; calls `on_state(old, new, record)`
+    /// on each state change.
+    pub fn drain(
+        &mut self,
+        mut on_state: impl FnMut(Option<u8>, u8, &TimedRecord),
+    ) -> Result<usize> {
+        let mut n = 0;
+        while let Ok(r) = self.records.pop() {
+            n += 1;
+            self.consumed += 1;
+            let rec = &r.record;
+            if self.last_state != Some(rec.state) {
+                on_state(self.last_state, rec.state, &r);
+                self.last_state = Some(rec.state);
+            }
+            self.wake
+                .saturating_record(r.wakeup_latency_ns.max(1) as u64);
+            if r.receive_latency_ns >= 0 {
+                self.receive
+                    .saturating_record(r.receive_latency_ns.max(1) as u64);
+            }
+            self.compute.saturating_record(r.compute_ns.max(1));
+            if r.overrun {
+                self.overruns += 1;
+            }
+            if rec.state == ControllerState::Active.raw() && rec.position_m.is_finite() {
+                let e = rec.reference_m - rec.position_m;
+                self.sum_sq += e * e;
+                self.max_abs = self.max_abs.max(e.abs());
+                self.samples += 1;
+            }
+            if let Some(w) = self.csv.as_mut() {
+                writeln!(
+                    w,
+                    "{:.6},{},{},{},{:.9},{:.9},{:.10},{:.10},{:.9},{},{:.4},{:.3},{:.3},{:.3}",
+                    r.time_s,
+                    rec.cycle,
+                    rec.sync_counter,
+                    rec.state,
+                    rec.reference_m,
+                    rec.position_m,
+                    rec.spool_m,
+                    rec.spool_demand_m,
+                    rec.current_a,
+                    rec.dither_sign,
+                    rec.gain_a_per_m,
+                    r.wakeup_latency_ns as f64 / 1000.0,
+                    r.receive_latency_ns as f64 / 1000.0,
+                    r.compute_ns as f64 / 1000.0,
+                )?;
+            }
+            self.last = Some(r);
+        }
+        Ok(n)
+    }
+
+    /// Flushes the CSV.
+    pub fn flush(&mut self) -> Result<()> {
+        if let Some(w) = self.csv.as_mut() {
+            w.flush().context("flushing the record file")?;
+        }
+        Ok(())
+    }
+
+    /// Wake-up latency (actual − scheduled wake time).
+    pub fn wakeup(&self) -> Percentiles {
+        percentiles(&self.wake)
+    }
+
+    /// SYNC → last feedback frame.
+    pub fn receive(&self) -> Percentiles {
+        percentiles(&self.receive)
+    }
+
+    /// Controller + sends.
+    pub fn compute(&self) -> Percentiles {
+        percentiles(&self.compute)
+    }
+
+    /// Tracking error while active.
+    pub fn tracking(&self) -> Tracking {
+        Tracking {
+            rms_m: if self.samples > 0 {
+                (self.sum_sq / self.samples as f64).sqrt()
+            } else {
+                0.0
+            },
+            max_abs_m: self.max_abs,
+            samples: self.samples,
+        }
+    }
+}

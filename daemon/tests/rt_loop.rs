@@ -1,0 +1,193 @@
+//! The real-time cycle of `servod run`, driven over the in-process loopback
+//! bus: no heap allocation after start, the shutdown ramp, and the records.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use firmware_model::control::cycle::{Controller, ReferenceSource};
+use firmware_model::control::reference::{Basic, Reference};
+use firmware_model::protocol::ControllerState;
+use servod::run::rt::{self, Reconfigure, RtSettings, Shared, TimedRecord};
+use servod::run::{loopback, prepare};
+
+/// Counts allocations made by threads that opted in.
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static COUNT_HERE: Cell<bool> = const { Cell::new(false) };
+}
+
+// SAFETY: forwards to the system allocator; the counter has no effect on memory.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNT_HERE.with(|c| c.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: same contract as ours.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as ours.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNT_HERE.with(|c| c.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: same contract as ours.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// These tests are about the code path, not about timing: on a loaded
+/// machine a debug build may miss feedback windows, which must not end the
+/// run in a fault.
+fn tolerant(mut c: servod::run::config::ServodConfig) -> servod::run::config::ServodConfig {
+    c.control.feedback_timeout_cycles = 100_000;
+    c.control.overrun_fault_count = 100_000;
+    c
+}
+
+fn settings(cycles: u64) -> RtSettings {
+    RtSettings {
+        priority: None,
+        cpu: None,
+        lock_memory: false,
+        receive_deadline_fraction: 0.6,
+        max_cycles: Some(cycles),
+    }
+}
+
+#[test]
+fn the_cycle_makes_no_heap_allocation_after_start() {
+    let prepared = prepare(None, None, "hold").unwrap();
+    let c = tolerant(prepared.loaded.config.clone());
+    let reference = Reference::single(Basic::Sine {
+        amplitude_m: 0.002,
+        frequency_hz: 5.0,
+        at_s: 0.0,
+    });
+    let mut controller = Controller::new(
+        c.nodes,
+        c.control,
+        prepared.schedule,
+        ReferenceSource::Program(reference),
+    );
+    let (mut bus, _rig) =
+        loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s()).unwrap();
+    let shared = Shared::default();
+    let (mut rec_tx, mut rec_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 14);
+    let (_cfg_tx, mut cfg_rx) = rtrb::RingBuffer::<Reconfigure>::new(4);
+    let handle = std::thread::spawn(move || {
+        // Start-up (may allocate), then count over 1500 cycles of steady state.
+        rt::run_loop(
+            &mut bus,
+            &mut controller,
+            &settings(200),
+            &shared,
+            &mut rec_tx,
+            &mut cfg_rx,
+            None,
+        );
+        COUNT_HERE.with(|c| c.set(true));
+        rt::run_loop(
+            &mut bus,
+            &mut controller,
+            &settings(1500),
+            &shared,
+            &mut rec_tx,
+            &mut cfg_rx,
+            None,
+        );
+        COUNT_HERE.with(|c| c.set(false));
+        controller.state()
+    });
+    let state = handle.join().unwrap();
+    let mut active = 0;
+    while let Ok(r) = rec_rx.pop() {
+        active += (r.record.state == ControllerState::Active.raw()) as u32;
+    }
+    assert!(
+        active > 1000,
+        "the loop was active for {active} cycles only (state {state:?})"
+    );
+    assert_eq!(
+        ALLOCATIONS.load(Ordering::Relaxed),
+        0,
+        "heap allocations in the real-time cycle"
+    );
+}
+
+#[test]
+fn sigterm_ramps_the_current_down_and_ends_disabled() {
+    let prepared = prepare(None, None, "step:0.002@0.01").unwrap();
+    let c = tolerant(prepared.loaded.config.clone());
+    let reference = match prepared.reference {
+        servod::run::reference_arg::ReferenceSpec::Program(r) => r,
+        _ => unreachable!(),
+    };
+    let mut controller = Controller::new(
+        c.nodes,
+        c.control,
+        prepared.schedule,
+        ReferenceSource::Program(reference),
+    );
+    let (mut bus, _rig) =
+        loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s()).unwrap();
+    let shared = Shared::default();
+    let (mut rec_tx, mut rec_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 14);
+    let (_cfg_tx, mut cfg_rx) = rtrb::RingBuffer::<Reconfigure>::new(4);
+    rt::run_loop(
+        &mut bus,
+        &mut controller,
+        &settings(100),
+        &shared,
+        &mut rec_tx,
+        &mut cfg_rx,
+        None,
+    );
+    shared.shutdown.store(true, Ordering::Relaxed);
+    rt::run_loop(
+        &mut bus,
+        &mut controller,
+        &settings(1000),
+        &shared,
+        &mut rec_tx,
+        &mut cfg_rx,
+        None,
+    );
+    assert!(shared.stopped.load(Ordering::Relaxed));
+    let records: Vec<TimedRecord> = std::iter::from_fn(|| rec_rx.pop().ok()).collect();
+    let last = records.last().unwrap();
+    assert_eq!(last.record.state, ControllerState::Disabled.raw());
+    assert_eq!(last.record.current_a, 0.0);
+    // The ramp: in the k-th of N cycles after SIGTERM the law's current is
+    // scaled by (1 − k/N), so |i_k| ≤ (1 − k/N) · (largest current the law
+    // can command), and the ramp lasts N cycles before the disabled one.
+    let schedule = prepared.schedule;
+    let law_max = schedule.spool_limit_m / schedule.gain_m_per_a + c.control.dither.amplitude_a;
+    let expected = (c.control.ramp_down_s * c.control.loop_hz) as usize;
+    let ramp: Vec<&TimedRecord> = records
+        .iter()
+        .filter(|r| r.record.cycle >= shutdown_cycle && r.record.state == ControllerState::Hold.raw())
+        .collect();
+    assert_eq!(
+        ramp.len() + 1,
+        expected,
+        "ramp lasted {} cycles before the disabled one",
+        ramp.len()
+    );
+    for (k, r) in ramp.iter().enumerate() {
+        let bound = (1.0 - (k + 1) as f64 / expected as f64) * law_max;
+        assert!(
+            r.record.current_a.abs() <= bound + 1e-9,
+            "cycle {k} of the ramp: |{}| A > {bound} A",
+            r.record.current_a
+        );
+    }
+}
