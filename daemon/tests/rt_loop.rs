@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use firmware_model::control::cycle::{Controller, ReferenceSource};
 use firmware_model::control::reference::{Basic, Reference};
+use firmware_model::control::supervisor::State;
 use firmware_model::protocol::ControllerState;
 use servod::run::rt::{self, Reconfigure, RtSettings, Shared, TimedRecord};
 use servod::run::{loopback, prepare};
@@ -142,15 +143,23 @@ fn sigterm_ramps_the_current_down_and_ends_disabled() {
     let shared = Shared::default();
     let (mut rec_tx, mut rec_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 14);
     let (_cfg_tx, mut cfg_rx) = rtrb::RingBuffer::<Reconfigure>::new(4);
-    rt::run_loop(
-        &mut bus,
-        &mut controller,
-        &settings(100),
-        &shared,
-        &mut rec_tx,
-        &mut cfg_rx,
-        None,
-    );
+    // Run until active (a loaded machine may take a few tries), then SIGTERM.
+    for _ in 0..40 {
+        rt::run_loop(
+            &mut bus,
+            &mut controller,
+            &settings(50),
+            &shared,
+            &mut rec_tx,
+            &mut cfg_rx,
+            None,
+        );
+        if controller.state() == State::Active {
+            break;
+        }
+    }
+    assert_eq!(controller.state(), State::Active);
+    let shutdown_cycle = controller.counters().cycles;
     shared.shutdown.store(true, Ordering::Relaxed);
     rt::run_loop(
         &mut bus,
@@ -174,7 +183,9 @@ fn sigterm_ramps_the_current_down_and_ends_disabled() {
     let expected = (c.control.ramp_down_s * c.control.loop_hz) as usize;
     let ramp: Vec<&TimedRecord> = records
         .iter()
-        .filter(|r| r.record.cycle >= shutdown_cycle && r.record.state == ControllerState::Hold.raw())
+        .filter(|r| {
+            r.record.cycle >= shutdown_cycle && r.record.state == ControllerState::Hold.raw()
+        })
         .collect();
     assert_eq!(
         ramp.len() + 1,
