@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use crate::{analyze, bench, check_config, design, run};
+use crate::{analyze, bench, check_config, design, plot_record, run};
 
 /// Electro-hydraulic servo control over CAN, after Sawamura & Hanafusa (1961).
 #[derive(Debug, Parser)]
@@ -30,6 +30,9 @@ enum Command {
     /// Benchmarks that print figures: `servod bench loop` runs the real
     /// cycle against an in-process simulated rig.
     Bench(bench::Args),
+    /// Plot reference, position and current of a `servod run --record` CSV
+    /// as SVG.
+    PlotRecord(plot_record::Args),
     /// Valve dimensions from the performance (Sec. 5, Eqs. 50-56): A_a or
     /// p_s, K_q and the orifice width b, without or with dither.
     Design(design::Args),
@@ -48,6 +51,7 @@ pub fn main() -> ExitCode {
             bench::run(args)
         }
         Command::Design(args) => design::run(args),
+        Command::PlotRecord(args) => plot_record::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

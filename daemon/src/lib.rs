@@ -11,5 +11,6 @@ pub mod cli;
 pub mod design;
 pub mod logging;
 pub mod output;
+pub mod plot_record;
 pub mod rig_load;
 pub mod run;
