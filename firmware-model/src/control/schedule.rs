@@ -73,7 +73,8 @@ pub struct Schedule {
     /// Time constant of the closed loop's slowest pole, s.
     pub closed_loop_time_constant_s: f64,
     /// Largest average spool opening |y_d| the law may command, m
-    /// (stroke minus the dither's height).
+    /// ([`SPOOL_LIMIT_FRACTION`] of the stroke minus the dither's commanded
+    /// height).
     pub spool_limit_m: f64,
     /// Spool displacement per torque-motor current, m/A.
     pub gain_m_per_a: f64,
@@ -86,6 +87,9 @@ pub struct Schedule {
     /// with the dither, from the exact solutions (see [`steady_velocity_map`]).
     pub steady_velocity_m_s: [f64; STEADY_MAP_POINTS],
 }
+
+/// The fraction of the stroke the law may command (offset plus dither).
+pub const SPOOL_LIMIT_FRACTION: f64 = 0.98;
 
 /// Points of [`Schedule::steady_velocity_m_s`].
 pub const STEADY_MAP_POINTS: usize = 17;
@@ -245,7 +249,19 @@ pub fn compute(
     };
     let kp = k / kv;
     let disc = 1.0 - 4.0 * tv * k;
-    let spool_limit_m = libm::fmax(rig.spool_stroke_m - dither.height_m, 0.0);
+    // The offset may use the stroke less what the dither commands on top
+    // (its target height, which the pilot's lag rounds to the fitted H),
+    // less 2 % so that the spool never sits on a stopper, which a valve
+    // reports as its limit.
+    let dither_command_m = if config.dither.is_on() {
+        config.dither.amplitude_a * gain_m_per_a
+    } else {
+        0.0
+    };
+    let spool_limit_m = libm::fmax(
+        SPOOL_LIMIT_FRACTION * rig.spool_stroke_m - dither_command_m,
+        0.0,
+    );
     let steady_velocity_m_s =
         steady_velocity_map(&rig, &dither, config.dither.frequency_hz, spool_limit_m);
     let closed_loop_time_constant_s = if disc > 0.0 {
