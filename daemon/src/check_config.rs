@@ -67,7 +67,14 @@ pub fn run(args: Args) -> Result<()> {
         },
         damping_ratio: s.damping_ratio,
         closed_loop_time_constant_s: s.closed_loop_time_constant_s,
-        predicted_1mm_step_t63_s: predict_step(s, 1e-3, loaded.config.control.loop_hz, 1.0).t63_s(),
+        predicted_1mm_step_t63_s: predict_step(
+            s,
+            1e-3,
+            loaded.config.control.loop_hz,
+            loaded.config.control.delay_cycles,
+            1.0,
+        )
+        .t63_s(),
         spool_limit_m: s.spool_limit_m,
         bus_load_fraction: load.load_fraction,
         bus_max_loop_hz: load.max_loop_hz,

@@ -46,7 +46,13 @@ fn step_response(rig: RigFile, config: ControlConfig, step_m: f64, duration_s: f
     }
     StepResult {
         measured: measured.expect("the loop became active"),
-        predicted: predict_step(&schedule, step_m, config.loop_hz, duration_s),
+        predicted: predict_step(
+            &schedule,
+            step_m,
+            config.loop_hz,
+            config.delay_cycles,
+            duration_s,
+        ),
     }
 }
 
@@ -134,18 +140,24 @@ fn step_response_with(
     }
     StepResult {
         measured: measured.expect("the loop became active"),
-        predicted: predict_step(&schedule, step_m, config.loop_hz, duration_s),
+        predicted: predict_step(
+            &schedule,
+            step_m,
+            config.loop_hz,
+            config.delay_cycles,
+            duration_s,
+        ),
     }
 }
 
 /// With dither the valve is linearized near the origin (Eq. 49) but its
-/// static map steepens towards Eq. 33's K_v for offsets beyond the dither's
-/// height; the scheduled model includes that map. The figures are printed
-/// (see README, "Closed-loop figures"); the assertions bound what the
-/// comparison currently supports: a stable loop whose 63 % time is within a
-/// factor 2.5 of the model's, and limited overshoot.
+/// static map steepens towards Eq. 33's K_v, and its lag towards Eq. 15's,
+/// for offsets beyond the dither's height; the scheduled model includes
+/// both. The measured closed-loop time constant (63 % time) of 1 mm and
+/// 5 mm steps, and of a 1 mm step with four times the load mass, matches the
+/// model's within 10 %; so does the loop without dither.
 #[test]
-fn dither_steps_against_the_scheduled_model() {
+fn dither_steps_match_the_scheduled_model_within_10_percent() {
     let config = ControlConfig::DEFAULT;
     for (label, mass, step) in [
         ("1 mm", 10.0, 0.001),
@@ -158,18 +170,12 @@ fn dither_steps_against_the_scheduled_model() {
         report(&format!("{label}, dither"), &with);
         let without = step_response(rig, no_dither(), step, 0.5);
         report(&format!("{label}, no dither"), &without);
-        let (m, p) = (
-            with.measured.t63_s().unwrap(),
-            with.predicted.t63_s().unwrap(),
-        );
-        assert!(
-            m / p > 0.4 && m / p < 2.5,
-            "{label}: t63 measured {m} s, model {p} s"
-        );
-        assert!(
-            with.measured.overshoot() < 0.3,
-            "{label}: overshoot {}",
-            with.measured.overshoot()
-        );
+        for (what, r) in [("dither", &with), ("no dither", &without)] {
+            let (m, p) = (r.measured.t63_s().unwrap(), r.predicted.t63_s().unwrap());
+            assert!(
+                (m / p - 1.0).abs() <= 0.10,
+                "{label}, {what}: t63 measured {m} s, model {p} s"
+            );
+        }
     }
 }

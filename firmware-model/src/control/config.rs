@@ -58,7 +58,8 @@ pub struct ControlConfig {
     pub delay_phase_budget_rad: f64,
     /// Transport delay from feedback sample to applied command, in cycles
     /// (one cycle of computation and transmission, half a cycle of
-    /// zero-order hold). Default 1.5.
+    /// zero-order hold). Default 1.0: servod sends the command as soon as the
+    /// feedback is in, about half a period after the SYNC.
     pub delay_cycles: f64,
     /// Actuator positions beyond ± this are a fault, m. Default 0.045.
     pub position_limit_m: f64,
@@ -92,7 +93,7 @@ impl ControlConfig {
         loop_hz: 1000.0,
         damping_ratio: 0.8,
         delay_phase_budget_rad: 0.35,
-        delay_cycles: 1.5,
+        delay_cycles: 1.0,
         position_limit_m: 0.045,
         current_limit_a: 0.02,
         feedback_timeout_cycles: 3,

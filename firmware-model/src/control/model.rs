@@ -1,6 +1,8 @@
 //! What a schedule predicts: the step response of the scheduled model
-//! T_v v' + v = V(y_d), x = v/s, where V is the valve's static map with the
-//! dither ([`Schedule::steady_velocity`], slope K_v at the origin), under
+//! T(y_d) v' + v = V(y_d), x = v/s, where V is the valve's static map with
+//! the dither ([`Schedule::steady_velocity`], slope K_v at the origin) and T
+//! its lag ([`Schedule::velocity_time_constant_s`]: T_v of Eq. 49 near the
+//! origin, Eq. 15's opening-proportional lag for large openings), under
 //! the same sampled law as the
 //! real loop (y_d = clamp(K_p e, ± spool limit), one cycle of transport
 //! delay and a zero-order hold), and the metrics used to compare it with a
@@ -86,31 +88,56 @@ impl StepMetrics {
 }
 
 /// Predicts the response to a step of `step_m` at loop rate `loop_hz`,
-/// sampled at every cycle for `duration_s`.
+/// sampled at every cycle for `duration_s`. The command computed from the
+/// sample at t_k is applied from t_k + (delay_cycles − ½)·T on (the ½ is
+/// the zero-order hold's share of the configured delay).
 pub fn predict_step(
     schedule: &Schedule,
     step_m: f64,
     loop_hz: f64,
+    delay_cycles: f64,
     duration_s: f64,
 ) -> StepMetrics {
     let period = 1.0 / loop_hz;
-    let tv = schedule.tv_s;
+    let transport = libm::fmax(delay_cycles - 0.5, 0.0) * period;
     let mut metrics = StepMetrics::new(0.0, step_m, 0.01);
     let (mut x, mut v) = (0.0f64, 0.0f64);
-    // The command applied during this cycle was computed one cycle earlier.
+    // Commands waiting to be applied, oldest first: (apply time, y_d).
+    let mut queue = [(0.0f64, 0.0f64); 8];
+    let (mut head, mut len) = (0usize, 0usize);
     let mut applied = 0.0;
+    // Exact solution of T v' + v = V(y) over `dt` with y fixed.
+    let advance = |x: &mut f64, v: &mut f64, y: f64, dt: f64| {
+        let target = schedule.steady_velocity(y);
+        let tv = schedule.velocity_time_constant_s(y);
+        let decay = libm::exp(-dt / tv);
+        *x += target * dt + (*v - target) * tv * (1.0 - decay);
+        *v = target + (*v - target) * decay;
+    };
     let cycles = libm::ceil(duration_s * loop_hz) as u64;
     for k in 0..=cycles {
         let t = k as f64 * period;
         metrics.add(t, x);
         let command =
             (schedule.kp * (step_m - x)).clamp(-schedule.spool_limit_m, schedule.spool_limit_m);
-        // Exact solution of T_v v' + v = K_v y over one period with y fixed.
-        let target = schedule.steady_velocity(applied);
-        let decay = libm::exp(-period / tv);
-        x += target * period + (v - target) * tv * (1.0 - decay);
-        v = target + (v - target) * decay;
-        applied = command;
+        if len < queue.len() {
+            queue[(head + len) % queue.len()] = (t + transport, command);
+            len += 1;
+        }
+        // Integrate to the next sample, switching commands as they arrive.
+        let mut now = t;
+        let end = t + period;
+        while len > 0 && queue[head].0 < end {
+            let (at, y) = queue[head];
+            if at > now {
+                advance(&mut x, &mut v, applied, at - now);
+                now = at;
+            }
+            applied = y;
+            head = (head + 1) % queue.len();
+            len -= 1;
+        }
+        advance(&mut x, &mut v, applied, end - now);
     }
     metrics
 }
@@ -130,7 +157,7 @@ mod tests {
         let s = schedule::compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_, _| {
             (0.0, 0.0)
         });
-        let m = predict_step(&s, 1e-4, c.loop_hz, 0.5);
+        let m = predict_step(&s, 1e-4, c.loop_hz, c.delay_cycles, 0.5);
         let t63 = m.t63_s().unwrap();
         assert!(
             t63 > 0.5 * s.closed_loop_time_constant_s && t63 < 3.0 * s.closed_loop_time_constant_s
@@ -146,8 +173,8 @@ mod tests {
         let s = schedule::compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_, _| {
             (0.0, 0.0)
         });
-        let small = predict_step(&s, 1e-4, c.loop_hz, 1.0);
-        let large = predict_step(&s, 0.02, c.loop_hz, 1.0);
+        let small = predict_step(&s, 1e-4, c.loop_hz, c.delay_cycles, 1.0);
+        let large = predict_step(&s, 0.02, c.loop_hz, c.delay_cycles, 1.0);
         assert!(large.t63_s().unwrap() > 2.0 * small.t63_s().unwrap());
     }
 }

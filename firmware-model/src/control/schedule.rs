@@ -20,7 +20,7 @@ use crate::control::config::ControlConfig;
 use crate::control::dither_signal::{self, DitherTrapezoid, PilotResponse};
 use crate::normalize::Normalization;
 use crate::plant::PilotConfig;
-use crate::response::{Breakpoint, Propagator, Sampler};
+use crate::response::{Breakpoint, Propagator};
 use crate::rig::Rig;
 use crate::transfer_function;
 
@@ -86,6 +86,11 @@ pub struct Schedule {
     /// y_d = k · `spool_limit_m` / 16, k = 0..=16: the valve's static map
     /// with the dither, from the exact solutions (see [`steady_velocity_map`]).
     pub steady_velocity_m_s: [f64; STEADY_MAP_POINTS],
+    /// The step response's time constant per metre of spool opening (Eq. 15:
+    /// T = 0.527 K_q y M_l/(A_a² √Δ), proportional to y), s/m. Where the
+    /// offset exceeds the dither's height the spool no longer crosses zero and
+    /// the velocity lags by this, not by the dither's T_v.
+    pub step_time_constant_s_per_m: f64,
 }
 
 /// The fraction of the stroke the law may command (offset plus dither).
@@ -94,9 +99,8 @@ pub const SPOOL_LIMIT_FRACTION: f64 = 0.98;
 /// Points of [`Schedule::steady_velocity_m_s`].
 pub const STEADY_MAP_POINTS: usize = 17;
 
-/// Periods propagated before averaging one (the mass's transient from rest
-/// decays well within them).
-const MAP_PERIODS: usize = 8;
+/// Most dither periods iterated to reach the periodic steady state.
+const MAP_MAX_PERIODS: usize = 2000;
 
 /// The valve's static map with the dither: the average piston velocity over
 /// one period of the periodic response to the spool motion y_d + trapezoid
@@ -125,48 +129,77 @@ pub fn steady_velocity_map(
     let side_tau = 2.0 * dither.ramp_angle_rad / omega_tau;
     for (k, slot) in map.iter_mut().enumerate().skip(1) {
         let offset = n.eta_from_spool(spool_limit_m * k as f64 / (STEADY_MAP_POINTS - 1) as f64);
-        // Corners of MAP_PERIODS periods: −1 → +1 over 2θ, hold, +1 → −1, hold.
-        let mut bps = [Breakpoint { tau: 0.0, eta: 0.0 }; 4 * MAP_PERIODS + 1];
-        for p in 0..MAP_PERIODS {
-            let t0 = p as f64 * period_tau;
-            bps[4 * p] = Breakpoint {
-                tau: t0,
+        // One period: −1 → +1 over 2θ, hold, +1 → −1, hold (about the offset).
+        let bps = [
+            Breakpoint {
+                tau: 0.0,
                 eta: offset - 1.0,
-            };
-            bps[4 * p + 1] = Breakpoint {
-                tau: t0 + side_tau,
+            },
+            Breakpoint {
+                tau: side_tau,
                 eta: offset + 1.0,
-            };
-            bps[4 * p + 2] = Breakpoint {
-                tau: t0 + 0.5 * period_tau,
+            },
+            Breakpoint {
+                tau: 0.5 * period_tau,
                 eta: offset + 1.0,
-            };
-            bps[4 * p + 3] = Breakpoint {
-                tau: t0 + 0.5 * period_tau + side_tau,
+            },
+            Breakpoint {
+                tau: 0.5 * period_tau + side_tau,
                 eta: offset - 1.0,
+            },
+            Breakpoint {
+                tau: period_tau,
+                eta: offset - 1.0,
+            },
+        ];
+        // The periodic steady state: iterate q at the period's start until it
+        // repeats (the mass's lag may span many dither periods).
+        let mut q = 0.0;
+        for _ in 0..MAP_MAX_PERIODS {
+            let Ok(propagator) = Propagator::new(&bps, n.m(), rig.load_ratio(), q) else {
+                break;
             };
-        }
-        bps[4 * MAP_PERIODS] = Breakpoint {
-            tau: MAP_PERIODS as f64 * period_tau,
-            eta: offset - 1.0,
-        };
-        let Ok(propagator) = Propagator::new(&bps, n.m(), rig.load_ratio(), 0.0) else {
-            continue;
-        };
-        let mut sampler = Sampler::new(propagator);
-        let last = (MAP_PERIODS - 1) as f64 * period_tau;
-        let xi = |s: &mut Sampler<'_>, tau: f64| s.sample(tau).and_then(|r| r.ok()).map(|(_, x)| x);
-        if let (Some(a), Some(b)) = (
-            xi(&mut sampler, last),
-            xi(&mut sampler, MAP_PERIODS as f64 * period_tau),
-        ) {
-            *slot = n.velocity_from_q((b - a) / period_tau);
+            let (mut q_end, mut xi) = (q, 0.0);
+            let mut ok = true;
+            for piece in propagator {
+                match piece {
+                    Ok(p) => {
+                        q_end = p.segment.q_end();
+                        xi = p.xi_start + p.segment.displacement_end();
+                    }
+                    Err(_) => ok = false,
+                }
+            }
+            if !ok {
+                break;
+            }
+            *slot = n.velocity_from_q(xi / period_tau);
+            let settled = libm::fabs(q_end - q) <= 1e-12 * libm::fmax(libm::fabs(q_end), 1e-9);
+            q = q_end;
+            if settled {
+                break;
+            }
         }
     }
     map
 }
 
 impl Schedule {
+    /// The velocity's time constant at spool offset `y_d_m`, s: the
+    /// scheduled T_v near the origin, Eq. 15's for large openings.
+    pub fn velocity_time_constant_s(&self, y_d_m: f64) -> f64 {
+        let dither_tv = if self.dither.height_m > 0.0 {
+            self.tv_s
+        } else {
+            0.0
+        };
+        libm::fmax(
+            dither_tv,
+            self.step_time_constant_s_per_m * libm::fabs(y_d_m),
+        )
+        .max(1e-9)
+    }
+
     /// The average piston velocity at spool offset `y_d_m` (odd; linear
     /// between map points, m/s).
     pub fn steady_velocity(&self, y_d_m: f64) -> f64 {
@@ -285,6 +318,7 @@ pub fn compute(
         supply_pressure_pa: rig.supply_pressure_pa,
         load_mass_kg: rig.load_mass_kg,
         steady_velocity_m_s,
+        step_time_constant_s_per_m: transfer_function::step(&rig, 1.0).time_constant_s,
     }
 }
 
