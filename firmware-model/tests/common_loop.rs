@@ -23,6 +23,8 @@ pub struct Loop {
     pub apply_delay_fraction: f64,
     inputs: Inputs,
     pub sensor_silent: bool,
+    /// Extra frames (id, data) delivered after the feedback, once.
+    pub inject_before_end: Vec<(u16, Vec<u8>)>,
 }
 
 pub fn schedule_for(
@@ -49,6 +51,7 @@ impl Loop {
             apply_delay_fraction: 0.5,
             inputs: Inputs::DISABLED,
             sensor_silent: false,
+            inject_before_end: Vec::new(),
         }
     }
 
@@ -62,6 +65,9 @@ impl Loop {
         };
         let now = self.plant.step(1e-12, &self.inputs);
         self.answer(counter, &now);
+        for (id, data) in self.inject_before_end.drain(..) {
+            self.controller.on_frame(id, &data);
+        }
         let out = self.controller.end_cycle(false, None);
         // The old command holds until the new one arrives.
         self.plant

@@ -1,0 +1,51 @@
+//! `servod check-config` as a user runs it.
+
+use assert_cmd::Command;
+
+fn check(text: &str) -> (bool, String, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("servod.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = Command::cargo_bin("servod")
+        .unwrap()
+        .args(["check-config", "--config", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+#[test]
+fn the_example_passes_and_prints_derived_values() {
+    let (ok, stdout, stderr) = check(include_str!("../../servod.example.toml"));
+    assert!(ok, "{stderr}");
+    for needle in [
+        "K_v, 1/s",
+        "dither m Omega",
+        "scheduled gain, A/m",
+        "worst-cycle bus load",
+    ] {
+        assert!(stdout.contains(needle), "missing {needle}: {stdout}");
+    }
+}
+
+#[test]
+fn malformed_unknown_and_out_of_range_are_rejected_naming_the_key() {
+    let (ok, _, err) = check("[control\nloop_hz = 1000\n");
+    assert!(!ok && err.contains("servod.toml"), "{err}");
+    let (ok, _, err) = check("[control]\nloop_hz = 1000\ndamping = 0.7\n");
+    assert!(!ok && err.contains("damping"), "{err}");
+    let (ok, _, err) = check("[control]\ndamping_ratio = -0.7\n");
+    assert!(
+        !ok && err.contains("control.damping_ratio") && err.contains("-0.7"),
+        "{err}"
+    );
+    let (ok, _, err) = check("[control]\nloop_hz = 4000\n");
+    assert!(
+        !ok && err.contains("control.loop_hz") && err.contains("bus"),
+        "{err}"
+    );
+}
