@@ -5,8 +5,10 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+use firmware_model::control::config::ControlConfig;
 use firmware_model::control::cycle::{Controller, ReferenceSource};
 use firmware_model::control::reference::{Basic, Reference};
+use firmware_model::control::schedule::Schedule;
 use firmware_model::control::supervisor::State;
 use firmware_model::protocol::ControllerState;
 use servod::run::rt::{self, Reconfigure, RtSettings, Shared, TimedRecord};
@@ -64,58 +66,91 @@ fn settings(cycles: u64) -> RtSettings {
     }
 }
 
+/// A controller on the loopback bus to the simulated rig, with the rings
+/// the real-time loop talks through.
+struct Fixture {
+    controller: Controller,
+    bus: loopback::LoopbackBus,
+    _rig: loopback::SimulatedRig,
+    shared: Shared,
+    records: rtrb::Producer<TimedRecord>,
+    records_out: rtrb::Consumer<TimedRecord>,
+    _reconfigure_in: rtrb::Producer<Reconfigure>,
+    reconfigure: rtrb::Consumer<Reconfigure>,
+    control: ControlConfig,
+    schedule: Schedule,
+}
+
+impl Fixture {
+    fn new(reference: Reference) -> Fixture {
+        let prepared = prepare(None, None, "hold").unwrap();
+        let c = tolerant(prepared.loaded.config.clone());
+        let controller = Controller::new(
+            c.nodes,
+            c.control,
+            prepared.schedule,
+            ReferenceSource::Program(reference),
+        );
+        let (bus, rig) =
+            loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s()).unwrap();
+        let (records, records_out) = rtrb::RingBuffer::<TimedRecord>::new(1 << 14);
+        let (reconfigure_in, reconfigure) = rtrb::RingBuffer::<Reconfigure>::new(4);
+        Fixture {
+            controller,
+            bus,
+            _rig: rig,
+            shared: Shared::default(),
+            records,
+            records_out,
+            _reconfigure_in: reconfigure_in,
+            reconfigure,
+            control: c.control,
+            schedule: prepared.schedule,
+        }
+    }
+
+    fn run(&mut self, cycles: u64) {
+        rt::run_loop(
+            &mut self.bus,
+            &mut self.controller,
+            &settings(cycles),
+            &self.shared,
+            &mut self.records,
+            &mut self.reconfigure,
+            None,
+        );
+    }
+
+    fn records(&mut self) -> Vec<TimedRecord> {
+        std::iter::from_fn(|| self.records_out.pop().ok()).collect()
+    }
+}
+
 #[test]
 fn the_cycle_makes_no_heap_allocation_after_start() {
-    let prepared = prepare(None, None, "hold").unwrap();
-    let c = tolerant(prepared.loaded.config.clone());
-    let reference = Reference::single(Basic::Sine {
+    let mut f = Fixture::new(Reference::single(Basic::Sine {
         amplitude_m: 0.002,
         frequency_hz: 5.0,
         at_s: 0.0,
-    });
-    let mut controller = Controller::new(
-        c.nodes,
-        c.control,
-        prepared.schedule,
-        ReferenceSource::Program(reference),
-    );
-    let (mut bus, _rig) =
-        loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s()).unwrap();
-    let shared = Shared::default();
-    let (mut rec_tx, mut rec_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 14);
-    let (_cfg_tx, mut cfg_rx) = rtrb::RingBuffer::<Reconfigure>::new(4);
+    }));
     let handle = std::thread::spawn(move || {
         // Start-up (may allocate), then count over 1500 cycles of steady state.
-        rt::run_loop(
-            &mut bus,
-            &mut controller,
-            &settings(200),
-            &shared,
-            &mut rec_tx,
-            &mut cfg_rx,
-            None,
-        );
+        f.run(200);
         COUNT_HERE.with(|c| c.set(true));
-        rt::run_loop(
-            &mut bus,
-            &mut controller,
-            &settings(1500),
-            &shared,
-            &mut rec_tx,
-            &mut cfg_rx,
-            None,
-        );
+        f.run(1500);
         COUNT_HERE.with(|c| c.set(false));
-        controller.state()
+        f
     });
-    let state = handle.join().unwrap();
-    let mut active = 0;
-    while let Ok(r) = rec_rx.pop() {
-        active += (r.record.state == ControllerState::Active.raw()) as u32;
-    }
+    let mut f = handle.join().unwrap();
+    let active = f
+        .records()
+        .iter()
+        .filter(|r| r.record.state == ControllerState::Active.raw())
+        .count();
     assert!(
         active > 1000,
-        "the loop was active for {active} cycles only (state {state:?})"
+        "the loop was active for {active} cycles only (state {:?})",
+        f.controller.state()
     );
     assert_eq!(
         ALLOCATIONS.load(Ordering::Relaxed),
@@ -126,61 +161,31 @@ fn the_cycle_makes_no_heap_allocation_after_start() {
 
 #[test]
 fn sigterm_ramps_the_current_down_and_ends_disabled() {
-    let prepared = prepare(None, None, "step:0.002@0.01").unwrap();
-    let c = tolerant(prepared.loaded.config.clone());
-    let reference = match prepared.reference {
-        servod::run::reference_arg::ReferenceSpec::Program(r) => r,
-        _ => unreachable!(),
-    };
-    let mut controller = Controller::new(
-        c.nodes,
-        c.control,
-        prepared.schedule,
-        ReferenceSource::Program(reference),
-    );
-    let (mut bus, _rig) =
-        loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s()).unwrap();
-    let shared = Shared::default();
-    let (mut rec_tx, mut rec_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 14);
-    let (_cfg_tx, mut cfg_rx) = rtrb::RingBuffer::<Reconfigure>::new(4);
+    let mut f = Fixture::new(Reference::single(Basic::Step {
+        amplitude_m: 0.002,
+        at_s: 0.01,
+    }));
     // Run until active (a loaded machine may take a few tries), then SIGTERM.
     for _ in 0..40 {
-        rt::run_loop(
-            &mut bus,
-            &mut controller,
-            &settings(50),
-            &shared,
-            &mut rec_tx,
-            &mut cfg_rx,
-            None,
-        );
-        if controller.state() == State::Active {
+        f.run(50);
+        if f.controller.state() == State::Active {
             break;
         }
     }
-    assert_eq!(controller.state(), State::Active);
-    let shutdown_cycle = controller.counters().cycles;
-    shared.shutdown.store(true, Ordering::Relaxed);
-    rt::run_loop(
-        &mut bus,
-        &mut controller,
-        &settings(1000),
-        &shared,
-        &mut rec_tx,
-        &mut cfg_rx,
-        None,
-    );
-    assert!(shared.stopped.load(Ordering::Relaxed));
-    let records: Vec<TimedRecord> = std::iter::from_fn(|| rec_rx.pop().ok()).collect();
+    assert_eq!(f.controller.state(), State::Active);
+    let shutdown_cycle = f.controller.counters().cycles;
+    f.shared.shutdown.store(true, Ordering::Relaxed);
+    f.run(1000);
+    assert!(f.shared.stopped.load(Ordering::Relaxed));
+    let records = f.records();
     let last = records.last().unwrap();
     assert_eq!(last.record.state, ControllerState::Disabled.raw());
     assert_eq!(last.record.current_a, 0.0);
     // The ramp: in the k-th of N cycles after SIGTERM the law's current is
     // scaled by (1 − k/N), so |i_k| ≤ (1 − k/N) · (largest current the law
     // can command), and the ramp lasts N cycles before the disabled one.
-    let schedule = prepared.schedule;
-    let law_max = schedule.spool_limit_m / schedule.gain_m_per_a + c.control.dither.amplitude_a;
-    let expected = (c.control.ramp_down_s * c.control.loop_hz) as usize;
+    let law_max = f.schedule.spool_limit_m / f.schedule.gain_m_per_a + f.control.dither.amplitude_a;
+    let expected = (f.control.ramp_down_s * f.control.loop_hz) as usize;
     let ramp: Vec<&TimedRecord> = records
         .iter()
         .filter(|r| {

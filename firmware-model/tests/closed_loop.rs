@@ -16,44 +16,10 @@ struct StepResult {
     predicted: StepMetrics,
 }
 
-/// Runs a step of `step_m` at t = 0.1 s of active time and measures it.
+/// Runs a step of `step_m` at t = 0.1 s of active time without dither and
+/// measures it.
 fn step_response(rig: RigFile, config: ControlConfig, step_m: f64, duration_s: f64) -> StepResult {
-    let coefficients = |_m: f64, _t: f64| (0.0, 0.0);
-    let schedule = schedule_for(&rig, &config, &coefficients);
-    let at_s = 0.1;
-    let reference = Reference::single(Basic::Step {
-        amplitude_m: step_m,
-        at_s,
-    });
-    let mut lp = Loop::new(rig, config, schedule, ReferenceSource::Program(reference));
-    let mut measured = None;
-    let mut active_cycles = 0u64;
-    let total = ((at_s + duration_s + 1.0) * config.loop_hz) as u64;
-    for _ in 0..total {
-        let (out, truth) = lp.cycle();
-        if out.state == State::Active {
-            let t = active_cycles as f64 * lp.period_s;
-            active_cycles += 1;
-            if t >= at_s {
-                let m = measured
-                    .get_or_insert_with(|| StepMetrics::new(truth.piston_position_m, step_m, 0.01));
-                m.add(t - at_s, truth.piston_position_m);
-            }
-        }
-        if active_cycles as f64 * lp.period_s > at_s + duration_s {
-            break;
-        }
-    }
-    StepResult {
-        measured: measured.expect("the loop became active"),
-        predicted: predict_step(
-            &schedule,
-            step_m,
-            config.loop_hz,
-            config.delay_cycles,
-            duration_s,
-        ),
-    }
+    step_response_with(rig, config, step_m, duration_s)
 }
 
 fn no_dither() -> ControlConfig {
