@@ -11,11 +11,13 @@ use firmware_model::rig_file::{FaultConfig, RigFile};
 use hil_sim::harness::Harness;
 use hil_sim::node::{Clock, NodeConfig};
 
-/// One fidelity's figures.
+/// One fidelity's figures for one drive.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
 pub struct BenchResult {
     /// `paper` or `compressible`.
     pub fidelity: &'static str,
+    /// What the current does.
+    pub scenario: &'static str,
     /// Simulated seconds run.
     pub sim_s: f64,
     /// SYNC cycles run.
@@ -28,51 +30,71 @@ pub struct BenchResult {
     pub node_us_per_cycle: f64,
 }
 
-/// The benchmark current: ±1.5 × rated at 20 Hz.
-fn current_a(file: &RigFile, t_s: f64) -> f64 {
-    1.5 * file.pilot.rated_current_a * (std::f64::consts::TAU * 20.0 * t_s).sin()
-}
+/// The benchmark's current drives: name and current (A) at time t (s).
+#[allow(clippy::type_complexity)]
+const SCENARIOS: [(&str, fn(&RigFile, f64) -> f64); 2] = [
+    // ±1.5 × rated at 20 Hz: the spool crosses centre and hits the stoppers.
+    ("sine 1.5 x rated, 20 Hz", |file, t_s| {
+        1.5 * file.pilot.rated_current_a * (std::f64::consts::TAU * 20.0 * t_s).sin()
+    }),
+    // The spool within ±0.5 µm of centre, as in a position loop at rest:
+    // the `paper` model's stiffest regime (see docs/hil-sim.md).
+    ("near null, +-0.5 um, 5 Hz", |file, t_s| {
+        let amplitude_a = 0.5e-6 / file.hydraulics.spool_stroke_m * file.pilot.rated_current_a;
+        amplitude_a * (std::f64::consts::TAU * 5.0 * t_s).sin()
+    }),
+];
 
-/// Runs both fidelities on `file` for `sim_s` simulated seconds each.
+/// Runs both fidelities and both drives on `file` for `sim_s` simulated
+/// seconds each.
 pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>> {
     let cycles = (sim_s / period_s).round().max(1.0) as u64;
     let mut results = Vec::new();
     for fidelity in [Fidelity::Paper, Fidelity::Compressible] {
         let mut f = file.clone();
         f.plant.fidelity = fidelity;
-        f.validate()
-            .with_context(|| format!("the rig file with fidelity {fidelity:?}"))?;
-        let config = NodeConfig {
-            clock: Clock::Sync { period_s },
-            ..NodeConfig::default()
-        };
-        let mut h =
-            Harness::with_faults(config, &f, FaultConfig::NONE).context("building the nodes")?;
-        h.keep = false;
-        let period = Duration::from_secs_f64(period_s);
-        let start = Instant::now();
-        for k in 0..cycles {
-            let t = k as f64 * period_s;
-            h.cycle(Some((ControlWord::ACTIVE, current_a(&f, t))), period);
+        if let Err(e) = f.validate() {
+            // E.g. an internal step too long for the compressible model.
+            eprintln!(
+                "hil-sim bench: {} fidelity skipped: {e}",
+                hil_sim::experiment::fidelity_name(fidelity)
+            );
+            continue;
         }
-        let node_wall_s = start.elapsed().as_secs_f64();
-        let sim_done = h.node.sim_time_s();
+        for (scenario, current_a) in SCENARIOS {
+            let config = NodeConfig {
+                clock: Clock::Sync { period_s },
+                ..NodeConfig::default()
+            };
+            let mut h = Harness::with_faults(config, &f, FaultConfig::NONE)
+                .context("building the nodes")?;
+            h.keep = false;
+            let period = Duration::from_secs_f64(period_s);
+            let start = Instant::now();
+            for k in 0..cycles {
+                let t = k as f64 * period_s;
+                h.cycle(Some((ControlWord::ACTIVE, current_a(&f, t))), period);
+            }
+            let node_wall_s = start.elapsed().as_secs_f64();
+            let sim_done = h.node.sim_time_s();
 
-        let mut plant = Plant::new(&f).context("building the plant")?;
-        let start = Instant::now();
-        for k in 0..cycles {
-            let t = k as f64 * period_s;
-            plant.step(period_s, &Inputs::current(current_a(&f, t)));
+            let mut plant = Plant::new(&f).context("building the plant")?;
+            let start = Instant::now();
+            for k in 0..cycles {
+                let t = k as f64 * period_s;
+                plant.step(period_s, &Inputs::current(current_a(&f, t)));
+            }
+            let plant_wall_s = start.elapsed().as_secs_f64();
+            results.push(BenchResult {
+                fidelity: hil_sim::experiment::fidelity_name(fidelity),
+                scenario,
+                sim_s: sim_done,
+                cycles,
+                node_sim_s_per_wall_s: sim_done / node_wall_s,
+                plant_sim_s_per_wall_s: plant.time_s() / plant_wall_s,
+                node_us_per_cycle: node_wall_s / cycles as f64 * 1e6,
+            });
         }
-        let plant_wall_s = start.elapsed().as_secs_f64();
-        results.push(BenchResult {
-            fidelity: hil_sim::experiment::fidelity_name(fidelity),
-            sim_s: sim_done,
-            cycles,
-            node_sim_s_per_wall_s: sim_done / node_wall_s,
-            plant_sim_s_per_wall_s: plant.time_s() / plant_wall_s,
-            node_us_per_cycle: node_wall_s / cycles as f64 * 1e6,
-        });
     }
     Ok(results)
 }

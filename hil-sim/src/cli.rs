@@ -64,10 +64,12 @@ pub enum Command {
     /// Benchmark: simulated seconds per wall-clock second with --clock sync.
     ///
     /// Runs the nodes in process (no CAN) with a SYNC and a valve_command
-    /// every SYNC period, the valve ACTIVE and the current a ±1.5 × rated
-    /// sine at 20 Hz (so the spool crosses centre and hits the stoppers),
-    /// and prints how many simulated seconds pass per second of wall time,
-    /// for each fidelity; also the plant alone. Build with --release for
+    /// every SYNC period, the valve ACTIVE, and prints how many simulated
+    /// seconds pass per second of wall time, for each fidelity and two
+    /// currents: a ±1.5 × rated sine at 20 Hz (the spool crosses centre and
+    /// hits the stoppers) and a tiny one that keeps the spool within
+    /// ±0.5 µm of centre (a position loop at rest, the `paper` model's
+    /// stiffest regime); also the plant alone. Build with --release for
     /// meaningful figures.
     Bench(BenchArgs),
 }

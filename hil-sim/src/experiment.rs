@@ -121,6 +121,12 @@ pub struct MeasuredPoint {
     pub stroke_lengthened: bool,
     /// Largest |x| reached while measuring, m.
     pub max_excursion_m: f64,
+    /// Lowest chamber pressure while measuring (gauge), Pa. In `paper`
+    /// fidelity the incompressible model's implied pressure, which falls
+    /// below vacuum where a real rig would cavitate.
+    pub min_chamber_pressure_pa: f64,
+    /// Highest chamber pressure while measuring (gauge), Pa.
+    pub max_chamber_pressure_pa: f64,
     /// Periods settled before measuring.
     pub settle_periods: u32,
 }
@@ -338,6 +344,7 @@ pub fn measure_point(
     let (mut a1, mut b1) = (0.0, 0.0);
     let mut finite = true;
     let mut max_excursion_m: f64 = 0.0;
+    let (mut p_min, mut p_max) = (f64::INFINITY, f64::NEG_INFINITY);
     run_periods(
         &mut plant,
         &drive,
@@ -347,6 +354,8 @@ pub fn measure_point(
             let q = n.q_from_velocity(out.piston_velocity_m_s);
             finite &= q.is_finite();
             max_excursion_m = max_excursion_m.max(out.piston_position_m.abs());
+            p_min = p_min.min(out.pressure_a_pa.min(out.pressure_b_pa));
+            p_max = p_max.max(out.pressure_a_pa.max(out.pressure_b_pa));
             a1 += w * q * theta.sin();
             b1 += w * q * theta.cos();
         },
@@ -366,6 +375,8 @@ pub fn measure_point(
         piston_stroke_m: sim_file.plant.piston_stroke_m,
         stroke_lengthened,
         max_excursion_m,
+        min_chamber_pressure_pa: p_min,
+        max_chamber_pressure_pa: p_max,
         settle_periods,
     })
 }

@@ -56,9 +56,11 @@ fn main() -> ExitCode {
 fn init_logging() {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    use std::io::IsTerminal;
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_target(false)
         .init();
 }
@@ -211,6 +213,8 @@ fn frequency_response(args: &FrequencyResponseArgs) -> Result<()> {
                 "analytic_phase_deg": p.analytic_phase_rad.to_degrees(),
                 "piston_stroke_m": p.piston_stroke_m,
                 "max_excursion_m": p.max_excursion_m,
+                "min_chamber_pressure_pa": p.min_chamber_pressure_pa,
+                "max_chamber_pressure_pa": p.max_chamber_pressure_pa,
             })).collect::<Vec<_>>(),
         });
         writeln!(out, "{}", serde_json::to_string_pretty(&value)?)?;
@@ -218,35 +222,43 @@ fn frequency_response(args: &FrequencyResponseArgs) -> Result<()> {
         writeln!(
             out,
             "Frequency response (Fig. 12): fundamental of the piston velocity per unit y0\n\
-             fidelity {fidelity}, spool drive {drive}; analytic = trapezoid method (Eqs. 24-33)\n"
+             fidelity {fidelity}, spool drive {drive}; analytic = trapezoid method (Eqs. 24-33);\n\
+             supply {:.3} MPa (a chamber pressure below 0 gauge is one a real rig cannot reach)\n",
+            file.hydraulics.supply_pressure_pa * 1e-6
         )?;
         writeln!(
             out,
-            "{:>7}  {:>8}  {:>11}  {:>11}  {:>10}  {:>14}  {:>14}",
+            "{:>7}  {:>8}  {:>11}  {:>11}  {:>10}  {:>14}  {:>14}  {:>16}",
             "m Omega",
             "f, Hz",
             "measured q1",
             "analytic q1",
             "rel. diff",
             "meas. phi, deg",
-            "anal. phi, deg"
+            "anal. phi, deg",
+            "p_a,b range, MPa"
         )?;
         writeln!(
             out,
-            "{:->7}  {:->8}  {:->11}  {:->11}  {:->10}  {:->14}  {:->14}",
-            "", "", "", "", "", "", ""
+            "{:->7}  {:->8}  {:->11}  {:->11}  {:->10}  {:->14}  {:->14}  {:->16}",
+            "", "", "", "", "", "", "", ""
         )?;
         for p in &points {
             writeln!(
                 out,
-                "{:>7}  {:>8.2}  {:>11.5}  {:>11.5}  {:>+10.2e}  {:>14.2}  {:>14.2}",
+                "{:>7}  {:>8.2}  {:>11.5}  {:>11.5}  {:>+10.2e}  {:>14.2}  {:>14.2}  {:>16}",
                 p.m_omega,
                 p.frequency_hz,
                 p.measured_gain,
                 p.analytic_gain,
                 p.relative_difference(),
                 p.measured_phase_rad.to_degrees(),
-                p.analytic_phase_rad.to_degrees()
+                p.analytic_phase_rad.to_degrees(),
+                format!(
+                    "{:.2} .. {:.2}",
+                    p.min_chamber_pressure_pa * 1e-6,
+                    p.max_chamber_pressure_pa * 1e-6
+                )
             )?;
         }
     }
@@ -280,19 +292,20 @@ fn bench_command(args: &BenchArgs) -> Result<()> {
         )?;
         writeln!(
             out,
-            "{:>12}  {:>10}  {:>22}  {:>18}  {:>14}",
-            "fidelity", "sim, s", "node (SYNC+command)", "plant alone", "us per cycle"
+            "{:>12}  {:>25}  {:>8}  {:>20}  {:>12}  {:>12}",
+            "fidelity", "current", "sim, s", "node (SYNC+command)", "plant alone", "us per cycle"
         )?;
         writeln!(
             out,
-            "{:->12}  {:->10}  {:->22}  {:->18}  {:->14}",
-            "", "", "", "", ""
+            "{:->12}  {:->25}  {:->8}  {:->20}  {:->12}  {:->12}",
+            "", "", "", "", "", ""
         )?;
         for r in &results {
             writeln!(
                 out,
-                "{:>12}  {:>10.3}  {:>21.1}x  {:>17.1}x  {:>14.2}",
+                "{:>12}  {:>25}  {:>8.3}  {:>19.1}x  {:>11.1}x  {:>12.2}",
                 r.fidelity,
+                r.scenario,
                 r.sim_s,
                 r.node_sim_s_per_wall_s,
                 r.plant_sim_s_per_wall_s,

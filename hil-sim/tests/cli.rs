@@ -140,9 +140,9 @@ fn bench_prints_both_fidelities() {
     let text = stdout_of(hil_sim().args(["bench", "--sim-seconds", "0.02", "--json"]));
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     let rows = v.as_array().unwrap();
-    assert_eq!(rows.len(), 2);
+    assert_eq!(rows.len(), 4);
     assert_eq!(rows[0]["fidelity"], "paper");
-    assert_eq!(rows[1]["fidelity"], "compressible");
+    assert_eq!(rows[2]["fidelity"], "compressible");
     for r in rows {
         assert!(r["node_sim_s_per_wall_s"].as_f64().unwrap() > 0.0);
         assert_eq!(r["cycles"].as_u64(), Some(20));

@@ -31,7 +31,7 @@ pub use config::{
     PressureSensorConfig, SensorConfig, RK4_STABILITY_LIMIT,
 };
 pub use hydraulics::{HydraulicState, Hydraulics, MAX_HALVINGS, STIFFNESS_LIMIT};
-pub use pilot::{PilotStage, SpoolPath, SPOOL_PATH_POINTS};
+pub use pilot::{PilotStage, SpoolPath, SETTLED_FRACTION, SPOOL_PATH_POINTS};
 pub use sensors::{GaussianNoise, Measurements, SensedTruth, Sensors, Xoshiro256StarStar};
 
 use crate::rig::Rig;

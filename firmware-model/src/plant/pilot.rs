@@ -18,7 +18,12 @@
 //! The solution of this piecewise-linear ODE is closed form (a line, then
 //! an exponential, then rest at a stopper), so [`PilotStage::advance`] is
 //! exact for any step and reports its path as a few straight pieces for the
-//! hydraulics.
+//! hydraulics. The one exception is the end of the exponential: within
+//! [`SETTLED_FRACTION`] of the stroke of its target the spool is put on the
+//! target. Otherwise a spool returning to centre would decay for ever through
+//! ever smaller (and, for the `paper` hydraulics, ever stiffer) openings into
+//! subnormal numbers, and a disabled valve would cost the integrator some
+//! 30 times more than an open one.
 
 use crate::plant::config::PilotConfig;
 use crate::rig::Rig;
@@ -26,6 +31,11 @@ use crate::rig::Rig;
 /// Most points a [`SpoolPath`] holds: start, end of slewing, stopper
 /// contact, end.
 pub const SPOOL_PATH_POINTS: usize = 4;
+
+/// Distance from its target, as a fraction of the spool stroke, at which
+/// the spool's exponential approach is taken as arrived (1e-9: 0.6 pm for
+/// the Fig. 11 valve, 10⁻⁵ of the default sensor's resolution).
+pub const SETTLED_FRACTION: f64 = 1.0e-9;
 
 /// The spool's motion during one step as a polyline: times (from the start
 /// of the step, s) and positions (m). Exact at every point; between points
@@ -222,7 +232,10 @@ impl PilotStage {
             path.push(dt_s, stop);
             self.spool_m = stop;
         } else {
-            let end = self.clip(free(dt_s));
+            let mut end = self.clip(free(dt_s));
+            if (end - target).abs() <= SETTLED_FRACTION * self.stroke_m {
+                end = target;
+            }
             path.push(dt_s, end);
             self.spool_m = end;
         }
@@ -258,6 +271,24 @@ mod tests {
                 exact.spool_m()
             );
         }
+    }
+
+    #[test]
+    fn a_centring_spool_arrives_at_centre() {
+        let mut pilot = PilotStage::new(&Rig::FIG11, &PilotConfig::DEFAULT);
+        pilot.advance(1.0e-3, 0.02, true);
+        // 0.25 ms slewing, then 0.3 mm · exp(−t/0.25 ms) reaches 0.6 pm
+        // after ln(5e8) = 20 time constants.
+        let mut steps = 0;
+        while pilot.spool_m() != 0.0 {
+            pilot.advance(1.0e-5, 0.0, false);
+            steps += 1;
+            assert!(steps < 1000, "{}", pilot.spool_m());
+        }
+        assert!((500..=560).contains(&steps), "{steps}");
+        // And stays there exactly.
+        pilot.advance(1.0, 0.0, true);
+        assert_eq!(pilot.spool_m(), 0.0);
     }
 
     #[test]
