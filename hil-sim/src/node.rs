@@ -408,7 +408,12 @@ impl Node {
             return self.state.epoch;
         }
         if let (Clock::Wall, Some(deadline_s)) = (self.config.clock, self.wall_deadline_s()) {
-            let at = self.state.epoch + Duration::from_secs_f64(deadline_s.max(0.0));
+            // 1 µs late rather than a rounding early: `on_tick` at this
+            // instant must find the deadline passed, or a caller that waits
+            // for it would be called again at once.
+            let at = self.state.epoch
+                + Duration::from_secs_f64(deadline_s.max(0.0))
+                + Duration::from_micros(1);
             next = next.min(at);
         }
         next

@@ -486,3 +486,36 @@ fn invalid_configuration_is_rejected() {
     file.hydraulics.load_mass_kg = -1.0;
     assert!(Node::new(NodeConfig::default(), &file, Duration::ZERO).is_err());
 }
+
+#[test]
+fn the_wall_deadline_is_never_reported_early() {
+    // Whatever the epoch and the command times, on_tick at poll_timeout
+    // finds the receive timeout passed (no busy loop on a rounding).
+    let codec = Codec::new(NodeIds::DEFAULT);
+    for (k, epoch_s) in [0.0, 0.1, 1.0 / 3.0, 12_345.678_901, 1.0e6 + 0.3]
+        .iter()
+        .enumerate()
+    {
+        let epoch = Duration::from_secs_f64(*epoch_s);
+        let mut node = Node::new(NodeConfig::default(), &ideal(), epoch).unwrap();
+        node.on_tick(epoch);
+        let at = epoch + Duration::from_nanos(1_234_567 * (k as u64 + 1) + 7);
+        let command = codec
+            .emit(&Message::ValveCommand(ValveCommand {
+                control_word: ControlWord::ACTIVE,
+                current_setpoint_a: 0.0,
+                sync_counter: SyncCounter::FIRST,
+            }))
+            .unwrap();
+        node.on_frame(at, &command);
+        let due = node.poll_timeout();
+        assert!(due > at + Duration::from_millis(19), "{due:?}");
+        node.on_tick(due);
+        assert_eq!(
+            node.state().valve.state,
+            DeviceState::Fault,
+            "epoch {epoch_s}"
+        );
+        assert!(due <= at + Duration::from_micros(20_002), "{:?}", due - at);
+    }
+}
