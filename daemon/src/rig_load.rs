@@ -19,10 +19,7 @@ pub fn load(path: Option<&Path>) -> Result<RigFile> {
 
 /// Parses and validates rig-file text.
 pub fn parse(text: &str) -> Result<RigFile> {
-    let rig: RigFile =
-        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
-    rig.validate()?;
-    Ok(rig)
+    Ok(RigFile::from_toml(text)?)
 }
 
 #[cfg(test)]

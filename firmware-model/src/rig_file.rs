@@ -392,3 +392,28 @@ mod tests {
         assert!(faults.any());
     }
 }
+
+/// Why rig-file TOML text was rejected (with the `toml` feature).
+#[cfg(feature = "toml")]
+#[derive(Debug, Error)]
+pub enum RigFileTomlError {
+    /// Not TOML, an unknown key, or a value of the wrong type; toml's
+    /// message names the line, the column and the key.
+    #[error("{0}")]
+    Syntax(String),
+    /// Well-formed, but a value is out of range.
+    #[error(transparent)]
+    Invalid(#[from] RigFileError),
+}
+
+#[cfg(feature = "toml")]
+impl RigFile {
+    /// Parses and validates rig-file TOML text: what `servod` and `hil-sim`
+    /// read with `--rig`.
+    pub fn from_toml(text: &str) -> Result<RigFile, RigFileTomlError> {
+        let file: RigFile = toml::from_str(text)
+            .map_err(|e| RigFileTomlError::Syntax(e.to_string().trim_end().into()))?;
+        file.validate()?;
+        Ok(file)
+    }
+}

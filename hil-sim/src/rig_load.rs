@@ -28,10 +28,7 @@ pub fn load(path: Option<&Path>, fidelity: Option<Fidelity>) -> Result<RigFile> 
 
 /// Parses and validates rig-file text.
 pub fn parse(text: &str) -> Result<RigFile> {
-    let file: RigFile =
-        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
-    file.validate()?;
-    Ok(file)
+    Ok(RigFile::from_toml(text)?)
 }
 
 #[cfg(test)]
