@@ -2,6 +2,17 @@
 //! it (same thread setup, same code path, same codec), with the bus
 //! replaced by an in-process loopback to firmware-model's plant on another
 //! thread, so that it runs on machines without CAN. Figures, not asserts.
+//!
+//! The simulated rig's thread stands for the valve and sensor nodes, which
+//! on a real bus answer each SYNC in bounded time whatever the controller's
+//! machine is doing; so when the loop runs under SCHED_FIFO at priority p,
+//! the rig's thread is put at p − 1 (otherwise, on a loaded machine, the
+//! normal scheduler delays its answers past the receive window and the
+//! figures describe that, not the loop). `--vs-cyclictest` runs cyclictest
+//! with the same interval, policy, priority, affinity and memory locking,
+//! and, like servod, without a /dev/cpu_dma_latency request.
+//!
+//! See docs/performance.md for the figures of one machine.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -11,6 +22,9 @@ use serde::Serialize;
 
 use crate::output::print_json;
 use crate::run::{self, loopback, rt::RtSettings, telemetry::Percentiles, LoopFigures};
+
+/// The name `loopback::pair` gives the simulated rig's thread.
+const RIG_THREAD_NAME: &str = "sim-rig";
 
 /// Arguments of `servod bench`.
 #[derive(Debug, clap::Args)]
@@ -47,6 +61,13 @@ pub struct LoopArgs {
     /// priority and duration before and after, and compare.
     #[arg(long)]
     vs_cyclictest: bool,
+    /// Do not fault on missing feedback or overruns (raises
+    /// control.feedback_timeout_cycles and overrun_fault_count), so that a
+    /// stall of the machine does not end the active phase and every cycle
+    /// measured is an active one. `servod run` would have faulted; the
+    /// report still counts the overruns and the missing feedback.
+    #[arg(long)]
+    keep_active: bool,
     /// servod.toml for the controller settings (default: built-in).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
@@ -70,24 +91,47 @@ struct CyclictestFigures {
 struct Report {
     hz: f64,
     seconds: f64,
+    /// Cycles run.
     cycles: u64,
+    /// Actual minus scheduled wake time of each cycle.
     wakeup_latency_us: Percentiles,
+    /// End of the receive window to the last frame sent (controller + sends).
     compute_us: Percentiles,
+    /// SYNC sent to the last feedback frame received (the simulated rig's
+    /// answer time; cycles whose feedback was incomplete are left out).
     receive_latency_us: Percentiles,
+    /// Cycles that ended after the next cycle's deadline.
     overruns: u64,
+    /// Deadlines at which no cycle started: the slots an overrun skipped
+    /// (the loop does not burst to catch up).
     missed_deadlines: u64,
+    /// Cycles whose position or valve status had not arrived by the
+    /// receive deadline.
+    missing_feedback: u64,
+    /// The loop thread ran under SCHED_FIFO.
     sched_fifo: bool,
+    /// mlockall was in effect.
     mlockall: bool,
+    /// The simulated rig's thread ran under SCHED_FIFO (at priority − 1).
+    rig_sched_fifo: bool,
+    /// `--keep-active`: faults on missing feedback and overruns were off.
+    keep_active: bool,
+    /// The controller's state at the end (`active` unless it faulted).
+    final_state: String,
+    /// Its fault code (0: none).
+    fault_code: u16,
     cyclictest: Vec<CyclictestFigures>,
     ratio_to_cyclictest: Option<Ratios>,
 }
 
+/// Ours over the mean of cyclictest's runs; `None` where cyclictest's
+/// figure is 0 (its resolution is 1 µs).
 #[derive(Serialize)]
 struct Ratios {
-    p50: f64,
-    p99: f64,
-    p999: f64,
-    max: f64,
+    p50: Option<f64>,
+    p99: Option<f64>,
+    p999: Option<f64>,
+    max: Option<f64>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -97,48 +141,95 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn bench_loop(a: LoopArgs) -> Result<()> {
-    if !(a.hz > 0.0 && a.seconds > 0.0) {
+    if !(a.hz.is_finite() && a.hz > 0.0 && a.seconds.is_finite() && a.seconds > 0.0) {
         bail!(
-            "--hz and --seconds must be > 0 (got {} and {})",
+            "--hz and --seconds must be finite and > 0 (got {} and {})",
             a.hz,
             a.seconds
         );
     }
+    if !(0..=99).contains(&a.priority) {
+        bail!(
+            "--priority = {} is out of range: 1..=99 for SCHED_FIFO, 0 for the normal scheduler",
+            a.priority
+        );
+    }
     let mut prepared = run::prepare(a.config.as_deref(), None, "sine:0.002:5@0.1")?;
-    prepared.loaded.config.control.loop_hz = a.hz;
-    prepared.loaded.config.control.validate()?;
+    let control = &mut prepared.loaded.config.control;
+    control.loop_hz = a.hz;
+    if a.keep_active {
+        control.feedback_timeout_cycles = u32::MAX;
+        control.overrun_fault_count = u32::MAX;
+    }
+    control.validate()?;
+    if let Err(e) = run::check_bus_load(&prepared.loaded) {
+        // The loopback bus has no bit rate; servod run would refuse.
+        tracing::warn!("{e:#} (servod run would refuse this rate; the bench runs it anyway)");
+    }
     prepared.schedule =
         run::schedule_for(&prepared.loaded.rig, &prepared.loaded.config.control, None)?;
     let period_s = 1.0 / a.hz;
+    let max_cycles = ((a.seconds * a.hz).round() as u64).max(1);
+    let cyclictest_args = CyclictestArgs {
+        hz: a.hz,
+        priority: a.priority,
+        cpu: a.cpu,
+        mlockall: !a.no_mlock,
+        seconds: a.seconds,
+    };
     let mut cyclictest = Vec::new();
     if a.vs_cyclictest {
-        cyclictest.push(run_cyclictest("before", a.hz, a.priority, a.seconds)?);
+        cyclictest.push(run_cyclictest("before", &cyclictest_args)?);
     }
-    let (bus, _rig) = loopback::pair(
+    let (bus, rig_thread) = loopback::pair(
         prepared.loaded.rig.clone(),
         prepared.loaded.config.nodes,
         period_s,
     )?;
+    let rig_sched_fifo = if a.priority > 0 {
+        match raise_thread(RIG_THREAD_NAME, (a.priority - 1).max(1)) {
+            Ok(()) => true,
+            Err(e) => {
+                tracing::warn!(
+                    "the simulated rig's thread stays under the normal scheduler ({e}); \
+                     on a loaded machine its answers may miss the receive window"
+                );
+                false
+            }
+        }
+    } else {
+        false
+    };
     let settings = RtSettings {
         priority: (a.priority > 0).then_some(a.priority),
         cpu: a.cpu,
         lock_memory: !a.no_mlock,
         receive_deadline_fraction: prepared.loaded.config.realtime.receive_deadline_fraction,
-        max_cycles: Some((a.seconds * a.hz).round() as u64),
+        max_cycles: Some(max_cycles),
     };
     let summary = run::supervise(prepared, bus, settings, None, None)?;
+    drop(rig_thread);
     if a.vs_cyclictest {
-        cyclictest.push(run_cyclictest("after", a.hz, a.priority, a.seconds)?);
+        cyclictest.push(run_cyclictest("after", &cyclictest_args)?);
     }
+    let counter = |name: &str| {
+        summary
+            .counters
+            .iter()
+            .find(|(n, _)| n == name)
+            .map_or(0, |(_, v)| *v)
+    };
+    let missing_feedback = counter("missing_feedback");
     let l: LoopFigures = summary.loop_figures;
     let ratio_to_cyclictest = (!cyclictest.is_empty()).then(|| {
         let n = cyclictest.len() as f64;
         let mean = |f: fn(&CyclictestFigures) -> f64| cyclictest.iter().map(f).sum::<f64>() / n;
+        let ratio = |ours: f64, theirs: f64| (theirs > 0.0).then(|| ours / theirs);
         Ratios {
-            p50: l.wakeup_latency_us.p50 / mean(|c| c.p50_us),
-            p99: l.wakeup_latency_us.p99 / mean(|c| c.p99_us),
-            p999: l.wakeup_latency_us.p999 / mean(|c| c.p999_us),
-            max: l.wakeup_latency_us.max / mean(|c| c.max_us),
+            p50: ratio(l.wakeup_latency_us.p50, mean(|c| c.p50_us)),
+            p99: ratio(l.wakeup_latency_us.p99, mean(|c| c.p99_us)),
+            p999: ratio(l.wakeup_latency_us.p999, mean(|c| c.p999_us)),
+            max: ratio(l.wakeup_latency_us.max, mean(|c| c.max_us)),
         }
     });
     let report = Report {
@@ -149,23 +240,35 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         compute_us: l.compute_us,
         receive_latency_us: l.receive_latency_us,
         overruns: l.overruns,
-        missed_deadlines: l.overruns,
+        // The loop ends at slot max_cycles (nothing here stops the
+        // controller), so every slot without a cycle was skipped.
+        missed_deadlines: max_cycles.saturating_sub(l.cycles),
+        missing_feedback,
         sched_fifo: l.sched_fifo,
         mlockall: l.mlockall,
+        rig_sched_fifo,
+        keep_active: a.keep_active,
+        final_state: summary.final_state,
+        fault_code: summary.fault_code,
         cyclictest,
         ratio_to_cyclictest,
     };
     if a.json {
         return print_json(&report);
     }
+    print_report(&report);
+    Ok(())
+}
+
+fn print_report(report: &Report) {
     let w = &report.wakeup_latency_us;
     println!(
         "servod bench loop: {} Hz for {} s ({} cycles), loopback bus to the simulated rig",
-        a.hz, a.seconds, report.cycles
+        report.hz, report.seconds, report.cycles
     );
     println!(
-        "  SCHED_FIFO {}  mlockall {}",
-        report.sched_fifo, report.mlockall
+        "  SCHED_FIFO {}  mlockall {}  rig thread SCHED_FIFO {}",
+        report.sched_fifo, report.mlockall, report.rig_sched_fifo
     );
     println!(
         "  wake-up latency, us   p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
@@ -176,7 +279,25 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         "  compute, us           p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
         c.p50, c.p99, c.p999, c.max
     );
-    println!("  overruns              {}", report.overruns);
+    let r = &report.receive_latency_us;
+    println!(
+        "  receive, us           p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
+        r.p50, r.p99, r.p999, r.max
+    );
+    println!(
+        "  overruns {}  missed deadlines {}  missing feedback {}",
+        report.overruns, report.missed_deadlines, report.missing_feedback
+    );
+    println!(
+        "  final state           {} (fault code {:#06x}){}",
+        report.final_state,
+        report.fault_code,
+        if report.keep_active {
+            ", --keep-active"
+        } else {
+            ""
+        }
+    );
     for ct in &report.cyclictest {
         println!(
             "  cyclictest ({:6})   p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
@@ -184,32 +305,93 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         );
     }
     if let Some(r) = &report.ratio_to_cyclictest {
+        let f = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.2}"));
         println!(
-            "  ours / cyclictest     p50 {:.2}  p99 {:.2}  p99.9 {:.2}  max {:.2}",
-            r.p50, r.p99, r.p999, r.max
+            "  ours / cyclictest     p50 {}  p99 {}  p99.9 {}  max {}",
+            f(r.p50),
+            f(r.p99),
+            f(r.p999),
+            f(r.max)
         );
     }
-    Ok(())
+}
+
+/// Puts the thread of this process named `name` under SCHED_FIFO at
+/// `priority`. The thread names itself when it starts, so this waits up to
+/// 1 s for it to appear.
+fn raise_thread(name: &str, priority: i32) -> std::io::Result<()> {
+    for _ in 0..100 {
+        for entry in std::fs::read_dir("/proc/self/task")? {
+            let entry = entry?;
+            let comm = std::fs::read_to_string(entry.path().join("comm")).unwrap_or_default();
+            if comm.trim_end() != name {
+                continue;
+            }
+            let tid: libc::pid_t = entry
+                .file_name()
+                .to_string_lossy()
+                .parse()
+                .map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidData))?;
+            let param = libc::sched_param {
+                sched_priority: priority,
+            };
+            // SAFETY: `tid` is a thread of this process and `param` is valid.
+            if unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) } != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            return Ok(());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    Err(std::io::Error::new(
+        std::io::ErrorKind::NotFound,
+        format!("no thread named {name}"),
+    ))
+}
+
+/// What cyclictest is run with: the loop's own settings.
+struct CyclictestArgs {
+    hz: f64,
+    priority: i32,
+    cpu: Option<usize>,
+    mlockall: bool,
+    seconds: f64,
+}
+
+/// cyclictest's arguments for `c`: one thread, the loop's interval, its
+/// policy (SCHED_FIFO at its priority, or SCHED_OTHER: cyclictest then must
+/// not be given `--priority`, which it would take as FIFO), its CPU and
+/// memory locking, and a 1 µs histogram up to 100 ms. `--laptop`: like
+/// servod, cyclictest then holds no /dev/cpu_dma_latency request (which
+/// would keep the CPUs out of deep idle states and flatter the floor).
+fn cyclictest_command_args(c: &CyclictestArgs) -> Vec<String> {
+    let interval_us = ((1e6 / c.hz).round() as u64).max(1);
+    let mut args = vec![
+        "--quiet".to_string(),
+        "--threads=1".to_string(),
+        format!("--interval={interval_us}"),
+        format!("--duration={}", (c.seconds.ceil() as u64).max(1)),
+        "--histogram=100000".to_string(),
+        "--laptop".to_string(),
+    ];
+    if c.priority > 0 {
+        args.push(format!("--priority={}", c.priority));
+    } else {
+        args.push("--policy=other".to_string());
+    }
+    if c.mlockall {
+        args.push("--mlockall".to_string());
+    }
+    if let Some(cpu) = c.cpu {
+        args.push(format!("--affinity={cpu}"));
+    }
+    args
 }
 
 /// Runs cyclictest with a histogram and reads its percentiles.
-fn run_cyclictest(
-    when: &'static str,
-    hz: f64,
-    priority: i32,
-    seconds: f64,
-) -> Result<CyclictestFigures> {
-    let interval_us = (1e6 / hz).round() as u64;
+fn run_cyclictest(when: &'static str, c: &CyclictestArgs) -> Result<CyclictestFigures> {
     let out = Command::new("cyclictest")
-        .args([
-            "--quiet",
-            "--mlockall",
-            "--threads=1",
-            &format!("--priority={}", priority.max(1)),
-            &format!("--interval={interval_us}"),
-            &format!("--duration={}", seconds.ceil() as u64),
-            "--histogram=100000",
-        ])
+        .args(cyclictest_command_args(c))
         .output()
         .context("running cyclictest (install Debian's rt-tests: apt-get install rt-tests)")?;
     if !out.status.success() {
@@ -222,39 +404,48 @@ fn run_cyclictest(
 }
 
 /// Parses cyclictest's `--histogram` output (one "latency count" line per
-/// µs bucket, then "# Min/Avg/Max Latencies").
+/// µs bucket, then "# Min/Avg/Max Latencies" and "# Histogram Overflows",
+/// the samples beyond the last bucket: a quantile that falls among them is
+/// the maximum).
 fn parse_cyclictest(when: &'static str, text: &str) -> Result<CyclictestFigures> {
     let mut buckets: Vec<(f64, u64)> = Vec::new();
     let (mut min, mut avg, mut max) = (f64::NAN, f64::NAN, f64::NAN);
+    let mut overflows = 0u64;
     for line in text.lines() {
-        let mut fields = line.split_whitespace();
-        if line.starts_with('#') {
-            let rest: Vec<&str> = line.split(':').collect();
-            let value = rest
-                .get(1)
-                .and_then(|v| v.split_whitespace().next())
-                .and_then(|v| v.parse::<f64>().ok());
-            if line.starts_with("# Min Latencies") {
-                min = value.unwrap_or(f64::NAN);
-            } else if line.starts_with("# Avg Latencies") {
-                avg = value.unwrap_or(f64::NAN);
-            } else if line.starts_with("# Max Latencies") {
-                max = value.unwrap_or(f64::NAN);
+        if let Some(comment) = line.strip_prefix('#') {
+            let Some((key, value)) = comment.split_once(':') else {
+                continue;
+            };
+            let value = value.split_whitespace().next().unwrap_or_default();
+            let number = value.parse::<f64>().unwrap_or(f64::NAN);
+            match key.trim() {
+                "Min Latencies" => min = number,
+                "Avg Latencies" => avg = number,
+                "Max Latencies" => max = number,
+                "Histogram Overflows" => overflows = value.parse().unwrap_or(0),
+                _ => {}
             }
             continue;
         }
+        let mut fields = line.split_whitespace();
         if let (Some(l), Some(c)) = (fields.next(), fields.next()) {
             if let (Ok(l), Ok(c)) = (l.parse::<f64>(), c.parse::<u64>()) {
                 buckets.push((l, c));
             }
         }
     }
-    let total: u64 = buckets.iter().map(|b| b.1).sum();
+    let in_buckets: u64 = buckets.iter().map(|b| b.1).sum();
+    let total = in_buckets + overflows;
     if total == 0 {
         bail!("cyclictest printed no histogram");
     }
+    let beyond = if max.is_finite() {
+        max
+    } else {
+        buckets.last().map_or(f64::NAN, |b| b.0 + 1.0)
+    };
     let quantile = |q: f64| {
-        let target = (q * total as f64).ceil() as u64;
+        let target = ((q * total as f64).ceil() as u64).max(1);
         let mut acc = 0;
         for (l, c) in &buckets {
             acc += c;
@@ -262,7 +453,7 @@ fn parse_cyclictest(when: &'static str, text: &str) -> Result<CyclictestFigures>
                 return *l;
             }
         }
-        buckets.last().map_or(f64::NAN, |b| b.0)
+        beyond
     };
     Ok(CyclictestFigures {
         when,
@@ -285,5 +476,51 @@ mod tests {
         let f = parse_cyclictest("before", text).unwrap();
         assert_eq!((f.min_us, f.avg_us, f.max_us), (1.0, 2.0, 10.0));
         assert_eq!((f.p50_us, f.p99_us, f.p999_us), (2.0, 3.0, 10.0));
+    }
+
+    #[test]
+    fn overflows_count_towards_the_quantiles() {
+        // 990 samples at 5 us, 10 beyond the histogram: p99.9 is the max.
+        let text = "# /dev/cpu_dma_latency set to 0us\n000005 000990\n# Total: 000001000\n# Min Latencies: 00005\n# Avg Latencies: 00150\n# Max Latencies: 123456\n# Histogram Overflows: 00010\n# Histogram Overflow at cycle number:\n# Thread 0: 00001 00002\n";
+        let f = parse_cyclictest("after", text).unwrap();
+        assert_eq!((f.p50_us, f.p99_us), (5.0, 5.0));
+        assert_eq!((f.p999_us, f.max_us), (123456.0, 123456.0));
+    }
+
+    #[test]
+    fn no_histogram_is_an_error() {
+        assert!(parse_cyclictest("before", "# Total: 0\n").is_err());
+    }
+
+    #[test]
+    fn cyclictest_follows_the_loop_settings() {
+        let mut c = CyclictestArgs {
+            hz: 1000.0,
+            priority: 80,
+            cpu: Some(1),
+            mlockall: true,
+            seconds: 2.5,
+        };
+        let args = cyclictest_command_args(&c);
+        for a in [
+            "--interval=1000",
+            "--duration=3",
+            "--priority=80",
+            "--mlockall",
+            "--affinity=1",
+            "--laptop",
+        ] {
+            assert!(args.iter().any(|x| x == a), "{a} missing from {args:?}");
+        }
+        // Under the normal scheduler, no --priority (cyclictest would take
+        // it as SCHED_FIFO) and no mlockall when the loop does not lock.
+        c.priority = 0;
+        c.mlockall = false;
+        c.cpu = None;
+        let args = cyclictest_command_args(&c);
+        assert!(args.iter().any(|x| x == "--policy=other"));
+        assert!(!args.iter().any(|x| x.starts_with("--priority")
+            || x == "--mlockall"
+            || x.starts_with("--affinity")));
     }
 }
