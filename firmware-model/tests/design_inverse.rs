@@ -21,7 +21,7 @@ fn spec_strategy() -> impl Strategy<Value = Specification> {
         -5.0f64..-2.0, // log10 y_a, m
         0.0f64..4.0,   // log10 ω_m, rad/s
         -1.0f64..3.0,  // log10 M_l, kg
-        0.0f64..1.0,   // F_l as a fraction of 1000 N
+        0.0f64..100.0, // F_l per the inertial force M_l v_m ω_m
         0.3f64..1.0,   // C_q
         700.0f64..1000.0,
     )
@@ -30,7 +30,13 @@ fn spec_strategy() -> impl Strategy<Value = Specification> {
             max_spool_m: 10f64.powf(y),
             bandwidth_rad_s: 10f64.powf(w),
             load_mass_kg: 10f64.powf(m),
-            friction_n: 1000.0 * f,
+            // The round trip passes through p_s − F_l/A_a, which loses
+            // digits in proportion to F_l/(A_a p_s − F_l) (Eq. 53): with
+            // friction a million times the force that drives the load at the
+            // rated bandwidth, 1e-9 is out of reach of f64 (found by
+            // proptest: 2e-8 at F_l/(M v ω) = 2e6). A servo's friction is at
+            // most ~100 times that force, which is what is sampled.
+            friction_n: f * 10f64.powf(m) * 10f64.powf(v) * 10f64.powf(w),
             discharge_coefficient: cq,
             oil_density_kg_m3: rho,
         })
