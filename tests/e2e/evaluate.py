@@ -487,6 +487,22 @@ def common(ctx, name, figs, expect_rc=0):
     return s, rows
 
 
+def feedback_lateness(frames, loop_hz):
+    """How late hil-sim's valve_status answered each SYNC on the bus: (p99,
+    max) in s and how many answers came more than one period late."""
+    sent = {}
+    lat = []
+    for f in frames:
+        if f.id == SYNC and len(f.data) == 1:
+            sent[f.data[0]] = f.t
+        elif f.id == VALVE_STATUS and len(f.data) == 7 and f.data[6] in sent:
+            lat.append(f.t - sent.pop(f.data[6]))
+    lat.sort()
+    if not lat:
+        return 0.0, 0.0, 0
+    return lat[min(len(lat) - 1, int(0.99 * len(lat)))], lat[-1], sum(1 for x in lat if x > 1.0 / loop_hz)
+
+
 def timing_text(figs):
     return (
         f"{figs['cycles']} cycles, {figs['overruns']} overruns, {figs['missing_feedback']} incomplete, "
@@ -1025,7 +1041,17 @@ def main():
                 raise Fail(f"evaluation could not start: {setup_error}")
             if args.harness_rc not in (0,) and not os.path.exists(os.path.join(args.out, f"{name}.events")):
                 raise Fail(f"tests/vm/run-on-vcan exited {args.harness_rc} before this scenario ran")
-            line = SCENARIOS[name](ctx, name, figs)
+            try:
+                line = SCENARIOS[name](ctx, name, figs)
+            except Fail as e:
+                # Say so when the guest could not keep real time: hil-sim
+                # (the plant) answering SYNCs a period or more late.
+                if ctx.exists(name, "log") and name != "replay":
+                    p99, worst, late = feedback_lateness(read_log(ctx.path(name, "log")), ctx.loop_hz)
+                    if late:
+                        raise Fail(f"{e} [hil-sim answered {late} SYNCs more than a period late, up to "
+                                   f"{worst * 1e3:.0f} ms: the guest fell behind real time]") from e
+                raise
             print(f"PASS {name}: {line}")
             passed += 1
             results[name] = {"pass": True, "summary": line, "figures": figs}
