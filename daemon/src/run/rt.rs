@@ -205,7 +205,7 @@ pub fn run_loop(
             match frame.kind {
                 RxKind::Data => controller.on_frame(frame.id, frame.data()),
                 RxKind::Error => bus_errors += 1,
-                RxKind::Foreign => controller.on_frame(0xFFFF, &[]),
+                RxKind::Foreign => controller.on_foreign_frame(),
             }
             if controller.feedback_complete() {
                 receive_latency_ns = (rt_sys::now_ns() - sync_sent) as i64;

@@ -219,6 +219,12 @@ impl Controller {
         }
     }
 
+    /// Takes a frame that is not a classic 11-bit data frame (an extended id
+    /// or a remote frame): counted as malformed, nothing else.
+    pub fn on_foreign_frame(&mut self) {
+        self.counters.malformed += 1;
+    }
+
     fn count_freshness(&mut self, position: bool, received: SyncCounter) -> bool {
         let tracker = if position {
             &mut self.position_tracker

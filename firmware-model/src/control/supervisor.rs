@@ -11,7 +11,8 @@
 //! disable bit (the valve centres its spool, its fail-safe), announces the
 //! fault once with its own EMCY, and stays there until an operator reset
 //! (which sends the CiA 301 "error reset" EMCY, code 0, and returns to
-//! `init`).
+//! `init`). In `init`, a valve that reports a latched fault is sent rising
+//! edges of the control word's reset bit until it clears.
 
 use crate::control::config::ControlConfig;
 use crate::protocol::{ControlWord, ControllerState, EmcyCode};
@@ -108,6 +109,7 @@ pub struct Supervisor {
     overrun_level: f64,
     stop_cycles: u32,
     stop_total: u32,
+    reset_edge: bool,
 }
 
 impl Supervisor {
@@ -121,6 +123,7 @@ impl Supervisor {
             overrun_level: 0.0,
             stop_cycles: 0,
             stop_total: 0,
+            reset_edge: false,
         }
     }
 
@@ -192,7 +195,14 @@ impl Supervisor {
             }
             State::Stopped => {}
         }
+        // A valve that latched a fault (e.g. its own receive timeout while
+        // servod was away) clears it on a rising edge of the control word's
+        // reset bit (CiA 408): in init, toggle it until the fault is gone.
+        self.reset_edge = self.state == State::Init && obs.valve_fault && !self.reset_edge;
         let (control_word, run_law, follow, scale) = match self.state {
+            State::Init if self.reset_edge => {
+                (ControlWord::DISABLED.with_reset_fault(), false, false, 0.0)
+            }
             State::Init | State::Fault | State::Stopped => {
                 (ControlWord::DISABLED, false, false, 0.0)
             }
@@ -371,6 +381,23 @@ mod tests {
                 == Some(EmcyCode::DEADLINE_OVERRUN);
         }
         assert!(faulted);
+    }
+
+    #[test]
+    fn init_toggles_the_reset_bit_while_the_valve_reports_a_fault() {
+        let c = ControlConfig::DEFAULT;
+        let mut s = Supervisor::new();
+        let faulted = Observations {
+            valve_fault: true,
+            ..good(0.0)
+        };
+        let words: [u16; 4] = core::array::from_fn(|_| s.step(&faulted, &c).control_word.0);
+        assert_eq!(
+            words,
+            [ControlWord::RESET_FAULT, 0, ControlWord::RESET_FAULT, 0]
+        );
+        assert_eq!(s.state(), State::Init);
+        assert_eq!(s.step(&good(0.0), &c).state, State::Ready);
     }
 
     #[test]
