@@ -10,7 +10,7 @@
 #   /out/NAME.csv          servod --record (one row per cycle)
 #   /out/NAME.json         servod --summary-json
 #   /out/NAME.servod.log   servod's stderr+stdout, NAME.servod.rc its exit code
-#   /out/NAME.sim.csv      hil-sim --record, NAME.sim.log its log
+#   /out/NAME.sim.log      hil-sim's log (restart also: NAME.sim.csv, its --record)
 #   /out/NAME.events       what the script did when (guest uptime, s)
 #
 # Usage (inside the guest): sh guest.sh [SCENARIO]...   (default: all)
@@ -65,7 +65,7 @@ stop_dump() {
 # script's own commands (candump, canplayer, sh).
 start_sim() {
     hil-sim --iface vcan0 --clock wall --rig "$RIG" --command-timeout-ms "$SIM_TIMEOUT_MS" \
-        --record "/out/$NAME.sim.csv" "$@" >"/out/$NAME.sim.log" 2>&1 &
+        "$@" >"/out/$NAME.sim.log" 2>&1 &
     SIM=$!
     renice -n -10 -p "$SIM" >/dev/null 2>&1 || ev "renice failed"
     wait_for 200 grep -Eq '^ +vcan0 +0*210 ' /proc/net/can/rcvlist_sff /proc/net/can/rcvlist_fil \
@@ -238,7 +238,7 @@ sc_restart() {
     start_dump
     # --fault-reset auto: the valve's timeout fault clears with the next
     # command (servod never sends the reset bit R, see docs/e2e.md).
-    start_sim --fault-reset auto
+    start_sim --fault-reset auto --record "/out/$NAME.sim.csv"
     servod_bg --reference hold
     FIRST=$SERVOD
     wait_state 03 40 || ev "servod not active"
