@@ -782,9 +782,9 @@ def sc_foreign(ctx, name, figs):
                 ("unknown_id", "wrong_length", "malformed", "stale", "future", "repeated", "ignored")},
                 loop_rate_hz=rate, hil_sim=sim)
     text = (
-        f"{len(injected)} injected: unknown_id {c['unknown_id']} (expected {want['unknown']} + "
-        f"{want['eff_rtr']} 29-bit/remote), wrong_length {c['wrong_length']} ({want['wrong_length']}), "
-        f"malformed {c['malformed']} ({want['malformed']}), stale {c['stale']} (>= {want['stale']}), "
+        f"{len(injected)} injected: unknown_id {c['unknown_id']} (expected {want['unknown']}), "
+        f"wrong_length {c['wrong_length']} ({want['wrong_length']}), malformed {c['malformed']} "
+        f"({want['malformed']} + {want['eff_rtr']} 29-bit/remote), stale {c['stale']} (>= {want['stale']}), "
         f"{want['filtered']} outside the kernel filter not seen; loop {rate:.1f} Hz over {span:.2f} s, no fault, "
         f"no stale position used"
     )
@@ -793,12 +793,12 @@ def sc_foreign(ctx, name, figs):
         errs.append(f"not on the bus: {missing}")
     if c["wrong_length"] != want["wrong_length"]:
         errs.append("wrong_length count")
-    # A 29-bit or remote frame is refused by the codec; servod counts it as
-    # unknown_id (its Counters doc says malformed): either is counted.
-    if c["unknown_id"] + c["malformed"] != want["unknown"] + want["malformed"] + want["eff_rtr"]:
-        errs.append("unknown_id + malformed count")
-    if c["unknown_id"] < want["unknown"] or c["malformed"] < want["malformed"]:
-        errs.append("unknown_id or malformed below the injected")
+    # A 29-bit or remote frame is refused by the codec and counted as
+    # malformed (Counters::malformed: "RTR or extended ids").
+    if c["unknown_id"] != want["unknown"]:
+        errs.append("unknown_id count")
+    if c["malformed"] != want["malformed"] + want["eff_rtr"]:
+        errs.append("malformed count")
     if c["stale"] < want["stale"]:
         errs.append("stale count")
     if used_stale:
@@ -946,6 +946,9 @@ def sc_restart(ctx, name, figs):
                 if frames[i].id == VALVE_STATUS and len(frames[i].data) == 7]
     first_status = statuses[0][1] if statuses else None
     resets = [d for i, d in vemcy if i > ti and d["error_code"] == 0]
+    # The restarted servod's reset edge: a valve_command with bit 3 (R).
+    r_bits = [i for i in range(first_sync_after, len(frames)) if frames[i].id == COMMAND
+              and len(frames[i].data) == 7 and ctx.dec.decode(frames[i])["control_word"] & 0x0008]
     sim = read_sim_record(ctx.path(name, "sim.csv")) if ctx.exists(name, "sim.csv") else []
     states = []
     for r in sim:
@@ -959,11 +962,14 @@ def sc_restart(ctx, name, figs):
         f"(hil-sim timeout {ctx.sim_timeout_s * 1e3:.0f} ms), first valve_status after the restart "
         f"{first_status:#06x}" if first_status is not None else "no valve status after the restart"
     )
-    text += f"; valve states {' > '.join(states)}; restarted servod active for {len(act)} cycles"
+    text += (f"; {len(r_bits)} commands with the reset bit R, valve EMCY 0x0000; valve states "
+             f"{' > '.join(states)}; restarted servod active for {len(act)} cycles")
     if not (ctx.sim_timeout_s * 1e3 - 5 <= gap_ms <= ctx.sim_timeout_s * 1e3 + 100):
         errs.append("the valve's fail-safe did not come at its receive timeout")
     if first_status is None or not first_status & 0x0010:
         errs.append("the restarted servod did not find the valve in FAULT (status bit 4)")
+    if not r_bits:
+        errs.append("the restarted servod never sent the reset bit R")
     if not resets:
         errs.append("the valve did not clear its fault (no EMCY 0x0000)")
     after_fault = states[states.index("fault"):] if "fault" in states else []

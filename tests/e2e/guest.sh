@@ -236,9 +236,10 @@ sc_shutdown() {
 
 sc_restart() {
     start_dump
-    # --fault-reset auto: the valve's timeout fault clears with the next
-    # command (servod never sends the reset bit R, see docs/e2e.md).
-    start_sim --fault-reset auto --record "/out/$NAME.sim.csv"
+    # hil-sim's default --fault-reset command: the valve latches its timeout
+    # fault until a rising edge of the control word's reset bit (CiA 408),
+    # which the restarted servod must send.
+    start_sim --record "/out/$NAME.sim.csv"
     servod_bg --reference hold
     FIRST=$SERVOD
     wait_state 03 40 || ev "servod not active"
