@@ -1,34 +1,9 @@
 //! `servod analyze …` as a user runs it: JSON fields, tables, and clear
 //! errors for bad input.
 
-use assert_cmd::Command;
-use serde_json::Value;
+mod common;
 
-fn servod() -> Command {
-    Command::cargo_bin("servod").expect("servod binary is built by cargo test")
-}
-
-fn json(args: &[&str]) -> Value {
-    let out = servod()
-        .args(args)
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    serde_json::from_slice(&out).expect("valid JSON")
-}
-
-fn fails_with(args: &[&str], needle: &str) {
-    let out = servod().args(args).assert().failure().get_output().clone();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains(needle),
-        "stderr of {args:?} lacks {needle:?}: {stderr}"
-    );
-    assert!(!String::from_utf8_lossy(&out.stdout).contains("NaN"));
-    assert!(!stderr.contains("panicked"), "{stderr}");
-}
+use common::{fails_with, json, servod};
 
 #[test]
 fn trapezoid_json() {

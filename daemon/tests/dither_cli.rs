@@ -2,33 +2,10 @@
 //! `servod design` as a user runs them: JSON fields and errors that name
 //! the value.
 
-use assert_cmd::Command;
+mod common;
+
+use common::{fails_with, json, servod};
 use serde_json::Value;
-
-fn servod() -> Command {
-    Command::cargo_bin("servod").expect("servod binary is built by cargo test")
-}
-
-fn json(args: &[&str]) -> Value {
-    let out = servod()
-        .args(args)
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    serde_json::from_slice(&out).expect("valid JSON")
-}
-
-fn fails_with(args: &[&str], needle: &str) {
-    let out = servod().args(args).assert().failure().get_output().clone();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains(needle),
-        "stderr of {args:?} lacks {needle:?}: {stderr}"
-    );
-    assert!(!stderr.contains("panicked"), "{stderr}");
-}
 
 fn num(v: &Value, key: &str) -> f64 {
     v[key]

@@ -1,0 +1,35 @@
+//! Running `servod` as a user does, for the CLI tests.
+
+#![allow(dead_code)]
+
+use assert_cmd::Command;
+use serde_json::Value;
+
+/// The built `servod` binary.
+pub fn servod() -> Command {
+    Command::cargo_bin("servod").expect("servod binary is built by cargo test")
+}
+
+/// Runs `servod ARGS`, expects success, parses stdout as JSON.
+pub fn json(args: &[&str]) -> Value {
+    let out = servod()
+        .args(args)
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    serde_json::from_slice(&out).expect("valid JSON")
+}
+
+/// Runs `servod ARGS`, expects failure with `needle` on stderr and no panic or NaN.
+pub fn fails_with(args: &[&str], needle: &str) {
+    let out = servod().args(args).assert().failure().get_output().clone();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(needle),
+        "stderr of {args:?} lacks {needle:?}: {stderr}"
+    );
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("NaN"));
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
