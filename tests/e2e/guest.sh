@@ -152,7 +152,7 @@ sc_sensor_loss() {
     # The sensor node goes silent 2 s after hil-sim starts (plant time is
     # wall time with --clock wall): servod is active by then.
     start_sim --silent-after-s 2.0 --silent-nodes sensor
-    servod_bg --reference hold --duration-s 3.2
+    servod_bg --reference hold --duration-s 3.8
     servod_wait
     stop_sim
     stop_dump
