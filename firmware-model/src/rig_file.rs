@@ -406,6 +406,20 @@ pub enum RigFileTomlError {
     Invalid(#[from] RigFileError),
 }
 
+/// The `[hydraulics]` section of the Fig. 11 rig as rig-file TOML: the
+/// documented example, and what tests start from.
+#[cfg(feature = "toml")]
+pub const FIG11_TOML: &str = r#"[hydraulics]
+orifice_width_m = 2.0e-3
+discharge_coefficient = 0.61
+oil_density_kg_m3 = 870.0
+piston_area_m2 = 1.374e-4
+supply_pressure_pa = 1.96133e6
+friction_n = 58.8399
+load_mass_kg = 10.0
+spool_stroke_m = 0.6e-3
+"#;
+
 #[cfg(feature = "toml")]
 impl RigFile {
     /// Parses and validates rig-file TOML text: what `servod` and `hil-sim`

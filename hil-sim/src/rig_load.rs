@@ -35,17 +35,7 @@ pub fn parse(text: &str) -> Result<RigFile> {
 mod tests {
     use super::*;
 
-    const FIG11: &str = r#"
-[hydraulics]
-orifice_width_m = 2.0e-3
-discharge_coefficient = 0.61
-oil_density_kg_m3 = 870.0
-piston_area_m2 = 1.374e-4
-supply_pressure_pa = 1.96133e6
-friction_n = 58.8399
-load_mass_kg = 10.0
-spool_stroke_m = 0.6e-3
-"#;
+    use firmware_model::rig_file::FIG11_TOML as FIG11;
 
     #[test]
     fn faults_section_parses_with_defaults() {
