@@ -84,6 +84,8 @@ pub struct Loaded {
     pub rig: RigFile,
     /// Where the config came from (for reloads).
     pub path: Option<PathBuf>,
+    /// The `--rig` given at start, which a reload keeps.
+    pub rig_override: Option<PathBuf>,
 }
 
 impl ServodConfig {
@@ -164,6 +166,7 @@ pub fn load(path: Option<&Path>, rig_override: Option<&Path>) -> Result<Loaded> 
         config,
         rig,
         path: path.map(Path::to_path_buf),
+        rig_override: rig_override.map(Path::to_path_buf),
     })
 }
 

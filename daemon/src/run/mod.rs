@@ -266,7 +266,7 @@ pub fn supervise<B: Bus + Send + 'static>(
         .context("starting the supervisor runtime")?;
     let mut current = schedule;
     let mut current_control = control;
-    let rig = loaded.rig.clone();
+    let mut rig = loaded.rig.clone();
     let started = Instant::now();
     runtime.block_on(async {
         use tokio::signal::unix::{signal, SignalKind};
@@ -287,12 +287,13 @@ pub fn supervise<B: Bus + Send + 'static>(
                 _ = sigusr1.recv() => { print_counters(&shared, &telemetry); }
                 _ = sigusr2.recv() => { info!("SIGUSR2: operator reset of the fault"); shared.reset.store(true, Ordering::Relaxed); }
                 _ = sighup.recv() => {
-                    match reload(&loaded, &rig, &current_control) {
-                        Ok((new_control, new_schedule)) => {
+                    match reload(&loaded, &current_control) {
+                        Ok((new_control, new_schedule, new_rig)) => {
                             log_schedule("reload (SIGHUP)", &new_schedule);
                             if cfg_tx.push(Reconfigure { config: new_control, schedule: new_schedule }).is_ok() {
                                 current = new_schedule;
                                 current_control = new_control;
+                                rig = new_rig;
                             }
                         }
                         Err(e) => error!("reload refused, keeping the running configuration: {e:#}"),
@@ -384,15 +385,14 @@ pub fn supervise<B: Bus + Send + 'static>(
     })
 }
 
-fn reload(
-    loaded: &Loaded,
-    rig: &RigFile,
-    running: &ControlConfig,
-) -> Result<(ControlConfig, Schedule)> {
+/// Re-reads the config (and its rig, or the `--rig` given at start):
+/// the new control settings, their schedule and the rig that later
+/// re-schedules (supply drift) must use.
+fn reload(loaded: &Loaded, running: &ControlConfig) -> Result<(ControlConfig, Schedule, RigFile)> {
     let Some(path) = loaded.path.as_deref() else {
         bail!("servod was started without --config: nothing to reload");
     };
-    let fresh = config::load(Some(path), None)?;
+    let fresh = config::load(Some(path), loaded.rig_override.as_deref())?;
     if fresh.config.control.loop_hz != running.loop_hz {
         bail!(
             "control.loop_hz changed from {} to {}: the loop rate cannot change while running; restart servod",
@@ -400,9 +400,8 @@ fn reload(
             fresh.config.control.loop_hz
         );
     }
-    let _ = rig;
     let schedule = schedule_for(&fresh.rig, &fresh.config.control, None)?;
-    Ok((fresh.config.control, schedule))
+    Ok((fresh.config.control, schedule, fresh.rig))
 }
 
 fn log_schedule(why: &str, s: &Schedule) {
