@@ -3,12 +3,12 @@
 
 use anyhow::Result;
 use clap::ArgGroup;
-use firmware_model::design::{
+use firmware_model::analysis::design::{
     design, design_with_dither, DitherDesign, Sizing, Specification, DEFAULT_DISCHARGE_COEFFICIENT,
     DEFAULT_OIL_DENSITY_KG_M3,
 };
-use firmware_model::dither::Dither;
-use firmware_model::transfer_function;
+use firmware_model::analysis::dither::Dither;
+use firmware_model::analysis::transfer_function;
 use serde::Serialize;
 
 use crate::analyze::{non_negative_number, positive_number};

@@ -4,13 +4,13 @@
 //! files, prints results, and (for `servod run`) does the I/O. Every number
 //! it prints is computed by `firmware-model`.
 
-pub mod analyze;
-pub mod bench;
-pub mod check_config;
+mod analyze;
+mod bench;
+mod check_config;
 pub mod cli;
-pub mod design;
-pub mod logging;
-pub mod output;
-pub mod plot_record;
-pub mod rig_load;
+mod design;
+mod logging;
+mod output;
+mod plot_record;
+mod rig_load;
 pub mod run;

@@ -22,14 +22,16 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use firmware_model::analysis::dither::Dither;
+use firmware_model::analysis::frequency_response::FrequencyResponse;
+use firmware_model::analysis::static_load;
+use firmware_model::analysis::transfer_function::{
+    self, DITHER_TABLE_MAX_M_OMEGA, DITHER_TABLE_MIN_M_OMEGA,
+};
+use firmware_model::analysis::trapezoid::{height_ratio, Trapezoid};
 use firmware_model::control::config::ControlConfig;
 use firmware_model::control::schedule;
-use firmware_model::dither::Dither;
-use firmware_model::frequency_response::FrequencyResponse;
 use firmware_model::rig_file::RigFile;
-use firmware_model::static_load;
-use firmware_model::transfer_function::{self, DITHER_TABLE_MAX_M_OMEGA, DITHER_TABLE_MIN_M_OMEGA};
-use firmware_model::trapezoid::{height_ratio, Trapezoid};
 
 /// `n` points log-spaced over [lo, hi].
 fn log_points(lo: f64, hi: f64, n: usize) -> Vec<f64> {

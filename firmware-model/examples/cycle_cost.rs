@@ -30,19 +30,21 @@
 use std::hint::black_box;
 use std::process::ExitCode;
 
+use firmware_model::analysis::dither::Dither;
+use firmware_model::analysis::transfer_function::{
+    self, DITHER_TABLE_MAX_M_OMEGA, DITHER_TABLE_MIN_M_OMEGA,
+};
+use firmware_model::analysis::trapezoid::{height_ratio, Trapezoid};
 use firmware_model::control::config::ControlConfig;
 use firmware_model::control::cycle::{Controller, ReferenceSource};
 use firmware_model::control::reference::{Basic, Reference};
 use firmware_model::control::schedule::{self, Schedule};
 use firmware_model::control::supervisor::State;
-use firmware_model::dither::Dither;
 use firmware_model::protocol::{
     ActuatorPosition, Codec, Frame, Message, NodeIds, StatusWord, SyncCounter, ValvePressures,
     ValveStatus,
 };
 use firmware_model::rig_file::RigFile;
-use firmware_model::transfer_function::{self, DITHER_TABLE_MAX_M_OMEGA, DITHER_TABLE_MIN_M_OMEGA};
-use firmware_model::trapezoid::{height_ratio, Trapezoid};
 
 /// The three feedback frames of each SYNC counter value 1..=240.
 type FeedbackTable = Vec<[Frame; 3]>;
@@ -62,7 +64,7 @@ fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
     });
     match (
         dither.alpha(m_omega),
-        firmware_model::static_load::beta(&dither, m_omega),
+        firmware_model::analysis::static_load::beta(&dither, m_omega),
     ) {
         (Ok(a), Ok(b)) => (a, b),
         _ => (f64::NAN, f64::NAN),

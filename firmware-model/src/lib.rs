@@ -9,26 +9,35 @@
 //! of a Valve-Controlled Hydraulic Device* (1961), cited below as "the paper";
 //! doc comments give its equation numbers. Where a printed constant differs
 //! from what this crate computes, the doc comment says so.
+//!
+//! # Layout
+//!
+//! * [`analysis`]: the paper's mathematics, one module per result (exact
+//!   segments, trapezoids, frequency response, dither, static load,
+//!   equivalent transfer functions, design criteria).
+//! * [`rig`] and [`rig_file`]: the valve and actuator being analysed or
+//!   simulated, and the TOML file that describes it.
+//! * [`protocol`]: the CAN frames, their codec and the bus-load budget.
+//! * [`control`]: the sans-IO controller that `servod` runs each cycle.
+//! * [`plant`]: the simulated valve and actuator that `hil-sim` answers from.
+//!
+//! The types most callers need are re-exported at the crate root.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+#![warn(unreachable_pub)]
 
-pub mod beta_integral;
+pub mod analysis;
 pub mod control;
-pub mod design;
-pub mod dither;
-pub mod frequency_response;
-pub mod line_fit;
-pub mod normalize;
 pub mod plant;
 pub mod protocol;
-pub mod pulse;
-pub mod quadrature;
-pub mod response;
 pub mod rig;
 pub mod rig_file;
-pub mod segment;
-pub mod static_load;
-pub mod step_ramp;
-pub mod transfer_function;
-pub mod trapezoid;
+
+pub use analysis::normalize::Normalization;
+pub use analysis::segment::{Line, Segment, SegmentError};
+pub use analysis::transfer_function::{DitherCoefficients, FirstOrder};
+pub use analysis::trapezoid::Trapezoid;
+pub use control::cycle::Controller;
+pub use rig::{Rig, RigError};
+pub use rig_file::{RigFile, RigFileError};

@@ -62,14 +62,14 @@ fn five_mm_step_without_dither_settles_as_predicted() {
 
 /// α and β exactly, for the trapezoid that stands for the dither.
 fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
-    use firmware_model::trapezoid::{height_ratio, Trapezoid};
-    let d = firmware_model::dither::Dither::with_trapezoid(Trapezoid {
+    use firmware_model::analysis::trapezoid::{height_ratio, Trapezoid};
+    let d = firmware_model::analysis::dither::Dither::with_trapezoid(Trapezoid {
         ramp_angle_rad,
         height_ratio: height_ratio(ramp_angle_rad),
     });
     (
         d.alpha(m_omega).unwrap(),
-        firmware_model::static_load::beta(&d, m_omega).unwrap(),
+        firmware_model::analysis::static_load::beta(&d, m_omega).unwrap(),
     )
 }
 

@@ -2,11 +2,13 @@
 //! functions (Eqs. 33, 49): a rig built from a design's numbers has
 //! K_v y_a = v_m and 1/T_v = ω_m, to rounding.
 
-use firmware_model::design::{design, design_with_dither, DitherDesign, Sizing, Specification};
-use firmware_model::dither::Dither;
-use firmware_model::normalize::Normalization;
+use firmware_model::analysis::design::{
+    design, design_with_dither, DitherDesign, Sizing, Specification,
+};
+use firmware_model::analysis::dither::Dither;
+use firmware_model::analysis::normalize::Normalization;
+use firmware_model::analysis::transfer_function;
 use firmware_model::rig::Rig;
-use firmware_model::transfer_function;
 use proptest::prelude::*;
 
 fn close(what: &str, got: f64, want: f64) -> Result<(), TestCaseError> {

@@ -16,8 +16,8 @@ mod common_ode;
 
 use std::f64::consts::{FRAC_1_SQRT_2, PI};
 
-use firmware_model::dither::{Dither, SLOPE_STEP};
-use firmware_model::static_load;
+use firmware_model::analysis::dither::{Dither, SLOPE_STEP};
+use firmware_model::analysis::static_load;
 
 /// The straight opening solution of Eq. 4 under load: with κ = 1 − sgn λ,
 /// ν̃ = ν/√κ, q = √κ ν θ w₊(mΩ ν̃), w₊ = a(φ − 1), a = mν̃/4, φ = √(1 + 8/(mν̃)²).

@@ -8,7 +8,7 @@
 
 use core::f64::consts::SQRT_2;
 
-use firmware_model::normalize::Normalization;
+use firmware_model::analysis::normalize::Normalization;
 use firmware_model::plant::{HydraulicState, Hydraulics, Inputs, Plant, PlantConfig};
 use firmware_model::rig::Rig;
 use firmware_model::rig_file::RigFile;

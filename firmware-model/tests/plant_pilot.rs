@@ -6,7 +6,7 @@
 
 use core::f64::consts::SQRT_2;
 
-use firmware_model::normalize::Normalization;
+use firmware_model::analysis::normalize::Normalization;
 use firmware_model::plant::{Inputs, Plant, SensorConfig};
 use firmware_model::rig::Rig;
 use firmware_model::rig_file::RigFile;

@@ -3,7 +3,7 @@
 
 mod common_ode;
 
-use firmware_model::segment::{Line, Segment, SegmentError};
+use firmware_model::analysis::segment::{Line, Segment, SegmentError};
 use proptest::prelude::*;
 
 fn assert_close(label: &str, exact: f64, reference: f64, scale: f64) {

@@ -30,11 +30,11 @@
 
 use core::f64::consts::{PI, TAU};
 
-use firmware_model::frequency_response::{FrequencyResponse, FrequencyResponseError};
-use firmware_model::normalize::Normalization;
+use firmware_model::analysis::frequency_response::{FrequencyResponse, FrequencyResponseError};
+use firmware_model::analysis::normalize::Normalization;
+use firmware_model::analysis::trapezoid::Trapezoid;
 use firmware_model::plant::{Fidelity, HydraulicState, Inputs, Plant};
 use firmware_model::rig_file::{RigFile, RigFileError};
-use firmware_model::trapezoid::Trapezoid;
 use thiserror::Error;
 
 /// How the spool is moved.

@@ -7,13 +7,13 @@
 
 use std::time::Duration;
 
-use firmware_model::normalize::Normalization;
+use firmware_model::analysis::normalize::Normalization;
+use firmware_model::analysis::response::{Breakpoint, Propagator, Sampler};
+use firmware_model::analysis::segment::{Line, Segment};
+use firmware_model::analysis::trapezoid::Trapezoid;
 use firmware_model::plant::SensorConfig;
 use firmware_model::protocol::{ControlWord, SyncCounter};
-use firmware_model::response::{Breakpoint, Propagator, Sampler};
 use firmware_model::rig_file::RigFile;
-use firmware_model::segment::{Line, Segment};
-use firmware_model::trapezoid::Trapezoid;
 use hil_sim::experiment::{period_breakpoints_rad, pulse_train_trace};
 use hil_sim::harness::Harness;
 use hil_sim::node::{Clock, NodeConfig};

@@ -2,8 +2,8 @@
 //! Figs. 7, 8, 10), and the printed constants of Eqs. 35–40.
 
 use anyhow::Result;
-use firmware_model::dither::Dither;
-use firmware_model::static_load;
+use firmware_model::analysis::dither::Dither;
+use firmware_model::analysis::static_load;
 use serde::Serialize;
 
 use crate::output::{print_json, sig, Table};

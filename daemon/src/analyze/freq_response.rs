@@ -1,7 +1,7 @@
 //! `servod analyze freq-response`.
 
 use anyhow::Result;
-use firmware_model::frequency_response::{eq33_gain, eq33_phase_rad, FrequencyResponse};
+use firmware_model::analysis::frequency_response::{eq33_gain, eq33_phase_rad, FrequencyResponse};
 use serde::Serialize;
 
 use crate::output::{print_json, sig, Table};

@@ -11,11 +11,11 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context, Result};
-use firmware_model::dither::Dither;
-use firmware_model::frequency_response::{eq33_gain, eq33_phase_rad, FrequencyResponse};
-use firmware_model::segment::{phi, Line, Segment};
-use firmware_model::static_load;
-use firmware_model::trapezoid::Trapezoid;
+use firmware_model::analysis::dither::Dither;
+use firmware_model::analysis::frequency_response::{eq33_gain, eq33_phase_rad, FrequencyResponse};
+use firmware_model::analysis::segment::{phi, Line, Segment};
+use firmware_model::analysis::static_load;
+use firmware_model::analysis::trapezoid::Trapezoid;
 use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -58,20 +58,6 @@ pub enum Figure {
     /// Fig. 10: beta against m Omega.
     #[value(name = "fig10", alias = "10")]
     Fig10,
-}
-
-impl Figure {
-    /// Every figure, in the paper's order.
-    pub const ALL: [Figure; 8] = [
-        Figure::Fig1,
-        Figure::Fig2,
-        Figure::Fig4,
-        Figure::Fig5,
-        Figure::Fig7,
-        Figure::Fig8,
-        Figure::Fig9,
-        Figure::Fig10,
-    ];
 }
 
 type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;

@@ -1,7 +1,7 @@
 //! `servod analyze ramp`.
 
 use anyhow::Result;
-use firmware_model::step_ramp::ramp_q_over_nu_tau;
+use firmware_model::analysis::step_ramp::ramp_q_over_nu_tau;
 use serde::Serialize;
 
 use crate::output::{print_json, sig, Table};

@@ -4,9 +4,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use firmware_model::line_fit::fit_lines;
-use firmware_model::normalize::Normalization;
-use firmware_model::response::{Breakpoint, Propagator, Sampler};
+use firmware_model::analysis::line_fit::fit_lines;
+use firmware_model::analysis::normalize::Normalization;
+use firmware_model::analysis::response::{Breakpoint, Propagator, Sampler};
 
 use crate::rig_load;
 

@@ -2,8 +2,8 @@
 //! as parameter at one mΩ (Eqs. 43–46, Fig. 9).
 
 use anyhow::Result;
-use firmware_model::dither::Dither;
-use firmware_model::static_load::{self, eq46_average_velocity};
+use firmware_model::analysis::dither::Dither;
+use firmware_model::analysis::static_load::{self, eq46_average_velocity};
 use serde::Serialize;
 
 use crate::output::{print_json, sig, Table};

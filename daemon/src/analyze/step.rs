@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use firmware_model::step_ramp::step_t63_over_m;
-use firmware_model::transfer_function;
+use firmware_model::analysis::step_ramp::step_t63_over_m;
+use firmware_model::analysis::transfer_function;
 use serde::Serialize;
 
 use crate::output::{print_json, sig, Table};

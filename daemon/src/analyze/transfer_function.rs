@@ -6,9 +6,9 @@ use std::f64::consts::PI;
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use firmware_model::dither::Dither;
-use firmware_model::normalize::Normalization;
-use firmware_model::transfer_function::{self, TransferFunctionError};
+use firmware_model::analysis::dither::Dither;
+use firmware_model::analysis::normalize::Normalization;
+use firmware_model::analysis::transfer_function::{self, TransferFunctionError};
 use serde::Serialize;
 
 use crate::output::{print_json, sig, Table};

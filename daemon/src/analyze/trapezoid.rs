@@ -1,7 +1,9 @@
 //! `servod analyze trapezoid`.
 
 use anyhow::Result;
-use firmware_model::trapezoid::{Trapezoid, PRINTED_HEIGHT_RATIO, PRINTED_RAMP_ANGLE_DEG};
+use firmware_model::analysis::trapezoid::{
+    Trapezoid, PRINTED_HEIGHT_RATIO, PRINTED_RAMP_ANGLE_DEG,
+};
 use serde::Serialize;
 
 use crate::output::{print_json, sig, Table};
@@ -50,7 +52,9 @@ pub fn run(args: Args) -> Result<()> {
         y_m_over_y0: t.height_ratio,
         printed_theta_s_deg: PRINTED_RAMP_ANGLE_DEG,
         printed_y_m_over_y0: PRINTED_HEIGHT_RATIO,
-        squared_error_ratio: firmware_model::trapezoid::squared_error_ratio(t.ramp_angle_rad),
+        squared_error_ratio: firmware_model::analysis::trapezoid::squared_error_ratio(
+            t.ramp_angle_rad,
+        ),
         constants: t
             .printed_constants()
             .iter()

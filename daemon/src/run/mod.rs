@@ -79,11 +79,11 @@ pub struct RunArgs {
 /// when that is the optimal trapezoid, else computed exactly (a few ms, off
 /// the real-time path).
 pub fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
-    use firmware_model::dither::Dither;
-    use firmware_model::trapezoid::{height_ratio, Trapezoid};
+    use firmware_model::analysis::dither::Dither;
+    use firmware_model::analysis::trapezoid::{height_ratio, Trapezoid};
     let optimal = Trapezoid::optimal();
     if (ramp_angle_rad - optimal.ramp_angle_rad).abs() < 1e-6 {
-        if let Ok(c) = firmware_model::transfer_function::dither_coefficients(m_omega) {
+        if let Ok(c) = firmware_model::analysis::transfer_function::dither_coefficients(m_omega) {
             return (c.alpha, c.beta);
         }
     }
@@ -93,7 +93,7 @@ pub fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
     });
     match (
         dither.alpha(m_omega),
-        firmware_model::static_load::beta(&dither, m_omega),
+        firmware_model::analysis::static_load::beta(&dither, m_omega),
     ) {
         (Ok(a), Ok(b)) => (a, b),
         _ => (f64::NAN, f64::NAN),

@@ -23,7 +23,7 @@
 
 use core::f64::consts::{FRAC_PI_2, PI};
 
-use crate::quadrature::GaussLegendre;
+use crate::analysis::quadrature::GaussLegendre;
 
 /// The trapezoid that stands for the spool's dither motion.
 #[derive(Debug, Clone, Copy, PartialEq)]

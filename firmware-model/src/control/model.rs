@@ -46,7 +46,7 @@ impl StepMetrics {
     /// Adds the sample x(t), t ≥ 0 increasing.
     pub fn add(&mut self, t_s: f64, x_m: f64) {
         let fraction = (x_m - self.start_m) / self.step_m;
-        let target = crate::step_ramp::ONE_TIME_CONSTANT_FRACTION;
+        let target = crate::analysis::step_ramp::ONE_TIME_CONSTANT_FRACTION;
         if self.t63_s.is_none() && fraction >= target {
             // Interpolate between the samples around the crossing.
             let span = fraction - self.last_fraction;

@@ -16,13 +16,13 @@
 //! pressure when there is one. The schedule is recomputed off the real-time
 //! path (supply drift, dither or mass change, reload) and handed over whole.
 
+use crate::analysis::normalize::Normalization;
+use crate::analysis::response::{Breakpoint, Propagator};
+use crate::analysis::transfer_function;
 use crate::control::config::ControlConfig;
 use crate::control::dither_signal::{self, DitherTrapezoid, PilotResponse};
-use crate::normalize::Normalization;
 use crate::plant::PilotConfig;
-use crate::response::{Breakpoint, Propagator};
 use crate::rig::Rig;
-use crate::transfer_function;
 
 /// Why the gain was bounded where it is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -106,7 +106,7 @@ const MAP_MAX_PERIODS: usize = 2000;
 /// one period of the periodic response to the spool motion y_d + trapezoid
 /// (height `dither.height_m`, sides `dither.ramp_angle_rad`, at
 /// `frequency_hz`), for each offset of the map. Exact solutions on every
-/// straight piece ([`crate::response`]); where the offset exceeds the
+/// straight piece ([`crate::analysis::response`]); where the offset exceeds the
 /// dither's height the spool no longer crosses zero and the map tends to
 /// Eq. 33's K_v (no dither). Without dither it is exactly v = K_v y_d.
 pub fn steady_velocity_map(

@@ -1,7 +1,7 @@
 //! Dither superimposed on the spool (Sec. 4, Eqs. 34–42, Figs. 6–8).
 //!
 //! The spool moves as a constant offset y_d plus a dither y₀ sin ωt, and the
-//! dither is replaced by the optimal trapezoid of [`crate::trapezoid`]
+//! dither is replaced by the optimal trapezoid of [`crate::analysis::trapezoid`]
 //! (height y_m = 0.962 617 y₀, sides θ_s = 62.009 88°; Fig. 6). With
 //! r = y_d/y_m (the "offset ratio" of Fig. 7) the spool is positive from A to
 //! D and negative from D to G:
@@ -14,7 +14,7 @@
 //! Both sides have the trapezoid's slope (y_m/y₀)/θ_s, so the two halves
 //! together last 2π. Because η passes through 0 twice per period and the
 //! closed valve stops the piston (q = 0), each half is the
-//! [`HalfWave`] of [`crate::pulse`] solved from rest, and the periodic state
+//! [`HalfWave`] of [`crate::analysis::pulse`] solved from rest, and the periodic state
 //! needs no iteration. (For |r| > 1 the spool never closes and this no
 //! longer holds; such offsets are rejected.)
 //!
@@ -25,14 +25,14 @@
 //! ζ = ξ/τ_T = (1/2π) ∫ q dθ to the average velocity.
 //!
 //! **The three pieces of A–D** (Eq. 41: ζ = ζ_A + ζ_B + ζ_C), all in closed
-//! form from [`crate::segment::Segment::displacement`]:
+//! form from [`crate::analysis::segment::Segment::displacement`]:
 //!
 //! * ζ_A (A–B, Eq. 35): the straight solution of Eq. 4 from η = 0,
 //!   ζ_A = (y_m/y₀)²/(16π) · mΩ (φ − 1)(1 + r)², φ = √(1 + 8θ_s²/(y_m/y₀)²/(mΩ)²);
 //! * ζ_B (B–C, Eq. 36): the log-cosh integral of Eq. 8 from q_B of Eq. 37;
 //! * ζ_C (C–D): the paper integrates Eq. 38 numerically; the closing
 //!   solution's displacement is an incomplete beta function
-//!   ([`crate::beta_integral`]), evaluated here by series.
+//!   ([`crate::analysis::beta_integral`]), evaluated here by series.
 //!   [`Dither::zeta_c_by_quadrature`] takes the paper's route (Gauss–Legendre
 //!   on panels, the last graded towards D) and a test shows both agree.
 //!
@@ -59,18 +59,18 @@
 //! Eq. 38 is printed twice: the second "(38)", the constant C₃, is Eq. 39.
 //! C₃ of Eq. 39 carries the factor (1 + y_d/y_m)^(−ψ) that Eq. 12's
 //! (η₀/ν)^(−ψ) becomes in units of θ_s; the code keeps U_C = C₃ τ₂C^φ
-//! instead (see [`crate::segment`]), which is algebraically the same.
+//! instead (see [`crate::analysis::segment`]), which is algebraically the same.
 
 use core::f64::consts::{PI, SQRT_2};
 
 use thiserror::Error;
 
-use crate::normalize::Normalization;
-use crate::pulse::{HalfWave, HalfWaveResponse};
-use crate::quadrature::GaussLegendre;
+use crate::analysis::normalize::Normalization;
+use crate::analysis::pulse::{HalfWave, HalfWaveResponse};
+use crate::analysis::quadrature::GaussLegendre;
+use crate::analysis::segment::SegmentError;
+use crate::analysis::trapezoid::{Trapezoid, PRINTED_HEIGHT_RATIO, PRINTED_RAMP_ANGLE_DEG};
 use crate::rig::Rig;
-use crate::segment::SegmentError;
-use crate::trapezoid::{Trapezoid, PRINTED_HEIGHT_RATIO, PRINTED_RAMP_ANGLE_DEG};
 
 /// The step δ of the symmetric differences that give α and β (in units of
 /// y_d/y₀ and of λ). With one Richardson step the truncation error is
@@ -283,7 +283,7 @@ impl Dither {
 
     /// The exact response over the half wave of [`Dither::half_wave`] at
     /// mΩ, in θ, with the load ratio λ as seen by that half (κ = 1 − λ; see
-    /// [`crate::static_load`] for the sign of the negative half).
+    /// [`crate::analysis::static_load`] for the sign of the negative half).
     pub fn respond(
         &self,
         m_omega: f64,
@@ -378,8 +378,12 @@ impl Dither {
         let n = Normalization::new(rig, amplitude_m);
         let m_omega = n.m_omega_from_rad_s(frequency_rad_s);
         let offset_ratio = offset_m / (amplitude_m * self.trapezoid.height_ratio);
-        let q_t =
-            crate::static_load::average_velocity(self, m_omega, offset_ratio, rig.load_ratio())?;
+        let q_t = crate::analysis::static_load::average_velocity(
+            self,
+            m_omega,
+            offset_ratio,
+            rig.load_ratio(),
+        )?;
         Ok(n.velocity_from_q(q_t))
     }
 

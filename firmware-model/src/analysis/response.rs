@@ -3,13 +3,13 @@
 //!
 //! The breakpoints are (τ, η) pairs with increasing τ; between them η is
 //! linear. A piece on which η changes sign is split at its zero, where the
-//! closed valve stops the piston (q = 0, see [`crate::segment`]). The
+//! closed valve stops the piston (q = 0, see [`crate::analysis::segment`]). The
 //! propagator holds no buffer: it walks the caller's slice and yields one
 //! solved piece at a time.
 
 use thiserror::Error;
 
-use crate::segment::{Line, Segment, SegmentError};
+use crate::analysis::segment::{Line, Segment, SegmentError};
 
 /// Why an input cannot be propagated.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
@@ -222,7 +222,7 @@ impl<'a> Sampler<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::step_ramp::step_q;
+    use crate::analysis::step_ramp::step_q;
 
     #[test]
     fn a_steep_step_approaches_eq_13() {

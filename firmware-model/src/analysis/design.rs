@@ -15,7 +15,7 @@
 //! ```
 //!
 //! Eq. 33 puts −3 dB at mΩ = 3 by assumption; the computed response falls
-//! 3 dB at mΩ = 2.898 ([`crate::frequency_response`]), so a valve designed
+//! 3 dB at mΩ = 2.898 ([`crate::analysis::frequency_response`]), so a valve designed
 //! by Eq. 53 reaches ω_m within 3.4 % in the exact analysis.
 //!
 //! **With dither** (Sec. 5 (2)) at a given mΩ with α = α(mΩ), β = β(mΩ)
@@ -35,7 +35,7 @@
 //! design also returns the dither frequency that realizes mΩ for that
 //! amplitude on the designed valve, ω = mΩ A_a² √Δ/(K_q y₀ M_l) (Eq. 26).
 //!
-//! Feeding the design back through [`crate::transfer_function`] (a [`Rig`]
+//! Feeding the design back through [`crate::analysis::transfer_function`] (a [`Rig`]
 //! made of its numbers) reproduces v_m and ω_m to rounding (property test
 //! in `tests/design_inverse.rs`).
 
@@ -43,9 +43,9 @@ use core::f64::consts::{PI, SQRT_2};
 
 use thiserror::Error;
 
-use crate::dither::{Dither, DitherError};
+use crate::analysis::dither::{Dither, DitherError};
+use crate::analysis::transfer_function::{exact_dither_coefficients, DitherCoefficients};
 use crate::rig::{Rig, RigError};
-use crate::transfer_function::{exact_dither_coefficients, DitherCoefficients};
 
 /// Discharge coefficient used by the paper's Fig. 11 rig here
 /// ([`Rig::FIG11`]).

@@ -2,7 +2,7 @@
 //! (Sec. 3 (3), Eqs. 24–33, Figs. 4–5).
 //!
 //! The sinusoidal spool motion y₀ sin θ is replaced by the optimal trapezoid
-//! ([`crate::trapezoid`]); the exact response to each straight range
+//! ([`crate::analysis::trapezoid`]); the exact response to each straight range
 //! (Eqs. 25, 27, 29) gives q(θ) over a half period, and its Fourier
 //! fundamental q₁ sin(θ + φ₁) is the valve's gain and phase. Both depend on
 //! mΩ only (Eq. 26).
@@ -11,10 +11,10 @@ use core::f64::consts::{FRAC_1_SQRT_2, PI};
 
 use thiserror::Error;
 
-use crate::pulse::{HalfWave, HalfWaveResponse};
-use crate::quadrature::GaussLegendre;
-use crate::segment::SegmentError;
-use crate::trapezoid::Trapezoid;
+use crate::analysis::pulse::{HalfWave, HalfWaveResponse};
+use crate::analysis::quadrature::GaussLegendre;
+use crate::analysis::segment::SegmentError;
+use crate::analysis::trapezoid::Trapezoid;
 
 /// Why a frequency response point cannot be computed.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]

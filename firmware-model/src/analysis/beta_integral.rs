@@ -138,7 +138,13 @@ fn minus_kernel_below_one(s: f64, ln_u0: Log, ln_u1: Log) -> f64 {
 /// `∫_{t0}^{t1} t / (1 + u_ref (t/t_ref)^p) dt` for 0 ≤ t0 ≤ t1, t_ref > 0,
 /// p > 1, where the denominator keeps one sign on [t0, t1]
 /// (u_ref ≥ 0, or u_ref < 0 with |u_ref| (t/t_ref)^p on one side of 1).
-pub fn integral_t_over_one_plus_power(u_ref: f64, t_ref: f64, p: f64, t0: f64, t1: f64) -> f64 {
+pub(crate) fn integral_t_over_one_plus_power(
+    u_ref: f64,
+    t_ref: f64,
+    p: f64,
+    t0: f64,
+    t1: f64,
+) -> f64 {
     if u_ref == 0.0 {
         return 0.5 * (t1 * t1 - t0 * t0);
     }

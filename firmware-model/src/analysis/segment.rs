@@ -32,7 +32,7 @@
 //! **Displacement.** ξ = ∫ q dτ (Eq. 34) is closed form on every segment: a
 //! polynomial for the straight solutions, a log-cosh for the constant input,
 //! and an incomplete beta function for the general Eqs. 5 and 11
-//! ([`crate::beta_integral`]).
+//! ([`crate::analysis::beta_integral`]).
 //!
 //! **Static load** (Eqs. 43–44). A load ratio λ (Eq. 45) replaces
 //! p_s − F_l/A_a by κ(p_s − F_l/A_a), κ = 1 − sgn(η) λ. Substituting
@@ -51,7 +51,7 @@ use core::f64::consts::SQRT_2;
 
 use thiserror::Error;
 
-use crate::beta_integral::integral_t_over_one_plus_power;
+use crate::analysis::beta_integral::integral_t_over_one_plus_power;
 
 /// Why a segment cannot be solved.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]

@@ -21,8 +21,8 @@
 //! omits the factor √(1 ∓ λ) (a test here shows the identity; at mΩ = 5,
 //! λ = 0.6, y_d = 0 the exact q_T = −0.1197 while the unscaled reading gives
 //! −0.0521). The code does not rescale by hand: it passes λ to
-//! [`crate::pulse::HalfWave::respond`], whose segments
-//! ([`crate::segment::Segment::solve`]) apply q = √κ q̃, τ = τ̃/√κ with
+//! [`crate::analysis::pulse::HalfWave::respond`], whose segments
+//! ([`crate::analysis::segment::Segment::solve`]) apply q = √κ q̃, τ = τ̃/√κ with
 //! κ = 1 − sgn(η) λ. The negative half D–G is solved mirrored to η > 0, so
 //! it is passed −λ (κ = 1 + λ), and
 //! q_T(r, λ) = ζ(r, λ) − ζ(−r, −λ).
@@ -34,7 +34,7 @@
 //! mΩ → 0, β → Z(0) = (y_m/y₀)(π − θ_s)/(2√2 π) = 0.2231 (a test checks
 //! both).
 
-use crate::dither::{odd_slope_at_zero, Dither, DitherError, SLOPE_STEP};
+use crate::analysis::dither::{odd_slope_at_zero, Dither, DitherError, SLOPE_STEP};
 
 /// The average velocity over one dither period under the load ratio λ
 /// (Fig. 9): q_T(r, λ) = ζ(r, λ) − ζ(−r, −λ), r = y_d/y_m, in units of

@@ -9,8 +9,8 @@
 //! Time is measured in θ = Ωτ. With that time base Eq. 3 holds with m
 //! replaced by mΩ, which is why every result depends on mΩ alone.
 
-use crate::quadrature::GaussLegendre;
-use crate::segment::{Line, Segment, SegmentError};
+use crate::analysis::quadrature::GaussLegendre;
+use crate::analysis::segment::{Line, Segment, SegmentError};
 
 /// One half wave: η rises at `slope` (per unit θ) from 0 to `peak`, stays
 /// there for `plateau_rad`, and falls back to 0 at the same slope

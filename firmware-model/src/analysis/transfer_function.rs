@@ -22,11 +22,11 @@ use core::f64::consts::SQRT_2;
 
 use thiserror::Error;
 
-use crate::dither::{Dither, DitherError};
-use crate::normalize::Normalization;
+use crate::analysis::dither::{Dither, DitherError};
+use crate::analysis::normalize::Normalization;
+use crate::analysis::static_load;
+use crate::analysis::step_ramp::{ramp_q_over_nu_tau, step_t63_over_m};
 use crate::rig::Rig;
-use crate::static_load;
-use crate::step_ramp::{ramp_q_over_nu_tau, step_t63_over_m};
 
 /// A first-order lag from spool displacement (m) to piston velocity (m/s).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -67,7 +67,7 @@ pub fn step(rig: &Rig, y0_m: f64) -> FirstOrder {
 
 /// Eq. 33: the sinusoid of amplitude `y0_m`, T_v = m/(3Ω) so that the
 /// gain is −3 dB at mΩ = 3 (the paper's choice; the computed curve's
-/// −3 dB point is [`crate::frequency_response::FrequencyResponse::minus_3db_m_omega`]).
+/// −3 dB point is [`crate::analysis::frequency_response::FrequencyResponse::minus_3db_m_omega`]).
 pub fn sinusoid(rig: &Rig, y0_m: f64) -> FirstOrder {
     sinusoid_with_corner(rig, y0_m, 3.0)
 }

@@ -28,7 +28,7 @@ pub fn ramp_q_over_nu_tau(m_nu: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::segment::phi;
+    use crate::analysis::segment::phi;
 
     #[test]
     fn step_time_constant_is_the_printed_0_527() {
