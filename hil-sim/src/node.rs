@@ -621,9 +621,12 @@ impl Node {
     fn status_word(&self, outputs: &Outputs, inputs: &Inputs) -> StatusWord {
         let mut bits = match self.state.valve.state {
             DeviceState::Disabled => StatusWord::READY,
-            DeviceState::Hold => StatusWord::ENABLED | StatusWord::HOLD | StatusWord::READY,
+            DeviceState::Hold => StatusWord::ENABLED | StatusWord::HOLD_BIT | StatusWord::READY,
             DeviceState::Active => {
-                StatusWord::ENABLED | StatusWord::HOLD | StatusWord::ACTIVE | StatusWord::READY
+                StatusWord::ENABLED
+                    | StatusWord::HOLD_BIT
+                    | StatusWord::ACTIVE_BIT
+                    | StatusWord::READY
             }
             DeviceState::Fault => StatusWord::FAULT,
         };

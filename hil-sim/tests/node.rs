@@ -269,8 +269,8 @@ fn disabled_control_word_returns_the_spool_to_centre() {
     assert_eq!(
         status(&h).0,
         StatusWord::ENABLED
-            | StatusWord::HOLD
-            | StatusWord::ACTIVE
+            | StatusWord::HOLD_BIT
+            | StatusWord::ACTIVE_BIT
             | StatusWord::READY
             | StatusWord::LIMIT
     );
@@ -295,7 +295,7 @@ fn disabled_control_word_returns_the_spool_to_centre() {
     assert_eq!(s.state, DeviceState::Hold);
     assert_eq!(
         status(&h).0,
-        StatusWord::ENABLED | StatusWord::HOLD | StatusWord::READY
+        StatusWord::ENABLED | StatusWord::HOLD_BIT | StatusWord::READY
     );
 }
 

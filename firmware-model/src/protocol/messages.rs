@@ -55,6 +55,11 @@ impl ControlWord {
 /// Bits 0..=3 are D, H, M, R as in CiA 408 (the state and "ready"); bit 4
 /// (fault) and bit 5 (limit) are this product's manufacturer-specific bits;
 /// bits 6..=15 are reserved and a frame that sets one is rejected.
+///
+/// Its constants are single-bit `u16` masks (`HOLD_BIT`, `ACTIVE_BIT`,
+/// …), never whole words: the valve reports a state, the controller does
+/// not send a status word, so unlike [`ControlWord::ACTIVE`] there is no
+/// whole-word constant; [`StatusWord::state`] decodes one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub struct StatusWord(pub u16);
 
@@ -75,9 +80,9 @@ impl StatusWord {
     /// Bit 0, D: electronics enabled.
     pub const ENABLED: u16 = 1 << 0;
     /// Bit 1, H: holding.
-    pub const HOLD: u16 = 1 << 1;
+    pub const HOLD_BIT: u16 = 1 << 1;
     /// Bit 2, M: device mode active.
-    pub const ACTIVE: u16 = 1 << 2;
+    pub const ACTIVE_BIT: u16 = 1 << 2;
     /// Bit 3, R: ready (no fault pending).
     pub const READY: u16 = 1 << 3;
     /// Bit 4: in FAULT or FAULT REACTION.
@@ -101,9 +106,9 @@ impl StatusWord {
     pub const fn state(self) -> ValveState {
         if self.0 & Self::FAULT != 0 {
             ValveState::Fault
-        } else if self.contains(Self::ENABLED | Self::HOLD | Self::ACTIVE) {
+        } else if self.contains(Self::ENABLED | Self::HOLD_BIT | Self::ACTIVE_BIT) {
             ValveState::Active
-        } else if self.contains(Self::ENABLED | Self::HOLD) {
+        } else if self.contains(Self::ENABLED | Self::HOLD_BIT) {
             ValveState::Hold
         } else {
             ValveState::Disabled
@@ -254,14 +259,26 @@ pub enum ControllerState {
 }
 
 impl ControllerState {
-    /// Every state with its DBC value-table name.
+    /// Every state with its DBC value-table name ([`ControllerState::name`]).
     pub const ALL: [(ControllerState, &'static str); 5] = [
-        (ControllerState::Init, "init"),
-        (ControllerState::Disabled, "disabled"),
-        (ControllerState::Hold, "hold"),
-        (ControllerState::Active, "active"),
-        (ControllerState::Fault, "fault"),
+        (ControllerState::Init, ControllerState::Init.name()),
+        (ControllerState::Disabled, ControllerState::Disabled.name()),
+        (ControllerState::Hold, ControllerState::Hold.name()),
+        (ControllerState::Active, ControllerState::Active.name()),
+        (ControllerState::Fault, ControllerState::Fault.name()),
     ];
+
+    /// The DBC value-table name (`init`, `active`, …), as logs and the
+    /// summary print it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            ControllerState::Init => "init",
+            ControllerState::Disabled => "disabled",
+            ControllerState::Hold => "hold",
+            ControllerState::Active => "active",
+            ControllerState::Fault => "fault",
+        }
+    }
 
     /// The byte on the wire.
     pub const fn raw(self) -> u8 {
