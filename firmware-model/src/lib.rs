@@ -20,6 +20,8 @@
 //! * [`protocol`]: the CAN frames, their codec and the bus-load budget.
 //! * [`control`]: the sans-IO controller that `servod` runs each cycle.
 //! * [`plant`]: the simulated valve and actuator that `hil-sim` answers from.
+//! * [`bus_health`]: CAN error frames and the reaction to each (bus off,
+//!   error passive, node resets, transmit drops).
 //!
 //! The types most callers need are re-exported at the crate root.
 #![cfg_attr(not(feature = "std"), no_std)]
@@ -28,6 +30,7 @@
 #![warn(unreachable_pub)]
 
 pub mod analysis;
+pub mod bus_health;
 pub mod control;
 pub mod plant;
 pub mod protocol;
