@@ -24,11 +24,9 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use firmware_model::analysis::dither::Dither;
 use firmware_model::analysis::frequency_response::FrequencyResponse;
-use firmware_model::analysis::static_load;
 use firmware_model::analysis::transfer_function::{
     self, DITHER_TABLE_MAX_M_OMEGA, DITHER_TABLE_MIN_M_OMEGA,
 };
-use firmware_model::analysis::trapezoid::{height_ratio, Trapezoid};
 use firmware_model::control::config::ControlConfig;
 use firmware_model::control::schedule;
 use firmware_model::rig_file::RigFile;
@@ -39,26 +37,6 @@ fn log_points(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     (0..n)
         .map(|k| lo * 10f64.powf(decades * k as f64 / (n - 1) as f64))
         .collect()
-}
-
-/// α, β as the daemon supplies them to the scheduler
-/// (`servod::run::alpha_beta`): the table for the optimal trapezoid, else
-/// exact.
-fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
-    let optimal = Trapezoid::optimal();
-    if (ramp_angle_rad - optimal.ramp_angle_rad).abs() < 1e-6 {
-        if let Ok(c) = transfer_function::dither_coefficients(m_omega) {
-            return (c.alpha, c.beta);
-        }
-    }
-    let dither = Dither::with_trapezoid(Trapezoid {
-        ramp_angle_rad,
-        height_ratio: height_ratio(ramp_angle_rad),
-    });
-    match (dither.alpha(m_omega), static_load::beta(&dither, m_omega)) {
-        (Ok(a), Ok(b)) => (a, b),
-        _ => (f64::NAN, f64::NAN),
-    }
 }
 
 fn frequency_response(c: &mut Criterion) {
@@ -92,8 +70,8 @@ fn dither_table(c: &mut Criterion) {
         b.iter(|| {
             let mut sum = 0.0;
             for &m in black_box(&points) {
-                if let (Ok(a), Ok(beta)) = (dither.alpha(m), static_load::beta(&dither, m)) {
-                    sum += a + beta;
+                if let Ok(c) = transfer_function::exact_dither_coefficients(&dither, m) {
+                    sum += c.alpha + c.beta;
                 }
             }
             sum
@@ -121,7 +99,7 @@ fn gain_schedule(c: &mut Criterion) {
                 &rig.pilot,
                 black_box(&config),
                 None,
-                &alpha_beta,
+                &transfer_function::alpha_beta,
             )
             .gain_a_per_m
         })

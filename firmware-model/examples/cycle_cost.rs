@@ -30,11 +30,9 @@
 use std::hint::black_box;
 use std::process::ExitCode;
 
-use firmware_model::analysis::dither::Dither;
 use firmware_model::analysis::transfer_function::{
     self, DITHER_TABLE_MAX_M_OMEGA, DITHER_TABLE_MIN_M_OMEGA,
 };
-use firmware_model::analysis::trapezoid::{height_ratio, Trapezoid};
 use firmware_model::control::config::ControlConfig;
 use firmware_model::control::cycle::{Controller, ReferenceSource};
 use firmware_model::control::reference::{Basic, Reference};
@@ -48,28 +46,6 @@ use firmware_model::rig_file::RigFile;
 
 /// The three feedback frames of each SYNC counter value 1..=240.
 type FeedbackTable = Vec<[Frame; 3]>;
-
-/// α, β as the daemon supplies them to the scheduler (`servod::run::alpha_beta`):
-/// the table for the optimal trapezoid, else exact.
-fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
-    let optimal = Trapezoid::optimal();
-    if (ramp_angle_rad - optimal.ramp_angle_rad).abs() < 1e-6 {
-        if let Ok(c) = transfer_function::dither_coefficients(m_omega) {
-            return (c.alpha, c.beta);
-        }
-    }
-    let dither = Dither::with_trapezoid(Trapezoid {
-        ramp_angle_rad,
-        height_ratio: height_ratio(ramp_angle_rad),
-    });
-    match (
-        dither.alpha(m_omega),
-        firmware_model::analysis::static_load::beta(&dither, m_omega),
-    ) {
-        (Ok(a), Ok(b)) => (a, b),
-        _ => (f64::NAN, f64::NAN),
-    }
-}
 
 fn feedback_table(nodes: NodeIds, rig: &RigFile) -> Result<FeedbackTable, String> {
     let codec = Codec::new(nodes);
@@ -138,8 +114,13 @@ fn main() -> ExitCode {
     let rig = RigFile::FIG11;
     let nodes = NodeIds::DEFAULT;
     let config = ControlConfig::DEFAULT;
-    let schedule: Schedule =
-        schedule::compute(&rig.hydraulics, &rig.pilot, &config, None, &alpha_beta);
+    let schedule: Schedule = schedule::compute(
+        &rig.hydraulics,
+        &rig.pilot,
+        &config,
+        None,
+        &transfer_function::alpha_beta,
+    );
     let m_omega = schedule
         .m_omega
         .clamp(DITHER_TABLE_MIN_M_OMEGA, DITHER_TABLE_MAX_M_OMEGA);

@@ -164,11 +164,37 @@ fn beta_and_static_load_match_the_ode_over_four_decades() {
     }
     // Points of Fig. 9 (mΩ = 5) away from the axes.
     for (r, load) in [(0.2, 0.4), (0.6, -0.6), (-0.4, 0.2), (1.0, 0.9)] {
-        let exact = static_load::average_velocity(&d, 5.0, r, load).unwrap();
+        let exact = d.average_velocity(5.0, r, load).unwrap();
         let ode = average_velocity_by_ode(&d, 5.0, r, load);
         assert!(
             (exact - ode).abs() <= 1e-9 * exact.abs().max(1e-3),
             "q_T(r {r}, lambda {load}) = {exact}, ODE {ode}"
         );
     }
+}
+
+#[test]
+fn eq44_read_without_the_velocity_scale_is_wrong() {
+    // The numbers of static_load's module doc, by the ODE: the exact q_T at
+    // mΩ = 5, λ = 0.6, y_d = 0, and Fig. 7's ordinates read at (mΩ)' and
+    // (mΩ)'' of Eq. 44 without the factor √(1 ∓ λ).
+    let d = Dither::new();
+    let t = d.trapezoid();
+    let (ts, h) = (t.ramp_angle_rad, t.height_ratio);
+    let exact_ode = average_velocity_by_ode(&d, 5.0, 0.0, 0.6);
+    let exact = d.average_velocity(5.0, 0.0, 0.6).unwrap();
+    assert!(
+        (exact - exact_ode).abs() < 1e-9,
+        "{exact} vs ODE {exact_ode}"
+    );
+    assert!((exact_ode + 0.1197).abs() < 5e-5, "{exact_ode}");
+    let (primed, double_primed) = static_load::eq44_m_omega(5.0, 0.6);
+    let zeta_ode = |m_omega: f64| {
+        half_wave_by_ode(m_omega, 0.0, 1.0, h, h / ts, PI - 2.0 * ts)
+            .iter()
+            .sum::<f64>()
+            / (2.0 * PI)
+    };
+    let unscaled = zeta_ode(primed) - zeta_ode(double_primed);
+    assert!((unscaled + 0.0521).abs() < 5e-5, "{unscaled}");
 }

@@ -3,6 +3,7 @@
 
 mod common_ode;
 
+use firmware_model::analysis::response::{Breakpoint, Propagator};
 use firmware_model::analysis::segment::{Line, Segment, SegmentError};
 use proptest::prelude::*;
 
@@ -248,6 +249,86 @@ fn invalid_segments_are_typed_errors() {
 
 /// A random segment: sign, direction, initial velocity relative to the
 /// steady line q = η/√2, and whether it runs into a zero of η.
+/// (q, ξ) at the last breakpoint of a piecewise-linear input from rest, by
+/// the integrator alone: each straight piece is split at the zero of η;
+/// a piece that opens from η = 0 starts at τ = ε on the straight solution
+/// of Eq. 4 (q = ν τ (mν/4)(φ − 1), the only one leaving η = 0 with q of
+/// the sign of η), and a piece that closes to η = 0 is integrated to
+/// 1 − 1e-10 of its length, the last sliver (q linear to 0) a triangle.
+fn propagate_by_ode(m: f64, breakpoints: &[(f64, f64)]) -> (f64, f64) {
+    let (mut q, mut xi) = (0.0, 0.0);
+    for w in breakpoints.windows(2) {
+        let ((t0, e0), (t1, e1)) = (w[0], w[1]);
+        let nu = (e1 - e0) / (t1 - t0);
+        let mut pieces = vec![(e0, t1 - t0, e1 == 0.0)];
+        if e0 * e1 < 0.0 {
+            let to_zero = -e0 / nu;
+            pieces = vec![(e0, to_zero, true), (0.0, t1 - t0 - to_zero, false)];
+        }
+        for (eta0, duration, closes) in pieces {
+            if eta0 == 0.0 {
+                let eps = 1e-9 * duration;
+                let m_nu = m * nu.abs();
+                let slope = nu * (m_nu / 4.0) * ((1.0 + 8.0 / (m_nu * m_nu)).sqrt() - 1.0);
+                let (q1, xi1) =
+                    common_ode::integrate(m, 0.0, nu * eps, nu, slope * eps, duration - eps);
+                q = q1;
+                xi += 0.5 * slope * eps * eps + xi1;
+            } else if closes {
+                let end = duration * (1.0 - 1e-10);
+                let (q1, xi1) = common_ode::integrate(m, 0.0, eta0, nu, q, end);
+                xi += xi1 + 0.5 * q1 * (duration - end);
+                q = 0.0;
+            } else {
+                let (q1, xi1) = common_ode::integrate(m, 0.0, eta0, nu, q, duration);
+                q = q1;
+                xi += xi1;
+            }
+        }
+    }
+    (q, xi)
+}
+
+#[test]
+fn many_crossings_in_a_row_match_the_integrator() {
+    // A trapezoid wave about an offset crosses zero twice per period:
+    // every crossing splits a piece (8 periods of 4 pieces, 16 crossings)
+    // and stops the piston, and rounding at a split must not leave a
+    // sliver that "crosses".
+    let mut corners = vec![];
+    for p in 0..8 {
+        let t0 = p as f64 * 0.7;
+        corners.extend([
+            (t0, -0.615),
+            (t0 + 0.07, 1.385),
+            (t0 + 0.35, 1.385),
+            (t0 + 0.42, -0.615),
+        ]);
+    }
+    corners.push((5.6, -0.615));
+    let bps: Vec<Breakpoint> = corners
+        .iter()
+        .map(|&(tau, eta)| Breakpoint { tau, eta })
+        .collect();
+    let m = 0.45;
+    let pieces: Vec<_> = Propagator::new(&bps, m, 0.0, 0.0)
+        .unwrap()
+        .map(|p| p.unwrap())
+        .collect();
+    assert_eq!(pieces.len(), 32 + 16);
+    let last = pieces[pieces.len() - 1];
+    let (q, xi) = (last.q_at(last.tau_end()), last.xi_at(last.tau_end()));
+    let (q_ode, xi_ode) = propagate_by_ode(m, &corners);
+    assert!(
+        (q - q_ode).abs() < 1e-9 * q_ode.abs(),
+        "q {q} vs ODE {q_ode}"
+    );
+    assert!(
+        (xi - xi_ode).abs() < 1e-9 * xi_ode.abs(),
+        "xi {xi} vs ODE {xi_ode}"
+    );
+}
+
 fn arbitrary_case() -> impl Strategy<Value = (f64, f64, Line, f64)> {
     (
         0.05f64..20.0,                                          // m

@@ -79,6 +79,7 @@ pub fn run(args: Args) -> Result<()> {
         let alpha = d.alpha(m_omega)?;
         let z = d.zeta(m_omega, r)?;
         let negative = d.zeta(m_omega, -r)?.total();
+        let q_t = d.average_velocity(m_omega, r, 0.0)?;
         let offset_over_amplitude = d.offset_over_amplitude(r);
         points.push(Point {
             m_omega,
@@ -91,7 +92,7 @@ pub fn run(args: Args) -> Result<()> {
             zeta_c: z.zeta_c,
             zeta: z.total(),
             zeta_negative_half: negative,
-            q_t: z.total() - negative,
+            q_t,
             q_t_linear: alpha * offset_over_amplitude,
         });
     }

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, Context, Result};
 use firmware_model::analysis::dither::Dither;
 use firmware_model::analysis::frequency_response::{eq33_gain, eq33_phase_rad, FrequencyResponse};
-use firmware_model::analysis::segment::{phi, Line, Segment};
+use firmware_model::analysis::segment::{straight_solutions, Line, Segment};
 use firmware_model::analysis::static_load;
 use firmware_model::analysis::trapezoid::Trapezoid;
 use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
@@ -268,9 +268,13 @@ const FIG12_NU: f64 = 1.0;
 /// The two straight solutions q = ν τ (mν/4)(s ± φ) of Eqs. 4 (s = −1) and
 /// 10 (s = +1) as slopes dq/dτ: the "+" one and the "−" one.
 fn straight_slopes(sign: f64) -> (f64, f64) {
-    let m_nu = FIG12_M * FIG12_NU;
-    let (a, p) = (m_nu / 4.0, phi(m_nu));
-    (FIG12_NU * a * (sign + p), FIG12_NU * a * (sign - p))
+    let w = straight_solutions(FIG12_M * FIG12_NU);
+    let (plus, minus) = if sign > 0.0 {
+        (w.closing, w.closing_invalid)
+    } else {
+        (w.opening, w.opening_invalid)
+    };
+    (FIG12_NU * plus, FIG12_NU * minus)
 }
 
 fn fig1(root: &Area) -> Result<()> {
@@ -563,7 +567,7 @@ fn fig9(root: &Area) -> Result<()> {
     for (i, &r) in ratios.iter().enumerate() {
         let mut points = Vec::with_capacity(loads.len());
         for &l in &loads {
-            points.push((l, static_load::average_velocity(&d, m_omega, r, l)?));
+            points.push((l, d.average_velocity(m_omega, r, l)?));
         }
         curves.push(Curve::new(
             format!("y_d/y_m = {r}"),

@@ -66,7 +66,7 @@ pub fn run(args: Args) -> Result<()> {
             points.push(Point {
                 offset_ratio: r,
                 load_ratio: load,
-                q_t: static_load::average_velocity(&d, m_omega, r, load)?,
+                q_t: d.average_velocity(m_omega, r, load)?,
                 q_t_eq46: eq46_average_velocity(alpha, beta, d.offset_over_amplitude(r), load),
             });
         }

@@ -74,32 +74,6 @@ pub struct RunArgs {
     pub journald: bool,
 }
 
-/// α and β of Eq. 49 at mΩ for the trapezoid that stands for the dither's
-/// spool motion (sides of `ramp_angle_rad`): from firmware-model's table
-/// when that is the optimal trapezoid, else computed exactly (a few ms, off
-/// the real-time path).
-pub fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
-    use firmware_model::analysis::dither::Dither;
-    use firmware_model::analysis::trapezoid::{height_ratio, Trapezoid};
-    let optimal = Trapezoid::optimal();
-    if (ramp_angle_rad - optimal.ramp_angle_rad).abs() < 1e-6 {
-        if let Ok(c) = firmware_model::analysis::transfer_function::dither_coefficients(m_omega) {
-            return (c.alpha, c.beta);
-        }
-    }
-    let dither = Dither::with_trapezoid(Trapezoid {
-        ramp_angle_rad,
-        height_ratio: height_ratio(ramp_angle_rad),
-    });
-    match (
-        dither.alpha(m_omega),
-        firmware_model::analysis::static_load::beta(&dither, m_omega),
-    ) {
-        (Ok(a), Ok(b)) => (a, b),
-        _ => (f64::NAN, f64::NAN),
-    }
-}
-
 /// The schedule for `loaded` at `supply_pressure_pa` (measured) or nominal.
 pub fn schedule_for(
     rig: &RigFile,
@@ -111,7 +85,7 @@ pub fn schedule_for(
         &rig.pilot,
         control,
         supply_pressure_pa,
-        &alpha_beta,
+        &firmware_model::analysis::transfer_function::alpha_beta,
     );
     if !(s.kp.is_finite() && s.kp > 0.0) {
         bail!(

@@ -343,10 +343,20 @@ impl Dither {
         Ok(integral / (2.0 * PI))
     }
 
-    /// The average velocity over one dither period without load,
-    /// q_T = ζ(r) − ζ(−r), in units of K_q y₀ √Δ / A_a (Sec. 4).
-    pub fn average_velocity(&self, m_omega: f64, offset_ratio: f64) -> Result<f64, DitherError> {
-        Ok(self.zeta(m_omega, offset_ratio)?.total() - self.zeta(m_omega, -offset_ratio)?.total())
+    /// The average velocity over one dither period under the load ratio λ
+    /// (Sec. 4, Figs. 7, 9): q_T(r, λ) = ζ(r, λ) − ζ(−r, −λ), r = y_d/y_m,
+    /// in units of K_q y₀ √Δ / A_a; without load (λ = 0) q_T = ζ(r) − ζ(−r).
+    /// The negative half D–G is solved mirrored to η > 0, where the load
+    /// acts with the other sign (see [`crate::analysis::static_load`]).
+    pub fn average_velocity(
+        &self,
+        m_omega: f64,
+        offset_ratio: f64,
+        load_ratio: f64,
+    ) -> Result<f64, DitherError> {
+        let positive = self.zeta_loaded(m_omega, offset_ratio, load_ratio)?;
+        let negative = self.zeta_loaded(m_omega, -offset_ratio, -load_ratio)?;
+        Ok(positive.total() - negative.total())
     }
 
     /// The DC gain α(mΩ) of Fig. 8: dq_T/d(y_d/y₀) at y_d = 0, by a
@@ -354,7 +364,7 @@ impl Dither {
     pub fn alpha(&self, m_omega: f64) -> Result<f64, DitherError> {
         check_m_omega(m_omega)?;
         let h = self.trapezoid.height_ratio;
-        odd_slope_at_zero(SLOPE_STEP, |x| self.average_velocity(m_omega, x / h))
+        odd_slope_at_zero(SLOPE_STEP, |x| self.average_velocity(m_omega, x / h, 0.0))
     }
 
     /// The actual average piston velocity (m/s) of `rig` for a dither of
@@ -378,12 +388,7 @@ impl Dither {
         let n = Normalization::new(rig, amplitude_m);
         let m_omega = n.m_omega_from_rad_s(frequency_rad_s);
         let offset_ratio = offset_m / (amplitude_m * self.trapezoid.height_ratio);
-        let q_t = crate::analysis::static_load::average_velocity(
-            self,
-            m_omega,
-            offset_ratio,
-            rig.load_ratio(),
-        )?;
+        let q_t = self.average_velocity(m_omega, offset_ratio, rig.load_ratio())?;
         Ok(n.velocity_from_q(q_t))
     }
 
@@ -480,7 +485,7 @@ mod tests {
         let d = Dither::new();
         let h = d.trapezoid().height_ratio;
         for r in [0.1, 0.5, 0.9] {
-            let q_t = d.average_velocity(1e-4, r).unwrap();
+            let q_t = d.average_velocity(1e-4, r, 0.0).unwrap();
             assert!((q_t / (r * h) - FRAC_1_SQRT_2).abs() < 1e-3, "{q_t}");
         }
         assert!((d.alpha(1e-4).unwrap() - FRAC_1_SQRT_2).abs() < 1e-3);
@@ -492,8 +497,10 @@ mod tests {
         let h = d.trapezoid().height_ratio;
         for m_omega in [0.01, 1.0, 10.0, 100.0] {
             let a = d.alpha(m_omega).unwrap();
-            let b = odd_slope_at_zero(0.5 * SLOPE_STEP, |x| d.average_velocity(m_omega, x / h))
-                .unwrap();
+            let b = odd_slope_at_zero(0.5 * SLOPE_STEP, |x| {
+                d.average_velocity(m_omega, x / h, 0.0)
+            })
+            .unwrap();
             assert!((a - b).abs() < 1e-10 * a, "{m_omega}: {a} vs {b}");
         }
     }
@@ -501,8 +508,8 @@ mod tests {
     #[test]
     fn average_velocity_is_odd_and_rejects_bad_input() {
         let d = Dither::new();
-        let a = d.average_velocity(2.0, 0.4).unwrap();
-        let b = d.average_velocity(2.0, -0.4).unwrap();
+        let a = d.average_velocity(2.0, 0.4, 0.0).unwrap();
+        let b = d.average_velocity(2.0, -0.4, 0.0).unwrap();
         assert_eq!(a, -b);
         assert!(matches!(
             d.zeta(2.0, 1.5),

@@ -276,39 +276,6 @@ mod tests {
     }
 
     #[test]
-    fn many_crossings_in_a_row_propagate() {
-        // A trapezoid wave about an offset crosses zero twice per period;
-        // rounding at each split must not leave a sliver that "crosses".
-        let mut bps = [Breakpoint { tau: 0.0, eta: 0.0 }; 33];
-        for p in 0..8 {
-            let t0 = p as f64 * 0.7;
-            bps[4 * p] = Breakpoint {
-                tau: t0,
-                eta: -0.615,
-            };
-            bps[4 * p + 1] = Breakpoint {
-                tau: t0 + 0.07,
-                eta: 1.385,
-            };
-            bps[4 * p + 2] = Breakpoint {
-                tau: t0 + 0.35,
-                eta: 1.385,
-            };
-            bps[4 * p + 3] = Breakpoint {
-                tau: t0 + 0.42,
-                eta: -0.615,
-            };
-        }
-        bps[32] = Breakpoint {
-            tau: 5.6,
-            eta: -0.615,
-        };
-        for piece in Propagator::new(&bps, 0.45, 0.0, 0.0).unwrap() {
-            piece.unwrap();
-        }
-    }
-
-    #[test]
     fn bad_breakpoints_are_rejected() {
         let bps = [
             Breakpoint { tau: 0.0, eta: 1.0 },

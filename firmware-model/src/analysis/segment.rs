@@ -113,6 +113,44 @@ pub fn phi(m_nu: f64) -> f64 {
     libm::sqrt(1.0 + 8.0 / (m_nu * m_nu))
 }
 
+/// φ(mν) − 1 without cancellation: (8/(mν)²)/(φ + 1). Subtracting 1 from
+/// φ loses all digits once 8/(mν)² < 1e-16 (mν > 3e8) and half of them at
+/// mν = 1e4; the product a(φ − 1) → 2/(mν) is the opening slope of Eq. 4.
+fn phi_minus_one(m_nu: f64) -> f64 {
+    let x = 8.0 / m_nu / m_nu;
+    x / (libm::sqrt(1.0 + x) + 1.0)
+}
+
+/// The coefficients w of the straight solutions of Eqs. 4 and 10,
+/// q = ν τ₁ w while opening and q = ν τ₂ w while closing, with
+/// w = (mν/4)(s ± φ), s = −1 (Eq. 4) or +1 (Eq. 10), for mν > 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StraightSolutions {
+    /// Eq. 4 "+", (mν/4)(φ − 1) > 0: the one that leaves η = 0 with q ≥ 0
+    /// (and attracts every opening solution).
+    pub opening: f64,
+    /// Eq. 4 "−", −(mν/4)(φ + 1) < 0: q against η, not valid.
+    pub opening_invalid: f64,
+    /// Eq. 10 "+", (mν/4)(φ + 1): the closing solution with q ≥ 0.
+    pub closing: f64,
+    /// Eq. 10 "−", −(mν/4)(φ − 1) < 0: not valid.
+    pub closing_invalid: f64,
+}
+
+/// The straight solutions of Eqs. 4 and 10 at mν (> 0), for |ν| as the
+/// slope of η (φ − 1 without cancellation).
+pub fn straight_solutions(m_nu: f64) -> StraightSolutions {
+    let a = m_nu / 4.0;
+    let plus = a * (phi(m_nu) + 1.0);
+    let minus = a * phi_minus_one(m_nu);
+    StraightSolutions {
+        opening: minus,
+        opening_invalid: -plus,
+        closing: plus,
+        closing_invalid: -minus,
+    }
+}
+
 /// One straight piece of input: η(τ) = `eta0` + `nu` τ for 0 ≤ τ ≤ `duration`,
 /// with η keeping one sign (it may reach 0 at the end).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -263,8 +301,9 @@ impl Segment {
         let m_nu = m * libm::fabs(nu);
         let a = m_nu / 4.0;
         let phi = phi(m_nu);
+        let straight = straight_solutions(m_nu);
         if nu > 0.0 {
-            let w_plus = a * (phi - 1.0);
+            let w_plus = straight.opening;
             let tau1_start = eta0 / nu;
             // At η₀ = 0 the valve is closed at the start, q = 0, and only the
             // straight solution of Eq. 4 leaves the origin with q ≥ 0.
@@ -284,7 +323,7 @@ impl Segment {
                 };
             }
             // Eq. 7 times τ₁A^φ.
-            let u_start = (a * (phi + 1.0) + w_start) / (w_plus - w_start);
+            let u_start = (straight.closing + w_start) / (w_plus - w_start);
             Shape::Opening {
                 nu,
                 tau1_start,
@@ -296,7 +335,7 @@ impl Segment {
         } else {
             let nu = -nu;
             let tau2_start = eta0 / nu;
-            let w_straight = a * (phi + 1.0);
+            let w_straight = straight.closing;
             let w_start = q0 / eta0;
             if w_start == w_straight {
                 return Shape::ClosingStraight {
@@ -306,11 +345,11 @@ impl Segment {
                 };
             }
             // Eq. 12 times τ₂C^φ.
-            let u_start = (w_straight - w_start) / (a * (phi - 1.0) + w_start);
+            let u_start = (w_straight - w_start) / (straight.opening + w_start);
             Shape::Closing {
                 nu,
                 tau2_start,
-                a_phi_minus_one: a * (phi - 1.0),
+                a_phi_minus_one: straight.opening,
                 two_a_phi: 2.0 * a * phi,
                 phi,
                 u_start,

@@ -18,42 +18,30 @@
 //! ```
 //!
 //! Reading the ordinates of Fig. 7 at (mΩ)' and (mΩ)'' as Eq. 44 suggests
-//! omits the factor √(1 ∓ λ) (a test here shows the identity; at mΩ = 5,
-//! λ = 0.6, y_d = 0 the exact q_T = −0.1197 while the unscaled reading gives
-//! −0.0521). The code does not rescale by hand: it passes λ to
+//! omits the factor √(1 ∓ λ): at mΩ = 5, λ = 0.6, y_d = 0 the exact
+//! q_T = −0.1197 while the unscaled reading gives −0.0521 (both from a
+//! direct integration of Eq. 43 in `tests/dither_ode.rs`). The code does not rescale by hand: it passes λ to
 //! [`crate::analysis::pulse::HalfWave::respond`], whose segments
 //! ([`crate::analysis::segment::Segment::solve`]) apply q = √κ q̃, τ = τ̃/√κ with
 //! κ = 1 − sgn(η) λ. The negative half D–G is solved mirrored to η > 0, so
 //! it is passed −λ (κ = 1 + λ), and
-//! q_T(r, λ) = ζ(r, λ) − ζ(−r, −λ).
+//! q_T(r, λ) = ζ(r, λ) − ζ(−r, −λ)
+//! ([`crate::analysis::dither::Dither::average_velocity`]).
 //!
 //! **Slope β** (Eq. 46, Fig. 10). Near the q_T axis of Fig. 9,
 //! q_T ≈ α y_d/y₀ − β λ; β = −∂q_T/∂λ at y_d = 0, λ = 0, computed like α by
 //! a symmetric difference (q_T(0, λ) is odd in λ) with one Richardson step.
 //! By the identity above β = Z − mΩ Z′ with Z(mΩ) = ζ(0, 0; mΩ), so as
-//! mΩ → 0, β → Z(0) = (y_m/y₀)(π − θ_s)/(2√2 π) = 0.2231 (a test checks
-//! both).
+//! mΩ → 0, β → Z(0) = (y_m/y₀)(π − θ_s)/(2√2 π) = 0.2231, and as mΩ → ∞,
+//! where q = κθ/mΩ, β → π/(2mΩ) (tests check both limits and
+//! `tests/dither_ode.rs` checks β against a direct integration).
 
 use crate::analysis::dither::{odd_slope_at_zero, Dither, DitherError, SLOPE_STEP};
-
-/// The average velocity over one dither period under the load ratio λ
-/// (Fig. 9): q_T(r, λ) = ζ(r, λ) − ζ(−r, −λ), r = y_d/y_m, in units of
-/// K_q y₀ √Δ/A_a.
-pub fn average_velocity(
-    dither: &Dither,
-    m_omega: f64,
-    offset_ratio: f64,
-    load_ratio: f64,
-) -> Result<f64, DitherError> {
-    let positive = dither.zeta_loaded(m_omega, offset_ratio, load_ratio)?;
-    let negative = dither.zeta_loaded(m_omega, -offset_ratio, -load_ratio)?;
-    Ok(positive.total() - negative.total())
-}
 
 /// β(mΩ) of Eq. 46 and Fig. 10: −∂q_T/∂λ at y_d = 0, λ = 0.
 pub fn beta(dither: &Dither, m_omega: f64) -> Result<f64, DitherError> {
     let slope = odd_slope_at_zero(SLOPE_STEP, |load| {
-        average_velocity(dither, m_omega, 0.0, load)
+        dither.average_velocity(m_omega, 0.0, load)
     })?;
     Ok(-slope)
 }
@@ -83,54 +71,80 @@ mod tests {
     use super::*;
     use core::f64::consts::{PI, SQRT_2};
 
-    #[test]
-    fn load_is_the_rescaling_of_eq_44_with_the_velocity_scaled() {
-        let d = Dither::new();
-        for (m_omega, r, load) in [(5.0, 0.0, 0.6), (0.5, 0.3, -0.4), (20.0, -0.5, 0.2)] {
-            let loaded = d.zeta_loaded(m_omega, r, load).unwrap().total();
-            let kappa: f64 = 1.0 - load;
-            let rescaled =
-                libm::sqrt(kappa) * d.zeta(m_omega / libm::sqrt(kappa), r).unwrap().total();
-            assert!(
-                (loaded / rescaled - 1.0).abs() < 1e-12,
-                "{loaded} {rescaled}"
-            );
-        }
-        // The number quoted in the module doc, and the unscaled reading.
-        let exact = average_velocity(&d, 5.0, 0.0, 0.6).unwrap();
-        let (mp, mpp) = eq44_m_omega(5.0, 0.6);
-        let unscaled = d.zeta(mp, 0.0).unwrap().total() - d.zeta(mpp, 0.0).unwrap().total();
-        assert!((exact + 0.1197).abs() < 5e-5, "{exact}");
-        assert!((unscaled + 0.0521).abs() < 5e-5, "{unscaled}");
+    /// q_T(r, λ) of the massless valve (mΩ → 0, Eq. 43 with m = 0):
+    /// q = √κ η/√2, so each half contributes √κ/(2√2 π) times its area
+    /// (1 + r) y_m/y₀ (π − θ_s + θ_s r).
+    fn massless_q_t(d: &Dither, r: f64, load: f64) -> f64 {
+        let t = d.trapezoid();
+        let (ts, h) = (t.ramp_angle_rad, t.height_ratio);
+        let half = |r: f64, kappa: f64| {
+            libm::sqrt(kappa) * (1.0 + r) * h * (PI - ts + ts * r) / (2.0 * SQRT_2 * PI)
+        };
+        half(r, 1.0 - load) - half(-r, 1.0 + load)
+    }
+
+    /// q_T(r, λ) of the heavy piston (mΩ → ∞): m dq/dτ = κ wherever η ≠ 0,
+    /// so q = κ θ/mΩ over each half of length π ± 2θ_s r, and
+    /// ζ = κ (π ± 2θ_s r)²/(4π mΩ).
+    fn heavy_q_t(d: &Dither, m_omega: f64, r: f64, load: f64) -> f64 {
+        let ts = d.trapezoid().ramp_angle_rad;
+        let half = |r: f64, kappa: f64| {
+            if r == -1.0 {
+                return 0.0; // a half wave of height 0: the valve stays closed
+            }
+            kappa * (PI + 2.0 * ts * r).powi(2) / (4.0 * PI * m_omega)
+        };
+        half(r, 1.0 - load) - half(-r, 1.0 + load)
     }
 
     #[test]
-    fn beta_is_z_minus_m_omega_z_prime() {
+    fn loaded_q_t_has_the_closed_form_limits() {
+        // The corrections to both limits are O(mΩ²) and O(ln mΩ/mΩ²).
         let d = Dither::new();
-        for m_omega in [0.05, 1.0, 5.0, 50.0] {
-            let z = |m: f64| d.zeta(m, 0.0).unwrap().total();
-            let e = 1e-4 * m_omega;
-            let z_prime = (z(m_omega + e) - z(m_omega - e)) / (2.0 * e);
-            let expected = z(m_omega) - m_omega * z_prime;
-            let b = beta(&d, m_omega).unwrap();
+        for (r, load) in [(0.0, 0.6), (0.3, -0.4), (-0.5, 0.2), (1.0, 0.9)] {
+            let light = d.average_velocity(1e-5, r, load).unwrap();
+            let limit = massless_q_t(&d, r, load);
             assert!(
-                (b / expected - 1.0).abs() < 1e-7,
-                "{m_omega}: {b} vs {expected}"
+                (light / limit - 1.0).abs() < 1e-9,
+                "{r} {load}: {light} {limit}"
             );
+            for (m_omega, tolerance) in [(1e5, 5e-8), (1e6, 1e-9)] {
+                let heavy = d.average_velocity(m_omega, r, load).unwrap();
+                let limit = heavy_q_t(&d, m_omega, r, load);
+                assert!(
+                    (heavy / limit - 1.0).abs() < tolerance,
+                    "{m_omega} {r} {load}: {heavy} {limit}"
+                );
+            }
         }
+    }
+
+    #[test]
+    fn beta_has_the_closed_form_limits() {
+        // mΩ → 0: −∂/∂λ of the massless q_T(0, λ) = Z(0) (√(1−λ) − √(1+λ))
+        // is Z(0) = (y_m/y₀)(π − θ_s)/(2√2 π); mΩ → ∞: −∂/∂λ of
+        // −λπ/(2mΩ) is π/(2mΩ).
+        let d = Dither::new();
         let t = d.trapezoid();
         let z0 = t.height_ratio * (PI - t.ramp_angle_rad) / (2.0 * SQRT_2 * PI);
-        assert!((beta(&d, 1e-4).unwrap() / z0 - 1.0).abs() < 1e-3);
+        assert!((beta(&d, 1e-5).unwrap() / z0 - 1.0).abs() < 1e-10);
+        for (m_omega, tolerance) in [(1e6, 1e-9), (1e7, 1e-11)] {
+            let b = beta(&d, m_omega).unwrap();
+            assert!(
+                (b * m_omega / (PI / 2.0) - 1.0).abs() < tolerance,
+                "{m_omega}: {b}"
+            );
+        }
     }
 
     #[test]
     fn load_slows_the_piston_and_rejects_bad_ratios() {
         let d = Dither::new();
-        let free = average_velocity(&d, 5.0, 0.4, 0.0).unwrap();
-        let loaded = average_velocity(&d, 5.0, 0.4, 0.4).unwrap();
+        let free = d.average_velocity(5.0, 0.4, 0.0).unwrap();
+        let loaded = d.average_velocity(5.0, 0.4, 0.4).unwrap();
         assert!(loaded < free && free > 0.0);
         assert!(matches!(
-            average_velocity(&d, 5.0, 0.4, -1.0),
+            d.average_velocity(5.0, 0.4, -1.0),
             Err(DitherError::LoadRatioOutOfRange { .. })
         ));
     }
