@@ -85,7 +85,7 @@ fn run_cycles(
 ) -> (State, f64) {
     let mut checksum = 0.0;
     for k in 0..cycles {
-        let sync = controller.begin_cycle();
+        let sync = controller.begin_cycle(k);
         // The SYNC's data byte is its counter, 1..=240.
         let counter = usize::from(sync.data()[0].max(1)) - 1;
         for frame in &table[counter % table.len()] {

@@ -58,7 +58,9 @@ impl Loop {
     /// One cycle; returns the controller's output and the plant's true state
     /// at the SYNC.
     pub fn cycle(&mut self) -> (CycleOutput, firmware_model::plant::Outputs) {
-        let sync = self.controller.begin_cycle();
+        let sync = self
+            .controller
+            .begin_cycle(self.controller.counters().cycles);
         let counter = match self.codec.parse(sync.id(), sync.data()) {
             Ok(Message::Sync(s)) => s.counter,
             other => panic!("not a sync: {other:?}"),

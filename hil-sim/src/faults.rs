@@ -172,6 +172,7 @@ impl FaultLayer {
     }
 
     /// When the next delayed frame is due, if any.
+    #[must_use = "the delayed frames are released by a call at that time"]
     pub fn poll_timeout(&self) -> Option<Duration> {
         self.delayed.front().map(|(at, _)| *at)
     }

@@ -402,6 +402,7 @@ impl Node {
 
     /// The next time [`Node::on_tick`] has something to do: a heartbeat,
     /// or (wall clock) the valve's receive-timeout deadline.
+    #[must_use = "on_tick must be called by then"]
     pub fn poll_timeout(&self) -> Duration {
         let mut next = self.state.next_heartbeat;
         if !self.state.booted {
@@ -420,6 +421,7 @@ impl Node {
     }
 
     /// Handles one received frame (any `embedded_can` frame).
+    #[must_use = "the frames must be sent"]
     pub fn on_frame<F: embedded_can::Frame>(&mut self, now: Duration, frame: &F) -> Output {
         let mut out = Output::new();
         let message = match self.codec.parse_frame(frame) {
@@ -446,6 +448,7 @@ impl Node {
     /// Handles the passage of time: boot-up, heartbeats and (wall clock)
     /// the plant and the receive timeout. Call it at
     /// [`Node::poll_timeout`], or more often.
+    #[must_use = "the frames must be sent"]
     pub fn on_tick(&mut self, now: Duration) -> Output {
         let mut out = Output::new();
         self.boot(now, &mut out);

@@ -498,7 +498,7 @@ fn the_wall_deadline_is_never_reported_early() {
     {
         let epoch = Duration::from_secs_f64(*epoch_s);
         let mut node = Node::new(NodeConfig::default(), &ideal(), epoch).unwrap();
-        node.on_tick(epoch);
+        let _boot = node.on_tick(epoch);
         let at = epoch + Duration::from_nanos(1_234_567 * (k as u64 + 1) + 7);
         let command = codec
             .emit(&Message::ValveCommand(ValveCommand {
@@ -507,10 +507,10 @@ fn the_wall_deadline_is_never_reported_early() {
                 sync_counter: SyncCounter::FIRST,
             }))
             .unwrap();
-        node.on_frame(at, &command);
+        let _answer = node.on_frame(at, &command);
         let due = node.poll_timeout();
         assert!(due > at + Duration::from_millis(19), "{due:?}");
-        node.on_tick(due);
+        let _fault = node.on_tick(due);
         assert_eq!(
             node.state().valve.state,
             DeviceState::Fault,

@@ -194,7 +194,7 @@ pub fn run_loop(
         if shared.reset.swap(false, Ordering::Relaxed) {
             controller.request_reset();
         }
-        let sync = controller.begin_cycle();
+        let sync = controller.begin_cycle(k);
         if bus.send(&sync) == SendOutcome::Dropped {
             tx_dropped += 1;
         }

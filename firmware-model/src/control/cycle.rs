@@ -64,7 +64,7 @@ pub struct Counters {
 /// daemon adds its timing figures.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CycleRecord {
-    /// Cycle index since start.
+    /// Cycle index since start (cycles run, skipped slots not counted).
     pub cycle: u64,
     /// SYNC counter of the cycle.
     pub sync_counter: u8,
@@ -108,6 +108,10 @@ pub struct Controller {
     counter: SyncCounter,
     started: bool,
     cycle: u64,
+    tick: u64,
+    tick_offset: u64,
+    next_status_tick: u64,
+    next_heartbeat_tick: u64,
     position_tracker: FreshnessTracker,
     valve_tracker: FreshnessTracker,
     position_m: Option<f64>,
@@ -141,6 +145,10 @@ impl Controller {
             counter: SyncCounter::FIRST,
             started: false,
             cycle: 0,
+            tick: 0,
+            tick_offset: 0,
+            next_status_tick: 0,
+            next_heartbeat_tick: 0,
             position_tracker: FreshnessTracker::new(),
             valve_tracker: FreshnessTracker::new(),
             position_m: None,
@@ -161,12 +169,26 @@ impl Controller {
         }
     }
 
-    /// Starts cycle k: the SYNC to send now.
-    pub fn begin_cycle(&mut self) -> Frame {
+    /// Starts the cycle of SYNC slot `tick` (the k of the loop: the slot
+    /// starts at k·T after the loop's start, T = 1/`loop_hz`): the SYNC to
+    /// send now. Ticks increase; a gap (the caller skipped slots after an
+    /// overrun) moves the reference, the dither and the heartbeat on by the
+    /// skipped time, while the SYNC counter still counts SYNCs sent. A tick
+    /// at or before the previous one (a caller whose loop counts from 0
+    /// again) is taken as the slot after the previous one.
+    #[must_use = "the SYNC must be sent"]
+    pub fn begin_cycle(&mut self, tick: u64) -> Frame {
+        let mut tick = tick.saturating_add(self.tick_offset);
         if self.started {
             self.counter = self.counter.next();
+            if tick <= self.tick {
+                let next = self.tick.saturating_add(1);
+                self.tick_offset = self.tick_offset.saturating_add(next - tick);
+                tick = next;
+            }
         }
         self.started = true;
+        self.tick = tick;
         self.position_m = None;
         self.valve = None;
         self.node_emcy = false;
@@ -255,6 +277,7 @@ impl Controller {
     /// law and returns the frames to send. `overrun` reports that the
     /// previous cycle missed its deadline; `external` is the reference
     /// sample (offset m, velocity m/s) for [`ReferenceSource::External`].
+    #[must_use = "the frames must be sent"]
     pub fn end_cycle(&mut self, overrun: bool, external: Option<(f64, f64)>) -> CycleOutput {
         self.counters.cycles += 1;
         if overrun {
@@ -291,10 +314,10 @@ impl Controller {
         }
         if decision.activated {
             self.origin_m = self.last_position_m;
-            self.active_since = self.cycle;
+            self.active_since = self.tick;
         }
         let (reference_m, reference_velocity) = if decision.follow_reference {
-            let t = (self.cycle - self.active_since) as f64 * self.config.period_s();
+            let t = self.tick.saturating_sub(self.active_since) as f64 * self.config.period_s();
             match self.source {
                 ReferenceSource::Program(r) => {
                     let (p, v) = r.sample(t);
@@ -311,7 +334,7 @@ impl Controller {
         };
         let dither_on = self.config.dither.is_on() && decision.run_law;
         let dither_sign = if dither_on {
-            dither_signal::sign(self.cycle, self.config.dither_half_period_cycles())
+            dither_signal::sign(self.tick, self.config.dither_half_period_cycles())
         } else {
             0.0
         };
@@ -352,14 +375,22 @@ impl Controller {
                 .ok();
             next += 1;
         }
-        if self.cycle % u64::from(self.config.status_every_cycles) == 0 {
+        if due(
+            self.tick,
+            &mut self.next_status_tick,
+            self.config.status_every_cycles,
+        ) {
             frames[next] = self
                 .codec
                 .emit(&Message::ControllerStatus(self.status()))
                 .ok();
             next += 1;
         }
-        if self.cycle % u64::from(self.config.heartbeat_every_cycles) == 0 {
+        if due(
+            self.tick,
+            &mut self.next_heartbeat_tick,
+            self.config.heartbeat_every_cycles,
+        ) {
             let state = match decision.state {
                 State::Init => NmtState::PreOperational,
                 State::Stopped => NmtState::Stopped,
@@ -486,6 +517,19 @@ impl Controller {
     }
 }
 
+/// Whether a frame sent every `every` ticks is due at `tick`; moves `next`
+/// to the next multiple of `every` after `tick`. With consecutive ticks
+/// from 0 that is `tick % every == 0`; after skipped slots the frame goes
+/// out at once rather than waiting for the next multiple.
+fn due(tick: u64, next: &mut u64, every: u32) -> bool {
+    let every = u64::from(every.max(1));
+    if tick < *next {
+        return false;
+    }
+    *next = (tick / every + 1) * every;
+    true
+}
+
 /// What a frame that provably always encodes falls back to, so that no
 /// `unwrap` is needed: a SYNC with counter 1. Never sent in practice.
 fn unreachable_frame() -> Frame {
@@ -494,4 +538,23 @@ fn unreachable_frame() -> Frame {
         None => panic!("0x080 is an 11-bit id"),
     };
     Frame::from_parts(SYNC_ID, 1, [1, 0, 0, 0, 0, 0, 0, 0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::due;
+
+    #[test]
+    fn due_at_each_multiple_and_once_after_a_gap() {
+        // Every 4 ticks: 0, 4, 8, 12 …; slots 6..=8 skipped, so the frame of
+        // 8 goes out at 9, and 12 is due again on time.
+        let ticks = [0, 1, 2, 3, 4, 5, 9, 10, 11, 12, 13];
+        let expected = [
+            true, false, false, false, true, false, true, false, false, true, false,
+        ];
+        let mut next = 0;
+        for (tick, want) in ticks.into_iter().zip(expected) {
+            assert_eq!(due(tick, &mut next, 4), want, "tick {tick}");
+        }
+    }
 }
