@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 use crate::{analyze, bench, check_config, design, plot_record, run};
 
@@ -16,8 +16,10 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Analysis of the valve by the paper's exact solutions: trapezoid,
-    /// step, ramp, frequency response, response to a recorded input.
+    /// Analysis of the valve by the paper's exact solutions, one
+    /// subcommand per result: trapezoid, step, ramp, freq-response,
+    /// response (to a recorded spool motion), dither, static-load,
+    /// transfer-function, bus-load, and plot (the paper's figures).
     Analyze(analyze::AnalyzeArgs),
     /// Close the position loop over SocketCAN: SYNC-driven, fixed rate,
     /// with dither and gain scheduling. SIGTERM ramps the current down;
@@ -41,7 +43,10 @@ enum Command {
 /// Parses the command line, runs the command, and maps errors to a message
 /// on stderr and exit code 1 (2 for usage errors, from clap).
 pub fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = parse();
+    if !matches!(cli.command, Command::Run(_)) {
+        stdout_closed_ends_quietly();
+    }
     let result = match cli.command {
         Command::Analyze(args) => analyze::run(args),
         Command::Run(args) => run::run(args),
@@ -71,5 +76,47 @@ pub fn main() -> ExitCode {
             eprintln!("servod: error: {error:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// `Cli::parse()`, except that every option taking a value accepts one
+/// that starts with `-` and looks like a number (`--hz -5`), so that its
+/// own parser or validation can say what range is allowed, instead of
+/// clap's "unexpected argument '-5' found".
+fn parse() -> Cli {
+    let matches = allow_negative_numbers(Cli::command()).get_matches();
+    Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+}
+
+/// `command` and all its subcommands with `allow_negative_numbers` on
+/// every option that takes a value.
+fn allow_negative_numbers(command: clap::Command) -> clap::Command {
+    let command = command.mut_args(|arg| {
+        if arg.get_action().takes_values() {
+            arg.allow_negative_numbers(true)
+        } else {
+            arg
+        }
+    });
+    let names: Vec<String> = command
+        .get_subcommands()
+        .map(|s| s.get_name().to_owned())
+        .collect();
+    names.into_iter().fold(command, |command, name| {
+        command.mut_subcommand(name, allow_negative_numbers)
+    })
+}
+
+/// Lets a write to a closed pipe end the process as it ends `cat`: killed
+/// by SIGPIPE, without a message (`servod analyze trapezoid | head -1`).
+/// Rust ignores SIGPIPE, and then every `println!` after the reader has
+/// gone panics. One setting for every command that prints, not a check at
+/// each print. Not for `servod run`, which must ramp its current down
+/// whatever happens to its stdout.
+fn stdout_closed_ends_quietly() {
+    // SAFETY: signal(2) with SIG_DFL installs no handler code; called once,
+    // before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }

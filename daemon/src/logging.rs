@@ -1,6 +1,9 @@
 //! Logging: `tracing` to stderr, or to journald when asked and available
 //! (the journald layer fails to build where journald is absent, so it
-//! falls back to stderr).
+//! falls back to stderr). Colours only when stderr is a terminal, never in
+//! a file or a pipe (`servod run 2>log`).
+
+use std::io::IsTerminal;
 
 use tracing_subscriber::prelude::*;
 use tracing_subscriber::EnvFilter;
@@ -22,6 +25,7 @@ pub fn init(journald: bool) {
         .with(
             tracing_subscriber::fmt::layer()
                 .with_writer(std::io::stderr)
+                .with_ansi(std::io::stderr().is_terminal())
                 .with_target(false),
         )
         .try_init();

@@ -33,3 +33,23 @@ pub fn fails_with(args: &[&str], needle: &str) {
     assert!(!String::from_utf8_lossy(&out.stdout).contains("NaN"));
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// Runs `servod ARGS` with its stdout on a socket whose reader has already
+/// gone, as `servod ARGS | head -0` would leave it but without the race
+/// (the first write fails, whatever its size).
+pub fn with_closed_stdout(args: &[&str]) -> std::process::Output {
+    let (writer, reader) =
+        std::os::unix::net::UnixStream::pair().expect("a socket pair for stdout");
+    drop(reader);
+    use assert_cmd::cargo::CommandCargoExt;
+    std::process::Command::cargo_bin("servod")
+        .expect("servod binary is built by cargo test")
+        .args(args)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::from(std::os::fd::OwnedFd::from(
+            writer,
+        )))
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .expect("servod runs")
+}
