@@ -31,6 +31,7 @@
 
 pub mod analysis;
 pub mod bus_health;
+pub mod canopen;
 pub mod control;
 pub mod plant;
 pub mod protocol;
