@@ -29,27 +29,27 @@ use super::Frame;
 /// Client command specifiers (bits 7..=5 of byte 0, client to server).
 pub(crate) mod ccs {
     /// Download segment.
-    pub const DOWNLOAD_SEGMENT: u8 = 0;
+    pub(crate) const DOWNLOAD_SEGMENT: u8 = 0;
     /// Initiate download.
-    pub const INITIATE_DOWNLOAD: u8 = 1;
+    pub(crate) const INITIATE_DOWNLOAD: u8 = 1;
     /// Initiate upload.
-    pub const INITIATE_UPLOAD: u8 = 2;
+    pub(crate) const INITIATE_UPLOAD: u8 = 2;
     /// Upload segment.
-    pub const UPLOAD_SEGMENT: u8 = 3;
+    pub(crate) const UPLOAD_SEGMENT: u8 = 3;
     /// Abort transfer (same value both ways).
-    pub const ABORT: u8 = 4;
+    pub(crate) const ABORT: u8 = 4;
 }
 
 /// Server command specifiers (bits 7..=5 of byte 0, server to client).
 pub(crate) mod scs {
     /// Upload segment.
-    pub const UPLOAD_SEGMENT: u8 = 0;
+    pub(crate) const UPLOAD_SEGMENT: u8 = 0;
     /// Download segment.
-    pub const DOWNLOAD_SEGMENT: u8 = 1;
+    pub(crate) const DOWNLOAD_SEGMENT: u8 = 1;
     /// Initiate upload.
-    pub const INITIATE_UPLOAD: u8 = 2;
+    pub(crate) const INITIATE_UPLOAD: u8 = 2;
     /// Initiate download.
-    pub const INITIATE_DOWNLOAD: u8 = 3;
+    pub(crate) const INITIATE_DOWNLOAD: u8 = 3;
 }
 
 /// Bit 4 of a segment's byte 0: the toggle bit.
