@@ -17,9 +17,13 @@ pub fn load(path: Option<&Path>) -> Result<RigFile> {
     parse(&text).with_context(|| format!("in rig file {}", path.display()))
 }
 
-/// Parses and validates rig-file text.
+/// Parses and validates rig-file text. A `[faults]` section (hil-sim's) is
+/// accepted and ignored, so one file serves both binaries.
 pub fn parse(text: &str) -> Result<RigFile> {
-    Ok(RigFile::from_toml(text)?)
+    let file: RigFile =
+        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
+    file.validate()?;
+    Ok(file)
 }
 
 #[cfg(test)]
@@ -32,6 +36,12 @@ mod tests {
     fn parses_the_documented_example() {
         let rig = parse(FIG11).unwrap();
         assert!((rig.hydraulics.supply_pressure_pa - 1.96133e6).abs() < 1.0);
+    }
+
+    #[test]
+    fn a_faults_section_is_accepted_unread() {
+        let text = format!("{FIG11}\n[faults]\ndrop_fraction = 0.25\nsilent_nodes = \"sensor\"\n");
+        assert_eq!(parse(&text).unwrap(), parse(FIG11).unwrap());
     }
 
     #[test]

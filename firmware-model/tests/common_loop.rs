@@ -45,7 +45,7 @@ impl Loop {
         let nodes = NodeIds::DEFAULT;
         Loop {
             controller: Controller::new(nodes, config, schedule, source),
-            plant: Plant::new(&rig).expect("valid rig"),
+            plant: Plant::try_from(&rig).expect("valid rig"),
             codec: Codec::new(nodes),
             period_s: config.period_s(),
             apply_delay_fraction: 0.5,

@@ -29,7 +29,7 @@ fn pressures_stay_non_negative_under_hard_reversals() {
     // valve reverses, the chamber the moving mass expands is opened to
     // return and would go below zero without the floor.
     for period_s in [4.0e-3, 20.0e-3] {
-        let mut plant = Plant::new(&compressible_file()).unwrap();
+        let mut plant = Plant::try_from(&compressible_file()).unwrap();
         let rated = RigFile::FIG11.pilot.rated_current_a;
         let dt = 1.0e-5;
         let steps = (5.0 * period_s / dt) as usize;
@@ -128,7 +128,7 @@ fn end_stops_hold_and_release() {
         let mut file = compressible_file();
         file.plant.fidelity = fidelity;
         let stroke = file.plant.piston_stroke_m;
-        let mut plant = Plant::new(&file).unwrap();
+        let mut plant = Plant::try_from(&file).unwrap();
         let y = file.hydraulics.spool_stroke_m;
         // Full opening for 0.6 s: 0.22 m/s would carry the piston 130 mm.
         let mut out = plant.step(0.0, &Inputs::spool(y));
@@ -187,7 +187,7 @@ fn closed_valve_holds_a_static_load_until_the_seal_leaks() {
     let load_n = 100.0;
     file.hydraulics.static_load_n = load_n;
     file.plant.compressible.leakage_coefficient_m3_s_pa = 0.0;
-    let mut plant = Plant::new(&file).unwrap();
+    let mut plant = Plant::try_from(&file).unwrap();
     let out = plant.step(0.2, &Inputs::spool(0.0));
     assert_eq!(out.piston_position_m, 0.0, "{out:?}");
     let area = file.hydraulics.piston_area_m2;
@@ -197,7 +197,7 @@ fn closed_valve_holds_a_static_load_until_the_seal_leaks() {
     // leak allows, A_a v = −C_l (P_l − F_l)/A_a.
     let leak = 1.0e-13;
     file.plant.compressible.leakage_coefficient_m3_s_pa = leak;
-    let mut plant = Plant::new(&file).unwrap();
+    let mut plant = Plant::try_from(&file).unwrap();
     let out = plant.step(0.5, &Inputs::spool(0.0));
     let creep = -leak * (load_n - file.hydraulics.friction_n) / (area * area);
     eprintln!(

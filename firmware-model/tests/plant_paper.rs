@@ -238,7 +238,7 @@ fn trapezoid_errors(
     let nu = n.nu_from_spool_speed(w);
     let mut file = RigFile::FIG11;
     file.sensors = firmware_model::plant::SensorConfig::IDEAL;
-    let mut plant = Plant::new(&file).unwrap();
+    let mut plant = Plant::try_from(&file).unwrap();
     let mut hyd = paper_hydraulics(&rig, 1.0e-5);
     let samples = 100;
     let mut worst = [0.0f64; 3];

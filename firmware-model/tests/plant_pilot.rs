@@ -17,7 +17,7 @@ fn plant_with(pilot_pressure_pa: Option<f64>) -> Plant {
     if let Some(p) = pilot_pressure_pa {
         file.pilot.supply_pressure_pa = p;
     }
-    Plant::new(&file).unwrap()
+    Plant::try_from(&file).unwrap()
 }
 
 /// Drives `current(t)` in 1 µs steps for `n` µs and returns the spool trace

@@ -9,7 +9,7 @@ use firmware_model::rig_file::RigFile;
 fn plant(sensors: SensorConfig) -> Plant {
     let mut file = RigFile::FIG11;
     file.sensors = sensors;
-    Plant::new(&file).unwrap()
+    Plant::try_from(&file).unwrap()
 }
 
 #[test]

@@ -7,7 +7,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use firmware_model::plant::{Fidelity, Inputs, Plant};
 use firmware_model::protocol::ControlWord;
-use firmware_model::rig_file::{FaultConfig, RigFile};
+use firmware_model::rig_file::RigFile;
+use hil_sim::fault_config::FaultConfig;
 use hil_sim::harness::Harness;
 use hil_sim::node::{Clock, NodeConfig};
 
@@ -78,7 +79,7 @@ pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>
             let node_wall_s = start.elapsed().as_secs_f64();
             let sim_done = h.node.sim_time_s();
 
-            let mut plant = Plant::new(&f).context("building the plant")?;
+            let mut plant = Plant::try_from(&f).context("building the plant")?;
             let start = Instant::now();
             for k in 0..cycles {
                 let t = k as f64 * period_s;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use firmware_model::plant::Fidelity;
-use firmware_model::rig_file::{ErrorFrameKind, FaultConfig, SilentNodes};
+use hil_sim::fault_config::{ErrorFrameKind, FaultConfig, SilentNodes};
 
 const ABOUT: &str = "The two-stage servo valve and actuator of Sawamura & Hanafusa's Fig. 11 \
 as CANopen nodes on SocketCAN, for hardware-in-the-loop tests of a controller";
@@ -362,8 +362,10 @@ impl From<SilentNodesArg> for SilentNodes {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ErrorFrameKindArg {
     /// Controller error-passive (CAN_ERR_CRTL, counters at 128).
+    #[value(alias = "error_passive")]
     ErrorPassive,
     /// Bus off (CAN_ERR_BUSOFF).
+    #[value(alias = "bus_off")]
     BusOff,
 }
 

@@ -316,7 +316,7 @@ pub fn measure_point(
     if stroke_lengthened {
         sim_file.plant.piston_stroke_m = needed_stroke_m;
     }
-    let mut plant = Plant::new(&sim_file)?;
+    let mut plant = Plant::try_from(&sim_file)?;
     let start = plant.hydraulics().state();
     plant.hydraulics_mut().set_state(HydraulicState {
         piston_position_m: -0.5 * excursion_m,
@@ -404,7 +404,7 @@ pub fn pulse_train_trace(
 ) -> Result<(PulseTrain, Vec<TracePoint>), ExperimentError> {
     let pulses = PulseTrain::for_m_omega(file, m_omega);
     let sim_file = pulses.apply(file);
-    let mut plant = Plant::new(&sim_file)?;
+    let mut plant = Plant::try_from(&sim_file)?;
     let trapezoid = Trapezoid::optimal();
     let drive = DriveParams {
         drive: Drive::Current,

@@ -18,12 +18,12 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
+use crate::fault_config::{ErrorFrameKind, FaultConfig, SilentNodes};
 use firmware_model::plant::{GaussianNoise, Xoshiro256StarStar};
 use firmware_model::protocol::layout::{self, MessageKind};
 use firmware_model::protocol::{
     Codec, Emcy, EmcyCode, ErrorRegister, Frame, Message, NodeIds, NodeRole,
 };
-use firmware_model::rig_file::{ErrorFrameKind, FaultConfig, SilentNodes};
 
 /// `CAN_ERR_CRTL`: controller problems, details in data byte 1.
 pub const CAN_ERR_CRTL: u32 = 0x0000_0004;

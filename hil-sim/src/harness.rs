@@ -8,8 +8,9 @@ use std::time::Duration;
 use firmware_model::protocol::{
     Codec, ControlWord, Frame, Message, ParseError, SyncCounter, SyncObject, ValveCommand,
 };
-use firmware_model::rig_file::{FaultConfig, RigFile};
+use firmware_model::rig_file::RigFile;
 
+use crate::fault_config::FaultConfig;
 use crate::faults::{FaultLayer, WireFrame};
 use crate::node::{Node, NodeConfig, NodeError, SyncSample};
 
@@ -55,10 +56,10 @@ pub struct Harness {
 }
 
 impl Harness {
-    /// Nodes built from `file` and `config` at wall time 0, behind the
-    /// faults of `file.faults`; the boot-up messages are sent.
+    /// Nodes built from `file` and `config` at wall time 0, without
+    /// faults; the boot-up messages are sent.
     pub fn new(config: NodeConfig, file: &RigFile) -> Result<Harness, NodeError> {
-        Self::with_faults(config, file, file.faults)
+        Self::with_faults(config, file, FaultConfig::NONE)
     }
 
     /// As [`Harness::new`] with the fault configuration `faults`.

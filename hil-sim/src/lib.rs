@@ -14,6 +14,7 @@
 #![warn(missing_docs)]
 
 pub mod experiment;
+pub mod fault_config;
 pub mod faults;
 pub mod harness;
 pub mod node;

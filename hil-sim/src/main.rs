@@ -77,9 +77,10 @@ fn run_nodes(args: &RunArgs) -> Result<()> {
     let Some(iface) = args.iface.clone() else {
         bail!("--iface IFACE is required (see hil-sim --help)");
     };
-    let mut file = rig_load::load(args.rig.as_deref(), args.fidelity.map(Into::into))?;
-    file.faults = args.faults.apply(file.faults);
-    file.validate().context("the fault options")?;
+    let (file, faults) =
+        rig_load::load_with_faults(args.rig.as_deref(), args.fidelity.map(Into::into))?;
+    let faults = args.faults.apply(faults);
+    faults.validate().context("the fault options")?;
     let nodes = NodeIds::new(args.controller_node, args.valve_node, args.sensor_node)
         .context("the node ids")?;
     if !(args.command_timeout_ms.is_finite() && args.command_timeout_ms > 0.0) {
@@ -113,10 +114,10 @@ fn run_nodes(args: &RunArgs) -> Result<()> {
             "--clock sync: the receive timeout counts SYNC periods"
         );
     }
-    let faults = FaultLayer::new(file.faults, nodes);
-    if file.faults.any() {
-        tracing::info!(faults = ?file.faults, "fault injection configured");
+    if faults.any() {
+        tracing::info!(?faults, "fault injection configured");
     }
+    let faults = FaultLayer::new(faults, nodes);
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, Arc::clone(&stop))

@@ -324,7 +324,7 @@ impl Node {
     /// `now` (the wall clock's plant-time origin). Nothing is sent until
     /// the first call, which sends the boot-up messages.
     pub fn new(config: NodeConfig, file: &RigFile, now: Duration) -> Result<Node, NodeError> {
-        let plant = Plant::new(file)?;
+        let plant = Plant::try_from(file)?;
         let positive = |field: &'static str, value: f64| {
             if value.is_finite() && value > 0.0 {
                 Ok(())

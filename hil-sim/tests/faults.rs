@@ -6,7 +6,8 @@ use std::time::Duration;
 
 use firmware_model::plant::SensorConfig;
 use firmware_model::protocol::{ControlWord, Message, NodeRole, ParseError};
-use firmware_model::rig_file::{ErrorFrameKind, FaultConfig, RigFile, SilentNodes};
+use firmware_model::rig_file::RigFile;
+use hil_sim::fault_config::{ErrorFrameKind, FaultConfig, SilentNodes};
 use hil_sim::faults::{ErrorFrame, WireFrame, CAN_ERR_BUSOFF, CAN_ERR_CNT, CAN_ERR_CRTL};
 use hil_sim::harness::Harness;
 use hil_sim::node::{Clock, NodeConfig};

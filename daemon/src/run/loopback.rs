@@ -97,7 +97,7 @@ pub fn pair(
 ) -> anyhow::Result<(LoopbackBus, SimulatedRig)> {
     let (to_rig, mut rig_rx) = rtrb::RingBuffer::<Frame>::new(256);
     let (mut rig_tx, from_rig) = rtrb::RingBuffer::<Frame>::new(256);
-    let mut plant = Plant::new(&rig).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut plant = Plant::try_from(&rig).map_err(|e| anyhow::anyhow!("{e}"))?;
     let stop = Arc::new(AtomicBool::new(false));
     let stop_rig = stop.clone();
     let rig_bell = Arc::new(Doorbell::new()?);

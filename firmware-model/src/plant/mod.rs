@@ -35,7 +35,6 @@ pub use pilot::{PilotStage, SpoolPath, SETTLED_FRACTION, SPOOL_PATH_POINTS};
 pub use sensors::{GaussianNoise, Measurements, SensedTruth, Sensors, Xoshiro256StarStar};
 
 use crate::rig::Rig;
-use crate::rig_file::{RigFile, RigFileError};
 
 /// What drives the plant during one [`Plant::step`] (held constant over it).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -119,16 +118,27 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// Validates `file` ([`RigFile::validate`]) and builds the plant at rest:
-    /// spool centred, piston at centre, time 0.
-    pub fn new(file: &RigFile) -> Result<Plant, RigFileError> {
-        file.validate()?;
+    /// The plant of `rig` (which must be valid, [`Rig::validate`]) with the
+    /// pilot stage `pilot`, the hydraulic model `config` and the sensors
+    /// `sensors`, at rest: spool centred, piston at centre, time 0. The
+    /// three sections are checked first (against `rig`); the error names
+    /// the key. From a whole rig file, `Plant::try_from(&rig_file)` checks
+    /// the rig too.
+    pub fn new(
+        rig: &Rig,
+        pilot: &PilotConfig,
+        config: &PlantConfig,
+        sensors: &SensorConfig,
+    ) -> Result<Plant, PlantConfigError> {
+        pilot.validate()?;
+        config.validate(rig)?;
+        sensors.validate()?;
         Ok(Plant {
-            rig: file.hydraulics,
-            pilot: PilotStage::new(&file.hydraulics, &file.pilot),
-            hydraulics: Hydraulics::new(&file.hydraulics, &file.plant),
-            sensors: Sensors::new(&file.sensors),
-            internal_step_s: file.plant.internal_step_s,
+            rig: *rig,
+            pilot: PilotStage::new(rig, pilot),
+            hydraulics: Hydraulics::new(rig, config),
+            sensors: Sensors::new(sensors),
+            internal_step_s: config.internal_step_s,
             time_s: 0.0,
         })
     }
