@@ -212,14 +212,7 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
     if a.vs_cyclictest {
         cyclictest.push(run_cyclictest("after", &cyclictest_args)?);
     }
-    let counter = |name: &str| {
-        summary
-            .counters
-            .iter()
-            .find(|(n, _)| n == name)
-            .map_or(0, |(_, v)| *v)
-    };
-    let missing_feedback = counter("missing_feedback");
+    let missing_feedback = summary.counters.missing_feedback;
     let l: LoopFigures = summary.loop_figures;
     let ratio_to_cyclictest = (!cyclictest.is_empty()).then(|| {
         let n = cyclictest.len() as f64;

@@ -49,3 +49,48 @@ fn malformed_unknown_and_out_of_range_are_rejected_naming_the_key() {
         "{err}"
     );
 }
+
+#[test]
+fn settings_that_can_never_work_are_rejected_naming_the_key_and_value() {
+    let cases: [(&str, &[&str]); 6] = [
+        (
+            "[realtime]\ncpu = 9999\n",
+            &["realtime.cpu", "9999", "not a CPU of this machine"],
+        ),
+        ("[can]\niface = \"\"\n", &["can.iface", "empty"]),
+        (
+            "[can]\niface = \"can-servo-rig-01\"\n",
+            &["can.iface", "can-servo-rig-01", "IFNAMSIZ"],
+        ),
+        (
+            "[control]\noverrun_fault_count = 5000\n",
+            &[
+                "control.overrun_fault_count",
+                "5000",
+                "control.overrun_window_cycles",
+                "1000",
+            ],
+        ),
+        (
+            "[can]\nbitrate_bps = 1e9\n",
+            &["can.bitrate_bps", "1e9", "1000000"],
+        ),
+        ("[can]\nbitrate_bps = nan\n", &["can.bitrate_bps", "NaN"]),
+    ];
+    for (text, needles) in cases {
+        let (ok, _, err) = check(text);
+        assert!(!ok, "accepted {text:?}");
+        for needle in needles {
+            assert!(err.contains(needle), "{text:?}: no {needle:?} in {err}");
+        }
+    }
+    // The edges of what does work.
+    for text in [
+        "[realtime]\ncpu = 0\n",
+        "[can]\niface = \"can-servo-rig-1\"\n",
+        "[control]\noverrun_fault_count = 1000\n",
+    ] {
+        let (ok, _, err) = check(text);
+        assert!(ok, "{text:?}: {err}");
+    }
+}

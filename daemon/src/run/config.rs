@@ -11,6 +11,7 @@ use firmware_model::rig_file::RigFile;
 use serde::Deserialize;
 
 use crate::rig_load;
+use crate::run::shown;
 
 /// The `[can]` table.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -103,29 +104,99 @@ impl ServodConfig {
         if !(rt.receive_deadline_fraction > 0.0 && rt.receive_deadline_fraction < 1.0) {
             bail!(
                 "`realtime.receive_deadline_fraction` = {} is out of range: must be in (0, 1)",
-                rt.receive_deadline_fraction
+                shown(rt.receive_deadline_fraction)
             );
         }
-        if !(self.can.bitrate_bps.is_finite() && self.can.bitrate_bps > 0.0) {
+        if let Some(cpu) = rt.cpu {
+            check_cpu(cpu)?;
+        }
+        check_iface_name(&self.can.iface).context("`can.iface`")?;
+        let bitrate = self.can.bitrate_bps;
+        if !(MIN_BITRATE_BPS..=MAX_BITRATE_BPS).contains(&bitrate) {
             bail!(
-                "`can.bitrate_bps` = {} is out of range: must be > 0",
-                self.can.bitrate_bps
+                "`can.bitrate_bps` = {} is out of range: classic CAN runs at \
+                 {MIN_BITRATE_BPS} to {MAX_BITRATE_BPS} bit/s (ISO 11898)",
+                shown(bitrate)
             );
         }
         if !(self.can.bus_load_limit > 0.0 && self.can.bus_load_limit <= 1.0) {
             bail!(
                 "`can.bus_load_limit` = {} is out of range: must be in (0, 1]",
-                self.can.bus_load_limit
+                shown(self.can.bus_load_limit)
+            );
+        }
+        let c = &self.control;
+        if c.overrun_fault_count > c.overrun_window_cycles {
+            bail!(
+                "`control.overrun_fault_count` = {} is more than `control.overrun_window_cycles` = {}: \
+                 overruns could never make a fault; at most the window",
+                c.overrun_fault_count,
+                c.overrun_window_cycles
             );
         }
         if self.control.current_limit_a > 1.0 {
             bail!(
                 "`control.current_limit_a` = {} is out of range: the protocol carries at most 1 A",
-                self.control.current_limit_a
+                shown(self.control.current_limit_a)
             );
         }
         Ok(())
     }
+}
+
+/// The slowest and fastest classic CAN bit rates, bit/s.
+const MIN_BITRATE_BPS: f64 = 1e3;
+const MAX_BITRATE_BPS: f64 = 1e6;
+/// Longest interface name Linux takes (IFNAMSIZ − 1).
+const MAX_IFACE_NAME: usize = 15;
+/// Where Linux lists the CPUs present, e.g. `0-3`.
+const CPUS_PRESENT: &str = "/sys/devices/system/cpu/present";
+
+/// Checks a CAN interface name as Linux would take it (1..=15 bytes, no
+/// `/`, no whitespace); returns it.
+pub fn check_iface_name(name: &str) -> Result<String> {
+    if name.is_empty() {
+        bail!("the interface name is empty (e.g. can0, vcan0)");
+    }
+    if name.len() > MAX_IFACE_NAME {
+        bail!(
+            "interface name '{name}' has {} bytes: Linux names have at most {MAX_IFACE_NAME} (IFNAMSIZ)",
+            name.len()
+        );
+    }
+    if name.contains('/') || name.contains(char::is_whitespace) || name == "." || name == ".." {
+        bail!("interface name '{name}' is not one Linux allows (no '/', no spaces)");
+    }
+    Ok(name.to_string())
+}
+
+/// Parses a Linux CPU list (`0-3,6`) into inclusive ranges.
+fn parse_cpu_list(text: &str) -> Option<Vec<(usize, usize)>> {
+    text.trim()
+        .split(',')
+        .map(|part| match part.split_once('-') {
+            Some((a, b)) => Some((a.parse().ok()?, b.parse().ok()?)),
+            None => part.parse().ok().map(|c| (c, c)),
+        })
+        .collect()
+}
+
+/// `realtime.cpu` must be a CPU of this machine (when it says which).
+fn check_cpu(cpu: usize) -> Result<()> {
+    let Some(present) = std::fs::read_to_string(CPUS_PRESENT)
+        .ok()
+        .and_then(|t| parse_cpu_list(&t).map(|ranges| (t, ranges)))
+    else {
+        return Ok(());
+    };
+    let (text, ranges) = present;
+    if !ranges.iter().any(|&(a, b)| (a..=b).contains(&cpu)) {
+        bail!(
+            "`realtime.cpu` = {cpu} is not a CPU of this machine: it has CPUs {} ({CPUS_PRESENT})",
+            text.trim()
+        );
+    }
+    Ok(())
 }
 
 /// Parses config text (the rig path is resolved against `base`).
@@ -175,6 +246,13 @@ mod tests {
     use super::*;
 
     #[test]
+    fn cpu_lists_parse_as_linux_writes_them() {
+        assert_eq!(parse_cpu_list("0-3,6\n"), Some(vec![(0, 3), (6, 6)]));
+        assert_eq!(parse_cpu_list("0"), Some(vec![(0, 0)]));
+        assert_eq!(parse_cpu_list("a-b"), None);
+    }
+
+    #[test]
     fn the_example_file_is_valid_and_equals_the_defaults() {
         let text = include_str!("../../../servod.example.toml");
         let (config, rig) = parse(text, None, None).unwrap();
@@ -206,6 +284,11 @@ mod tests {
             parse("[control.dither]\nfrequency_hz = 300\n", None, None).unwrap_err()
         );
         assert!(e.contains("control.dither.frequency_hz"), "{e}");
+        let e = format!(
+            "{:#}",
+            parse("[can]\nbitrate_bps = 1e9\n", None, None).unwrap_err()
+        );
+        assert!(e.contains("can.bitrate_bps") && e.contains("1e9"), "{e}");
         let e = format!("{:#}", parse("[control\n", None, None).unwrap_err());
         assert!(e.contains("TOML") || e.contains("expected"), "{e}");
     }

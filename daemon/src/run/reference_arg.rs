@@ -12,13 +12,20 @@
 //! active; parts add up (`step:0.005@0.5+sine:0.002:5@2`: a 5 mm step at
 //! 0.5 s, then ±2 mm at 5 Hz about it from 2 s). `bus` follows
 //! `position_setpoint` frames (absolute positions). `csv:FILE` reads
-//! `time_s,position_m` rows (offsets, linear between rows) and resamples
-//! them at the loop rate before the loop starts.
+//! `time_s,position_m` rows ([`crate::run::trajectory`]).
+//!
+//! Everything is checked here, before the socket opens, against what the
+//! loop and the rig can do ([`Limits`]): numbers finite, start times ≥ 0,
+//! frequencies below the loop's Nyquist rate, offsets within
+//! `control.position_limit_m`, ramps no faster than the rig moves (Eq. 50).
 
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use firmware_model::control::reference::{Basic, Reference};
+
+use crate::run::shown;
+use crate::run::trajectory::Trajectory;
 
 /// A parsed `--reference`.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,8 +34,25 @@ pub enum ReferenceSpec {
     Program(Reference),
     /// `position_setpoint` frames.
     Bus,
-    /// A trajectory resampled at the loop rate: (offset m, velocity m/s) per cycle.
-    Table(Vec<(f64, f64)>),
+    /// A `csv:FILE` trajectory.
+    Trajectory(Trajectory),
+}
+
+/// What a reference must stay within.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// `control.loop_hz`: frequencies must stay below half of it.
+    pub loop_hz: f64,
+    /// `control.position_limit_m`: offsets must stay within ± this.
+    pub position_limit_m: f64,
+    /// The rig's fastest piston speed (Eq. 50), m/s: the fastest ramp.
+    pub max_speed_m_s: f64,
+}
+
+impl Limits {
+    fn nyquist_hz(&self) -> f64 {
+        0.5 * self.loop_hz
+    }
 }
 
 fn number(text: &str, what: &str, part: &str) -> Result<f64> {
@@ -44,16 +68,47 @@ fn number(text: &str, what: &str, part: &str) -> Result<f64> {
 fn positive(text: &str, what: &str, part: &str) -> Result<f64> {
     let v = number(text, what, part)?;
     if v <= 0.0 {
-        bail!("reference part '{part}': {what} = {v} must be > 0");
+        bail!("reference part '{part}': {what} = {} must be > 0", shown(v));
     }
     Ok(v)
 }
 
-fn parse_part(part: &str) -> Result<Basic> {
+fn amplitude(text: &str, part: &str, limits: &Limits) -> Result<f64> {
+    let v = number(text, "amplitude (m)", part)?;
+    if v.abs() > limits.position_limit_m {
+        bail!(
+            "reference part '{part}': amplitude (m) = {} is beyond control.position_limit_m = {} m \
+             (a position fault)",
+            shown(v),
+            limits.position_limit_m
+        );
+    }
+    Ok(v)
+}
+
+fn below_nyquist(frequency_hz: f64, part: &str, limits: &Limits) -> Result<()> {
+    if frequency_hz >= limits.nyquist_hz() {
+        bail!(
+            "reference part '{part}': frequency (Hz) = {} is at or above the loop's Nyquist rate, \
+             control.loop_hz / 2 = {} Hz",
+            shown(frequency_hz),
+            limits.nyquist_hz()
+        );
+    }
+    Ok(())
+}
+
+fn parse_part(part: &str, limits: &Limits) -> Result<Basic> {
     let (body, at_s) = match part.split_once('@') {
         Some((b, t)) => (b, number(t, "start time (s)", part)?),
         None => (part, 0.0),
     };
+    if at_s < 0.0 {
+        bail!(
+            "reference part '{part}': start time (s) = {} must be >= 0 (times count from when the loop becomes active)",
+            shown(at_s)
+        );
+    }
     let mut fields = body.split(':');
     let kind = fields.next().unwrap_or_default();
     let args: Vec<&str> = fields.collect();
@@ -67,34 +122,52 @@ fn parse_part(part: &str) -> Result<Basic> {
         "step" => {
             expect(1, "step:AMPLITUDE_M[@T_S]")?;
             Basic::Step {
-                amplitude_m: number(args[0], "amplitude (m)", part)?,
+                amplitude_m: amplitude(args[0], part, limits)?,
                 at_s,
             }
         }
         "ramp" => {
             expect(1, "ramp:SPEED_M_S[@T_S]")?;
-            Basic::Ramp {
-                speed_m_s: number(args[0], "speed (m/s)", part)?,
-                at_s,
+            let speed_m_s = number(args[0], "speed (m/s)", part)?;
+            if speed_m_s.abs() > limits.max_speed_m_s {
+                bail!(
+                    "reference part '{part}': speed (m/s) = {} is faster than the rig can move, \
+                     {:.4} m/s (Eq. 50: full stroke, no load)",
+                    shown(speed_m_s),
+                    limits.max_speed_m_s
+                );
             }
+            Basic::Ramp { speed_m_s, at_s }
         }
         "sine" => {
             expect(2, "sine:AMPLITUDE_M:FREQ_HZ[@T_S]")?;
+            let amplitude_m = amplitude(args[0], part, limits)?;
+            let frequency_hz = positive(args[1], "frequency (Hz)", part)?;
+            below_nyquist(frequency_hz, part, limits)?;
             Basic::Sine {
-                amplitude_m: number(args[0], "amplitude (m)", part)?,
-                frequency_hz: positive(args[1], "frequency (Hz)", part)?,
+                amplitude_m,
+                frequency_hz,
                 at_s,
             }
         }
         "trapezoid" => {
             expect(3, "trapezoid:AMPLITUDE_M:PERIOD_S:RAMP_S[@T_S]")?;
+            let amplitude_m = amplitude(args[0], part, limits)?;
             let period_s = positive(args[1], "period (s)", part)?;
             let ramp_s = positive(args[2], "ramp time (s)", part)?;
             if 2.0 * ramp_s > period_s {
                 bail!("reference part '{part}': two ramps of {ramp_s} s do not fit a period of {period_s} s");
             }
+            if period_s <= 2.0 / limits.loop_hz {
+                bail!(
+                    "reference part '{part}': period (s) = {} is not longer than two loop cycles, \
+                     2 / control.loop_hz = {} s (the Nyquist rate)",
+                    shown(period_s),
+                    2.0 / limits.loop_hz
+                );
+            }
             Basic::Trapezoid {
-                amplitude_m: number(args[0], "amplitude (m)", part)?,
+                amplitude_m,
                 period_s,
                 ramp_s,
                 at_s,
@@ -108,18 +181,53 @@ fn parse_part(part: &str) -> Result<Basic> {
     })
 }
 
-/// Parses `--reference`; `loop_hz` resamples a CSV trajectory.
-pub fn parse(text: &str, loop_hz: f64) -> Result<ReferenceSpec> {
+/// The farthest the parts can take the position from where the loop
+/// became active, m (ramps aside): the steps' running sum at its largest
+/// (exact), plus every oscillating part's amplitude (a bound: they may
+/// not peak together).
+fn peak_offset_m(parts: &[Basic]) -> f64 {
+    let mut steps: Vec<(f64, f64)> = parts
+        .iter()
+        .filter_map(|p| match *p {
+            Basic::Step { amplitude_m, at_s } => Some((at_s, amplitude_m)),
+            _ => None,
+        })
+        .collect();
+    steps.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut sum = 0.0f64;
+    let mut peak = 0.0f64;
+    for (i, (at_s, a)) in steps.iter().enumerate() {
+        sum += a;
+        // Steps at the same instant count once, together.
+        if steps.get(i + 1).map_or(true, |next| next.0 != *at_s) {
+            peak = peak.max(sum.abs());
+        }
+    }
+    let oscillating: f64 = parts
+        .iter()
+        .map(|p| match *p {
+            Basic::Sine { amplitude_m, .. } | Basic::Trapezoid { amplitude_m, .. } => {
+                amplitude_m.abs()
+            }
+            _ => 0.0,
+        })
+        .sum();
+    peak + oscillating
+}
+
+/// Parses `--reference` and checks it against `limits`.
+pub fn parse(text: &str, limits: &Limits) -> Result<ReferenceSpec> {
     let text = text.trim();
     if text == "bus" {
         return Ok(ReferenceSpec::Bus);
     }
     if let Some(path) = text.strip_prefix("csv:") {
-        return read_trajectory(Path::new(path), loop_hz).map(ReferenceSpec::Table);
+        return Trajectory::read(Path::new(path), limits.position_limit_m)
+            .map(ReferenceSpec::Trajectory);
     }
     let mut reference = Reference::HOLD;
     for part in text.split('+') {
-        let basic = parse_part(part.trim())?;
+        let basic = parse_part(part.trim(), limits)?;
         if !reference.push(basic) {
             bail!(
                 "reference '{text}' has more than {} parts",
@@ -127,79 +235,31 @@ pub fn parse(text: &str, loop_hz: f64) -> Result<ReferenceSpec> {
             );
         }
     }
+    let peak = peak_offset_m(reference.parts());
+    if peak > limits.position_limit_m {
+        bail!(
+            "reference '{text}' reaches {} m from the position at activation, \
+             beyond control.position_limit_m = {} m (a position fault)",
+            shown(peak),
+            limits.position_limit_m
+        );
+    }
     Ok(ReferenceSpec::Program(reference))
-}
-
-/// Reads `time_s,position_m` and resamples it every 1/`loop_hz` s.
-pub fn read_trajectory(path: &Path, loop_hz: f64) -> Result<Vec<(f64, f64)>> {
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_path(path)
-        .with_context(|| format!("opening reference trajectory {}", path.display()))?;
-    let mut points: Vec<(f64, f64)> = Vec::new();
-    for (i, record) in reader.records().enumerate() {
-        let record = record.with_context(|| format!("{}: row {}", path.display(), i + 1))?;
-        let line = record.position().map_or(i as u64 + 1, |p| p.line());
-        if i == 0 && record.get(0).is_some_and(|f| f.parse::<f64>().is_err()) {
-            continue;
-        }
-        if record.len() != 2 {
-            bail!("{} line {line}: expected time_s,position_m", path.display());
-        }
-        let t: f64 = record[0].parse().with_context(|| {
-            format!(
-                "{} line {line}: time_s '{}' is not a number",
-                path.display(),
-                &record[0]
-            )
-        })?;
-        let x: f64 = record[1].parse().with_context(|| {
-            format!(
-                "{} line {line}: position_m '{}' is not a number",
-                path.display(),
-                &record[1]
-            )
-        })?;
-        if let Some(&(pt, _)) = points.last() {
-            if t <= pt {
-                bail!(
-                    "{} line {line}: time_s = {t} does not increase",
-                    path.display()
-                );
-            }
-        }
-        points.push((t, x));
-    }
-    if points.len() < 2 {
-        bail!("{}: a trajectory needs at least two rows", path.display());
-    }
-    let dt = 1.0 / loop_hz;
-    let end = points[points.len() - 1].0;
-    let mut table = Vec::with_capacity((end / dt) as usize + 2);
-    let mut j = 0;
-    let mut t = points[0].0;
-    while t <= end {
-        while j + 2 < points.len() && points[j + 1].0 < t {
-            j += 1;
-        }
-        let (t0, x0) = points[j];
-        let (t1, x1) = points[j + 1];
-        let v = (x1 - x0) / (t1 - t0);
-        table.push((x0 + v * (t - t0), v));
-        t += dt;
-    }
-    Ok(table)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    const LIMITS: Limits = Limits {
+        loop_hz: 1000.0,
+        position_limit_m: 0.045,
+        max_speed_m_s: 0.5,
+    };
+
     #[test]
     fn grammar() {
-        let ReferenceSpec::Program(r) = parse("step:0.005@0.5", 1000.0).unwrap() else {
+        let ReferenceSpec::Program(r) = parse("step:0.005@0.5", &LIMITS).unwrap() else {
             panic!()
         };
         assert_eq!(
@@ -209,25 +269,25 @@ mod tests {
                 at_s: 0.5
             }]
         );
-        let ReferenceSpec::Program(r) = parse("step:0.005@0.5+sine:0.002:5@2", 1000.0).unwrap()
+        let ReferenceSpec::Program(r) = parse("step:0.005@0.5+sine:0.002:5@2", &LIMITS).unwrap()
         else {
             panic!()
         };
         assert_eq!(r.parts().len(), 2);
-        assert_eq!(parse("bus", 1000.0).unwrap(), ReferenceSpec::Bus);
+        assert_eq!(parse("bus", &LIMITS).unwrap(), ReferenceSpec::Bus);
         assert!(matches!(
-            parse("hold", 1000.0).unwrap(),
+            parse("hold", &LIMITS).unwrap(),
             ReferenceSpec::Program(_)
         ));
     }
 
     #[test]
     fn errors_name_the_part_and_value() {
-        let e = format!("{:#}", parse("sine:0.002:-5", 1000.0).unwrap_err());
+        let e = format!("{:#}", parse("sine:0.002:-5", &LIMITS).unwrap_err());
         assert!(e.contains("frequency (Hz) = -5 must be > 0"), "{e}");
-        let e = format!("{:#}", parse("stp:1", 1000.0).unwrap_err());
+        let e = format!("{:#}", parse("stp:1", &LIMITS).unwrap_err());
         assert!(e.contains("unknown reference 'stp'"), "{e}");
-        let e = format!("{:#}", parse("step:abc", 1000.0).unwrap_err());
+        let e = format!("{:#}", parse("step:abc", &LIMITS).unwrap_err());
         assert!(e.contains("amplitude (m) 'abc' is not a number"), "{e}");
     }
 }

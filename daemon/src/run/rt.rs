@@ -22,7 +22,9 @@ use firmware_model::control::schedule::Schedule;
 use firmware_model::control::supervisor::State;
 
 use crate::run::bus::{Bus, RxKind, SendOutcome};
+use crate::run::counters::{BusCounters, LoopCounters};
 use crate::run::rt_sys::{self, Nanos};
+use crate::run::trajectory::{Cursor, Trajectory};
 
 /// Scheduling of the real-time thread.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,26 +68,6 @@ pub struct Reconfigure {
     pub schedule: Schedule,
 }
 
-/// Names of the counters in [`Shared::counters`], in order.
-pub const COUNTER_NAMES: [&str; 16] = [
-    "cycles",
-    "frames_received",
-    "fresh",
-    "stale",
-    "repeated",
-    "future",
-    "unknown_id",
-    "wrong_length",
-    "malformed",
-    "ignored",
-    "missing_feedback",
-    "emcy_received",
-    "overruns",
-    "schedules",
-    "bus_errors",
-    "tx_dropped",
-];
-
 /// What the real-time thread and the rest share: atomics only.
 #[derive(Debug, Default)]
 pub struct Shared {
@@ -101,8 +83,8 @@ pub struct Shared {
     pub reset: AtomicBool,
     /// Set by the thread when it has sent its last command.
     pub stopped: AtomicBool,
-    /// Counters, see [`COUNTER_NAMES`].
-    pub counters: [AtomicU64; 16],
+    /// The controller's and the bus's counters.
+    pub counters: LoopCounters,
     /// Latest measured supply pressure (f64 bits; NaN when none).
     pub supply_pressure_bits: AtomicU64,
     /// Records that did not fit the ring (the consumer fell behind).
@@ -116,14 +98,6 @@ pub struct Shared {
 }
 
 impl Shared {
-    /// A counter by name (for reports).
-    pub fn counter(&self, name: &str) -> u64 {
-        COUNTER_NAMES
-            .iter()
-            .position(|n| *n == name)
-            .map_or(0, |i| self.counters[i].load(Ordering::Relaxed))
-    }
-
     /// The latest measured supply pressure, Pa.
     pub fn supply_pressure_pa(&self) -> Option<f64> {
         let v = f64::from_bits(self.supply_pressure_bits.load(Ordering::Relaxed));
@@ -161,6 +135,10 @@ pub fn setup_thread(settings: &RtSettings, shared: &Shared) {
 
 /// Runs the cycle until the controller reaches `stopped` (or
 /// `max_cycles`). Call [`setup_thread`] first on the same thread.
+/// `trajectory` (for [`ReferenceSource::External`]) is sampled at the time
+/// since the loop became active.
+///
+/// [`ReferenceSource::External`]: firmware_model::control::cycle::ReferenceSource::External
 #[allow(clippy::too_many_arguments)]
 pub fn run_loop(
     bus: &mut impl Bus,
@@ -169,7 +147,7 @@ pub fn run_loop(
     shared: &Shared,
     records: &mut rtrb::Producer<TimedRecord>,
     reconfigure: &mut rtrb::Consumer<Reconfigure>,
-    external: Option<&[(f64, f64)]>,
+    trajectory: Option<&Trajectory>,
 ) {
     let period_ns = (1e9 / controller.config().loop_hz).round() as Nanos;
     let window_ns = (settings.receive_deadline_fraction * period_ns as f64) as Nanos;
@@ -177,9 +155,10 @@ pub fn run_loop(
     let mut k: u64 = 0;
     let mut overrun = false;
     let mut shutdown_sent = false;
-    let mut bus_errors = 0u64;
-    let mut tx_dropped = 0u64;
-    let mut active_cycles = 0usize;
+    let mut bus_counters = BusCounters::default();
+    let mut active_cycles = 0u64;
+    let mut cursor = Cursor::default();
+    let period_s = controller.config().period_s();
     loop {
         let deadline = start + k * period_ns;
         rt_sys::sleep_until(deadline);
@@ -196,7 +175,7 @@ pub fn run_loop(
         }
         let sync = controller.begin_cycle(k);
         if bus.send(&sync) == SendOutcome::Dropped {
-            tx_dropped += 1;
+            bus_counters.tx_dropped += 1;
         }
         let sync_sent = rt_sys::now_ns();
         let mut receive_latency_ns = -1i64;
@@ -204,7 +183,7 @@ pub fn run_loop(
         while let Some(frame) = bus.recv_until(rx_deadline) {
             match frame.kind {
                 RxKind::Data => controller.on_frame(frame.id, frame.data()),
-                RxKind::Error => bus_errors += 1,
+                RxKind::Error => bus_counters.bus_errors += 1,
                 RxKind::Foreign => controller.on_foreign_frame(),
             }
             if controller.feedback_complete() {
@@ -213,17 +192,14 @@ pub fn run_loop(
             }
         }
         let compute_start = rt_sys::now_ns();
-        let sample = external.map(|table| {
-            let i = active_cycles.min(table.len().saturating_sub(1));
-            table.get(i).copied().unwrap_or((0.0, 0.0))
-        });
+        let sample = trajectory.map(|t| t.sample(&mut cursor, active_cycles as f64 * period_s));
         let out = controller.end_cycle(overrun, sample);
         if out.state == State::Active {
             active_cycles += 1;
         }
         for frame in out.frames.iter().flatten() {
             if bus.send(frame) == SendOutcome::Dropped {
-                tx_dropped += 1;
+                bus_counters.tx_dropped += 1;
             }
         }
         let end = rt_sys::now_ns();
@@ -240,7 +216,7 @@ pub fn run_loop(
         if records.push(timed).is_err() {
             shared.records_lost.fetch_add(1, Ordering::Relaxed);
         }
-        publish(shared, controller, bus_errors, tx_dropped);
+        publish(shared, controller, &bus_counters);
         shared.state.store(out.record.state, Ordering::Relaxed);
         shared
             .fault
@@ -261,29 +237,8 @@ pub fn run_loop(
     shared.stopped.store(true, Ordering::Release);
 }
 
-fn publish(shared: &Shared, controller: &Controller, bus_errors: u64, tx_dropped: u64) {
-    let c = controller.counters();
-    let values = [
-        c.cycles,
-        c.frames_received,
-        c.fresh,
-        c.stale,
-        c.repeated,
-        c.future,
-        c.unknown_id,
-        c.wrong_length,
-        c.malformed,
-        c.ignored,
-        c.missing_feedback,
-        c.emcy_received,
-        c.overruns,
-        c.schedules,
-        bus_errors,
-        tx_dropped,
-    ];
-    for (slot, v) in shared.counters.iter().zip(values) {
-        slot.store(v, Ordering::Relaxed);
-    }
+fn publish(shared: &Shared, controller: &Controller, bus: &BusCounters) {
+    shared.counters.publish(controller.counters(), bus);
     let supply = controller.measured_supply_pressure_pa().unwrap_or(f64::NAN);
     shared
         .supply_pressure_bits

@@ -14,7 +14,8 @@ pub fn now_ns() -> Nanos {
         tv_sec: 0,
         tv_nsec: 0,
     };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    // SAFETY: `ts` is a valid, writable timespec for the duration of the
+    // call; CLOCK_MONOTONIC always exists on Linux, so it cannot fail.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
@@ -27,12 +28,17 @@ fn timespec(ns: Nanos) -> libc::timespec {
 }
 
 /// Sleeps until the absolute monotonic time `deadline_ns`
-/// (`clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`), resuming after
-/// signals. It returns the error number rather than setting errno.
+/// (`clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`), sleeping again
+/// after a signal (EINTR). Returns nothing: `clock_nanosleep` reports
+/// errors as its return value, not in errno, and the only other ones
+/// (EINVAL for a bad timespec or clock) cannot happen with a
+/// [`timespec`] built here and CLOCK_MONOTONIC; on one the caller simply
+/// wakes early.
 pub fn sleep_until(deadline_ns: Nanos) {
     let ts = timespec(deadline_ns);
     loop {
-        // SAFETY: `ts` is a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
+        // SAFETY: `ts` is a valid timespec that outlives the call; a null
+        // remainder pointer is allowed (and unused) with TIMER_ABSTIME.
         let rc = unsafe {
             libc::clock_nanosleep(
                 libc::CLOCK_MONOTONIC,
@@ -60,7 +66,9 @@ pub fn wait_readable(fd: RawFd, deadline_ns: Nanos) -> bool {
         events: libc::POLLIN,
         revents: 0,
     };
-    // SAFETY: one valid pollfd, a valid timeout, no signal mask change.
+    // SAFETY: `pfd` is one valid, writable pollfd (nfds = 1) and `timeout` a
+    // valid timespec, both live across the call; a null sigmask leaves the
+    // signal mask unchanged. An invalid `fd` is reported in revents, not UB.
     let rc = unsafe { libc::ppoll(&mut pfd, 1, &timeout, std::ptr::null()) };
     rc > 0 && (pfd.revents & libc::POLLIN) != 0
 }
@@ -70,7 +78,8 @@ pub fn set_fifo_priority(priority: i32) -> io::Result<()> {
     let param = libc::sched_param {
         sched_priority: priority,
     };
-    // SAFETY: pthread_self() is the calling thread; `param` is valid.
+    // SAFETY: pthread_self() is the calling thread's live handle; `param`
+    // is a valid sched_param that outlives the call.
     let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
     if rc == 0 {
         Ok(())
@@ -79,25 +88,27 @@ pub fn set_fifo_priority(priority: i32) -> io::Result<()> {
     }
 }
 
-/// Pins the calling thread to `cpu`.
+/// Pins the calling thread to `cpu` (EINVAL when `cpu` is not below
+/// CPU_SETSIZE or not a CPU the thread may run on).
 pub fn pin_to_cpu(cpu: usize) -> io::Result<()> {
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET stays in bounds for cpu < CPU_SETSIZE.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if cpu >= libc::CPU_SETSIZE as usize {
-            return Err(io::Error::from_raw_os_error(libc::EINVAL));
-        }
-        libc::CPU_SET(cpu, &mut set);
-        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-            return Err(io::Error::last_os_error());
-        }
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(io::Error::from_raw_os_error(libc::EINVAL));
+    }
+    // SAFETY: cpu_set_t is a plain bit array; all zeroes is the empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: `cpu` < CPU_SETSIZE (checked above), so the bit is inside `set`.
+    unsafe { libc::CPU_SET(cpu, &mut set) };
+    // SAFETY: pid 0 is the calling thread; `set` is a valid cpu_set_t of the
+    // size passed, live across the call.
+    if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) } != 0 {
+        return Err(io::Error::last_os_error());
     }
     Ok(())
 }
 
 /// Locks all current and future pages in memory (`mlockall`).
 pub fn lock_memory() -> io::Result<()> {
-    // SAFETY: plain syscall with flag arguments.
+    // SAFETY: mlockall takes flags only and touches no memory of ours.
     if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
         Ok(())
     } else {
@@ -114,7 +125,8 @@ pub fn prefault_stack(bytes: usize) {
     let n = bytes.min(block.len());
     for i in (0..n).step_by(CHUNK) {
         // Volatile so that the writes are not optimized away.
-        // SAFETY: i < block.len().
+        // SAFETY: i < n <= block.len(), so the pointer is inside `block`,
+        // which is live and exclusively borrowed here.
         unsafe { std::ptr::write_volatile(block.as_mut_ptr().add(i), 1) };
     }
     std::hint::black_box(&block);

@@ -1,6 +1,8 @@
 //! [`Bus`] over a Linux SocketCAN raw socket.
 //!
-//! Set up once, before the loop: non-blocking, close-on-exec, kernel receive
+//! Set up once, before the loop: the socket made first (so that a kernel
+//! without SocketCAN is told apart from a missing interface), then bound;
+//! non-blocking, close-on-exec, kernel receive
 //! filters for exactly the ids servod consumes, error frames on. In the
 //! loop: `write` (ENOBUFS, a full txqueue, is a dropped frame to count, not
 //! a reason to spin) and `read` until `WouldBlock`, then `ppoll` with a
@@ -11,7 +13,7 @@ use std::os::fd::AsRawFd;
 use anyhow::{Context, Result};
 use embedded_can::Frame as _;
 use firmware_model::protocol::{Frame, NodeIds};
-use socketcan::{CanFilter, CanFrame, CanSocket, Socket, SocketOptions};
+use socketcan::{CanAddr, CanFilter, CanFrame, CanSocket, Socket, SocketOptions};
 
 use crate::run::bus::{Bus, RxFrame, RxKind, SendOutcome};
 use crate::run::rt_sys::{self, Nanos};
@@ -24,15 +26,10 @@ pub struct SocketCanBus {
 impl SocketCanBus {
     /// Opens `iface` with filters for the frames addressed to servod.
     pub fn open(iface: &str, nodes: &NodeIds) -> Result<Self> {
-        let socket = CanSocket::open(iface).with_context(|| {
-            format!(
-                "opening CAN interface {iface} (is it up? `ip link set {iface} up`; on a machine without CAN see tests/vm/README.md)"
-            )
-        })?;
+        let socket = open_raw(iface)?;
         socket
             .set_nonblocking(true)
             .context("setting the CAN socket non-blocking")?;
-        set_cloexec(socket.as_raw_fd()).context("setting FD_CLOEXEC on the CAN socket")?;
         let sdo_mask = 0x7FF;
         let mut filters = Vec::new();
         for node in [nodes.valve(), nodes.sensor()] {
@@ -59,26 +56,58 @@ impl SocketCanBus {
     /// A socket that receives everything (for injected-frame counting and
     /// tests).
     pub fn open_unfiltered(iface: &str) -> Result<Self> {
-        let socket =
-            CanSocket::open(iface).with_context(|| format!("opening CAN interface {iface}"))?;
+        let socket = open_raw(iface)?;
         socket.set_nonblocking(true)?;
-        set_cloexec(socket.as_raw_fd())?;
         socket.set_error_filter_accept_all()?;
         Ok(SocketCanBus { socket })
     }
 }
 
-fn set_cloexec(fd: i32) -> std::io::Result<()> {
-    // SAFETY: fcntl on a descriptor we own, with integer arguments.
-    let flags = unsafe { libc::fcntl(fd, libc::F_GETFD) };
-    if flags < 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    // SAFETY: as above.
-    if unsafe { libc::fcntl(fd, libc::F_SETFD, flags | libc::FD_CLOEXEC) } < 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    Ok(())
+/// A raw CAN socket bound to `iface`, close-on-exec. The socket is made
+/// before the name is looked up, so that a kernel without SocketCAN
+/// (EAFNOSUPPORT) is told apart from a missing interface (ENODEV).
+fn open_raw(iface: &str) -> Result<CanSocket> {
+    // socket2 sets SOCK_CLOEXEC on the new socket (Linux).
+    let socket = socket2::Socket::new(
+        socket2::Domain::from(libc::AF_CAN),
+        socket2::Type::RAW,
+        Some(socket2::Protocol::from(libc::CAN_RAW)),
+    )
+    .map_err(|e| {
+        let err = anyhow::Error::new(e);
+        if is_no_can_kernel(&err) {
+            err.context(NO_CAN_KERNEL)
+        } else {
+            err.context("creating a CAN socket (socket(AF_CAN, SOCK_RAW, CAN_RAW))")
+        }
+    })?;
+    let addr = CanAddr::from_iface(iface).with_context(|| {
+        format!(
+            "no CAN interface named {iface} (`ip link show` lists them; for a virtual bus: \
+             `ip link add dev {iface} type vcan && ip link set up {iface}`)"
+        )
+    })?;
+    socket
+        .bind(&addr.into_sock_addr())
+        .with_context(|| format!("binding the CAN socket to {iface}"))?;
+    Ok(CanSocket::from(std::os::fd::OwnedFd::from(socket)))
+}
+
+/// What to say when the kernel has no SocketCAN.
+const NO_CAN_KERNEL: &str =
+    "this kernel has no SocketCAN (socket(AF_CAN) fails with EAFNOSUPPORT): \
+     load it with `modprobe can can_raw vcan` (a kernel built with CONFIG_CAN), \
+     or run servod on vcan in the VM of tests/vm (tests/vm/run-on-vcan, see tests/vm/README.md)";
+
+/// Whether `e` is the "address family not supported" of a kernel without
+/// SocketCAN.
+fn is_no_can_kernel(e: &anyhow::Error) -> bool {
+    e.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .and_then(std::io::Error::raw_os_error)
+            == Some(libc::EAFNOSUPPORT)
+    })
 }
 
 impl Bus for SocketCanBus {

@@ -1,0 +1,126 @@
+//! What `servod run` (and `servod bench loop`) report when the loop ends:
+//! the closing summary, printed and as `--summary-json`.
+
+use std::sync::atomic::Ordering;
+
+use firmware_model::control::schedule::Schedule;
+use serde::Serialize;
+
+use crate::run::counters::CounterSnapshot;
+use crate::run::rt::Shared;
+use crate::run::supervise::state_name;
+use crate::run::telemetry::{Percentiles, Telemetry, Tracking};
+
+/// Loop figures of a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopFigures {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Actual minus scheduled wake time.
+    pub wakeup_latency_us: Percentiles,
+    /// SYNC sent → last feedback frame received.
+    pub receive_latency_us: Percentiles,
+    /// Controller step + sends.
+    pub compute_us: Percentiles,
+    /// Cycles that ended after the next deadline.
+    pub overruns: u64,
+    /// Records the supervisor could not keep up with.
+    pub records_lost: u64,
+    /// SCHED_FIFO was in effect.
+    pub sched_fifo: bool,
+    /// mlockall was in effect.
+    pub mlockall: bool,
+}
+
+/// What `servod run` prints when it ends.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Final state.
+    pub final_state: String,
+    /// Fault code (0: none).
+    pub fault_code: u16,
+    /// Loop figures.
+    pub loop_figures: LoopFigures,
+    /// Tracking error while active.
+    pub tracking: Tracking,
+    /// Scheduled gain, A/m.
+    pub scheduled_gain_a_per_m: f64,
+    /// K_v, 1/s.
+    pub kv_per_s: f64,
+    /// T_v, s.
+    pub tv_s: f64,
+    /// Dither mΩ (0: none).
+    pub dither_m_omega: f64,
+    /// Predicted closed-loop time constant, s.
+    pub closed_loop_time_constant_s: f64,
+    /// Every counter, by name.
+    pub counters: CounterSnapshot,
+}
+
+impl Summary {
+    /// The summary of a stopped loop with its last `schedule`.
+    pub fn collect(shared: &Shared, telemetry: &Telemetry, schedule: &Schedule) -> Summary {
+        let counters = shared.counters.snapshot();
+        Summary {
+            final_state: state_name(shared.state.load(Ordering::Relaxed)).into(),
+            fault_code: shared.fault.load(Ordering::Relaxed) as u16,
+            loop_figures: LoopFigures {
+                cycles: counters.cycles,
+                wakeup_latency_us: telemetry.wakeup(),
+                receive_latency_us: telemetry.receive(),
+                compute_us: telemetry.compute(),
+                overruns: counters.overruns,
+                records_lost: shared.records_lost.load(Ordering::Relaxed),
+                sched_fifo: shared.fifo.load(Ordering::Relaxed) == 1,
+                mlockall: shared.mlock.load(Ordering::Relaxed) == 1,
+            },
+            tracking: telemetry.tracking(),
+            scheduled_gain_a_per_m: schedule.gain_a_per_m,
+            kv_per_s: schedule.kv_per_s,
+            tv_s: schedule.tv_s,
+            dither_m_omega: schedule.m_omega,
+            closed_loop_time_constant_s: schedule.closed_loop_time_constant_s,
+            counters,
+        }
+    }
+
+    /// Prints the closing summary.
+    pub fn print(&self) {
+        let l = &self.loop_figures;
+        println!("servod summary");
+        println!(
+            "  final state            {} (fault code {:#06x})",
+            self.final_state, self.fault_code
+        );
+        println!(
+            "  cycles                 {} ({} overruns)",
+            l.cycles, l.overruns
+        );
+        println!(
+            "  wake-up latency, us    p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
+            l.wakeup_latency_us.p50,
+            l.wakeup_latency_us.p99,
+            l.wakeup_latency_us.p999,
+            l.wakeup_latency_us.max
+        );
+        println!(
+            "  receive latency, us    p50 {:.1}  p99 {:.1}  max {:.1}",
+            l.receive_latency_us.p50, l.receive_latency_us.p99, l.receive_latency_us.max
+        );
+        println!("  SCHED_FIFO / mlockall  {} / {}", l.sched_fifo, l.mlockall);
+        println!(
+            "  tracking error         rms {:.3} mm, max {:.3} mm over {} active cycles",
+            self.tracking.rms_m * 1e3,
+            self.tracking.max_abs_m * 1e3,
+            self.tracking.samples
+        );
+        println!(
+            "  schedule               gain {:.3} A/m, K_v {:.1} 1/s, T_v {:.3} ms, dither mOmega {:.3}, closed-loop tau {:.2} ms",
+            self.scheduled_gain_a_per_m,
+            self.kv_per_s,
+            self.tv_s * 1e3,
+            self.dither_m_omega,
+            self.closed_loop_time_constant_s * 1e3
+        );
+    }
+}

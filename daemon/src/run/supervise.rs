@@ -1,0 +1,434 @@
+//! The supervisor: starts the real-time thread, then, on a current-thread
+//! tokio runtime, turns signals and a 10 ms tick into work off the
+//! real-time path: reloads, fault resets, state-change logs, the systemd
+//! watchdog and status, re-scheduling on supply drift, and the stop after
+//! `--duration-s`. It talks to the loop through [`Shared`]'s atomics and the
+//! reconfigure ring only.
+
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use firmware_model::control::config::ControlConfig;
+use firmware_model::control::cycle::{Controller, ReferenceSource};
+use firmware_model::control::schedule::Schedule;
+use firmware_model::protocol::{ControllerState, EmcyCode};
+use firmware_model::rig_file::RigFile;
+use tokio::signal::unix::{signal, Signal, SignalKind};
+use tracing::{error, info, warn};
+
+use crate::run::bus::Bus;
+use crate::run::config::{self, Loaded};
+use crate::run::reference_arg::ReferenceSpec;
+use crate::run::rt::{self, Reconfigure, RtSettings, Shared, TimedRecord};
+use crate::run::summary::Summary;
+use crate::run::telemetry::Telemetry;
+use crate::run::{log_schedule, schedule_for, Prepared};
+
+/// How often the supervisor looks at the loop between signals.
+const TICK: Duration = Duration::from_millis(10);
+/// How often systemd's STATUS= line is refreshed.
+const STATUS_EVERY: Duration = Duration::from_secs(1);
+
+/// The name of a `controller_status.state` byte, for logs.
+pub fn state_name(raw: u8) -> &'static str {
+    ControllerState::from_raw(raw).map_or("?", ControllerState::name)
+}
+
+/// Starts the real-time thread on `bus`, supervises it until it stops, and
+/// returns the summary. Shared by `servod run` and `servod bench loop`.
+pub fn supervise<B: Bus + Send + 'static>(
+    prepared: Prepared,
+    bus: B,
+    settings: RtSettings,
+    record: Option<&std::path::Path>,
+    duration_s: Option<f64>,
+) -> Result<Summary> {
+    let shared = Arc::new(Shared::default());
+    let (records_tx, records_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 16);
+    let (reconfigure_tx, reconfigure_rx) = rtrb::RingBuffer::<Reconfigure>::new(8);
+    let telemetry = Telemetry::new(records_rx, record)?;
+    let Prepared {
+        loaded,
+        schedule,
+        reference,
+    } = prepared;
+    let rt = spawn_loop(
+        bus,
+        controller_for(&loaded, schedule, &reference),
+        reference,
+        settings,
+        shared.clone(),
+        records_tx,
+        reconfigure_rx,
+    )?;
+    let mut supervisor = Supervisor {
+        running: Running {
+            control: loaded.config.control,
+            schedule,
+            rig: loaded.rig.clone(),
+        },
+        loaded,
+        shared,
+        settings,
+        telemetry,
+        reconfigure: reconfigure_tx,
+        systemd: crate::run::systemd::Systemd::new(),
+        reported_realtime: false,
+        last_status: Instant::now(),
+        started: Instant::now(),
+        duration_s,
+    };
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the supervisor runtime")?
+        .block_on(supervisor.run())?;
+    rt.join()
+        .map_err(|_| anyhow::anyhow!("the real-time thread panicked"))?;
+    supervisor.finish()
+}
+
+fn controller_for(loaded: &Loaded, schedule: Schedule, reference: &ReferenceSpec) -> Controller {
+    let source = match reference {
+        ReferenceSpec::Program(r) => ReferenceSource::Program(*r),
+        ReferenceSpec::Bus => ReferenceSource::Bus,
+        ReferenceSpec::Trajectory(_) => ReferenceSource::External,
+    };
+    Controller::new(loaded.config.nodes, loaded.config.control, schedule, source)
+}
+
+fn spawn_loop<B: Bus + Send + 'static>(
+    mut bus: B,
+    mut controller: Controller,
+    reference: ReferenceSpec,
+    settings: RtSettings,
+    shared: Arc<Shared>,
+    mut records: rtrb::Producer<TimedRecord>,
+    mut reconfigure: rtrb::Consumer<Reconfigure>,
+) -> Result<JoinHandle<()>> {
+    let trajectory = match reference {
+        ReferenceSpec::Trajectory(t) => Some(t),
+        ReferenceSpec::Program(_) | ReferenceSpec::Bus => None,
+    };
+    std::thread::Builder::new()
+        .name("servod-rt".into())
+        .spawn(move || {
+            rt::setup_thread(&settings, &shared);
+            rt::run_loop(
+                &mut bus,
+                &mut controller,
+                &settings,
+                &shared,
+                &mut records,
+                &mut reconfigure,
+                trajectory.as_ref(),
+            );
+        })
+        .context("starting the real-time thread")
+}
+
+/// What wakes the supervisor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Event {
+    /// SIGTERM or SIGINT: ramp down and stop.
+    Stop(&'static str),
+    /// SIGHUP: reload the config.
+    Reload,
+    /// SIGUSR1: log the counters.
+    LogCounters,
+    /// SIGUSR2: operator reset of a fault.
+    Reset,
+    /// Nothing but time passing.
+    Tick,
+}
+
+struct Signals {
+    terminate: Signal,
+    interrupt: Signal,
+    hangup: Signal,
+    user1: Signal,
+    user2: Signal,
+    tick: tokio::time::Interval,
+}
+
+impl Signals {
+    fn install() -> Result<Signals> {
+        let on = |kind: SignalKind| signal(kind).context("installing a signal handler");
+        let mut tick = tokio::time::interval(TICK);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        Ok(Signals {
+            terminate: on(SignalKind::terminate())?,
+            interrupt: on(SignalKind::interrupt())?,
+            hangup: on(SignalKind::hangup())?,
+            user1: on(SignalKind::user_defined1())?,
+            user2: on(SignalKind::user_defined2())?,
+            tick,
+        })
+    }
+
+    async fn next(&mut self) -> Event {
+        tokio::select! {
+            _ = self.terminate.recv() => Event::Stop("SIGTERM"),
+            _ = self.interrupt.recv() => Event::Stop("SIGINT"),
+            _ = self.hangup.recv() => Event::Reload,
+            _ = self.user1.recv() => Event::LogCounters,
+            _ = self.user2.recv() => Event::Reset,
+            _ = self.tick.tick() => Event::Tick,
+        }
+    }
+}
+
+/// The configuration the loop runs with now.
+struct Running {
+    control: ControlConfig,
+    schedule: Schedule,
+    /// The rig that supply-drift re-schedules use (the reloaded one).
+    rig: RigFile,
+}
+
+struct Supervisor {
+    loaded: Loaded,
+    running: Running,
+    shared: Arc<Shared>,
+    settings: RtSettings,
+    telemetry: Telemetry,
+    reconfigure: rtrb::Producer<Reconfigure>,
+    systemd: crate::run::systemd::Systemd,
+    reported_realtime: bool,
+    last_status: Instant,
+    started: Instant,
+    duration_s: Option<f64>,
+}
+
+impl Supervisor {
+    async fn run(&mut self) -> Result<()> {
+        let mut signals = Signals::install()?;
+        loop {
+            let event = signals.next().await;
+            self.handle(event);
+            self.look_at_the_loop()?;
+            if self.shared.stopped.load(Ordering::Acquire) {
+                return Ok(());
+            }
+        }
+    }
+
+    fn handle(&mut self, event: Event) {
+        match event {
+            Event::Stop(signal) => {
+                info!("{signal}: ramping the current down");
+                self.stop();
+            }
+            Event::Reload => self.reload(),
+            Event::LogCounters => self.log_counters(),
+            Event::Reset => {
+                info!("SIGUSR2: operator reset of the fault");
+                self.shared.reset.store(true, Ordering::Relaxed);
+            }
+            Event::Tick => {}
+        }
+    }
+
+    /// The periodic work, after every event.
+    fn look_at_the_loop(&mut self) -> Result<()> {
+        if !self.reported_realtime && self.shared.heartbeat.load(Ordering::Acquire) > 0 {
+            self.reported_realtime = true;
+            report_realtime(&self.shared, &self.settings);
+        }
+        self.drain_records()?;
+        self.systemd
+            .watchdog(self.shared.heartbeat.load(Ordering::Acquire));
+        self.reschedule_on_supply_drift();
+        if self.last_status.elapsed() >= STATUS_EVERY {
+            self.last_status = Instant::now();
+            self.publish_status();
+        }
+        self.stop_after_duration();
+        Ok(())
+    }
+
+    fn stop(&mut self) {
+        self.shared.shutdown.store(true, Ordering::Relaxed);
+        self.systemd.stopping();
+    }
+
+    fn stop_after_duration(&mut self) {
+        let Some(d) = self.duration_s else {
+            return;
+        };
+        if self.started.elapsed().as_secs_f64() >= d
+            && !self.shared.shutdown.load(Ordering::Relaxed)
+        {
+            info!("--duration-s {d} reached: ramping the current down");
+            self.shared.shutdown.store(true, Ordering::Relaxed);
+        }
+    }
+
+    /// Hands a new configuration to the loop; `false` when its ring is full.
+    fn install(&mut self, config: ControlConfig, schedule: Schedule) -> bool {
+        self.reconfigure
+            .push(Reconfigure { config, schedule })
+            .is_ok()
+    }
+
+    fn reload(&mut self) {
+        match reload(&self.loaded, &self.running.control) {
+            Ok((control, schedule, rig)) => {
+                log_schedule("reload (SIGHUP)", &schedule);
+                if self.install(control, schedule) {
+                    self.running = Running {
+                        control,
+                        schedule,
+                        rig,
+                    };
+                }
+            }
+            Err(e) => error!("reload refused, keeping the running configuration: {e:#}"),
+        }
+    }
+
+    fn reschedule_on_supply_drift(&mut self) {
+        let h = &self.running.rig.hydraulics;
+        let plausible = |p: f64| p > h.friction_n / h.piston_area_m2;
+        let Some(measured) = self.shared.supply_pressure_pa().filter(|p| plausible(*p)) else {
+            return;
+        };
+        let running = &self.running;
+        if !running
+            .schedule
+            .supply_drifted(measured, running.control.supply_drift_fraction)
+        {
+            return;
+        }
+        match schedule_for(&running.rig, &running.control, Some(measured)) {
+            Ok(s) => {
+                let why = format!(
+                    "supply pressure {measured:.0} Pa (was {:.0} Pa)",
+                    running.schedule.supply_pressure_pa
+                );
+                log_schedule(&why, &s);
+                if self.install(self.running.control, s) {
+                    self.running.schedule = s;
+                }
+            }
+            Err(e) => warn!("supply pressure {measured:.0} Pa: {e:#}"),
+        }
+    }
+
+    fn drain_records(&mut self) -> Result<()> {
+        let shared = &self.shared;
+        let systemd = &mut self.systemd;
+        self.telemetry.drain(|old, new, r| {
+            let old = old.map_or("-", state_name);
+            if new == ControllerState::Fault.raw() {
+                let fault = EmcyCode(shared.fault.load(Ordering::Relaxed) as u16);
+                let fault = format!("{:#06x} {}", fault.0, fault.name().unwrap_or(""));
+                error!(cycle = r.record.cycle, fault = %fault, "state {old} -> fault");
+            } else {
+                info!(cycle = r.record.cycle, "state {old} -> {}", state_name(new));
+            }
+            if new == ControllerState::Hold.raw() || new == ControllerState::Active.raw() {
+                systemd.ready("ready: consistent feedback");
+            }
+        })?;
+        Ok(())
+    }
+
+    fn publish_status(&self) {
+        let counters = self.shared.counters.snapshot();
+        self.systemd.status(&format!(
+            "{}; {} cycles, wake-up p99 {:.0} us, {} overruns, gain {:.3} A/m",
+            state_name(self.shared.state.load(Ordering::Relaxed)),
+            counters.cycles,
+            self.telemetry.wakeup().p99,
+            counters.overruns,
+            self.running.schedule.gain_a_per_m
+        ));
+    }
+
+    fn log_counters(&self) {
+        let w = self.telemetry.wakeup();
+        info!(
+            "counters: {} records_lost={} wakeup_us p50={:.1} p99={:.1} max={:.1}",
+            self.shared.counters.snapshot().log_line(),
+            self.shared.records_lost.load(Ordering::Relaxed),
+            w.p50,
+            w.p99,
+            w.max
+        );
+    }
+
+    /// After the loop stopped: the last records, the file flushed, the
+    /// summary.
+    fn finish(mut self) -> Result<Summary> {
+        self.telemetry.drain(|_, _, _| {})?;
+        self.telemetry.flush()?;
+        Ok(Summary::collect(
+            &self.shared,
+            &self.telemetry,
+            &self.running.schedule,
+        ))
+    }
+}
+
+/// Logs how the real-time thread runs: a WARN for each setting that was
+/// asked for and failed (SCHED_FIFO, mlockall, the CPU pin), then one INFO.
+fn report_realtime(shared: &Shared, settings: &RtSettings) {
+    let describe = |code: i32| match code {
+        1 => "in effect".to_string(),
+        0 => "not requested".to_string(),
+        e => format!("FAILED: {}", std::io::Error::from_raw_os_error(-e)),
+    };
+    let fifo = shared.fifo.load(Ordering::Relaxed);
+    let mlock = shared.mlock.load(Ordering::Relaxed);
+    let pinned = shared.pinned.load(Ordering::Relaxed);
+    if settings.priority.is_some() && fifo != 1 {
+        warn!(
+            "SCHED_FIFO priority {:?} {}: the loop runs under the normal scheduler (grant CAP_SYS_NICE or LimitRTPRIO=); \
+             latency figures are still recorded",
+            settings.priority,
+            describe(fifo)
+        );
+    }
+    if settings.lock_memory && mlock != 1 {
+        warn!(
+            "mlockall {} (grant LimitMEMLOCK=infinity); page faults may delay the loop",
+            describe(mlock)
+        );
+    }
+    if let Some(cpu) = settings.cpu.filter(|_| pinned != 1) {
+        warn!(
+            "pinning the loop thread to CPU {cpu} {}: it runs on any CPU \
+             (is the CPU online and in the service's CPUAffinity=/cpuset?)",
+            describe(pinned)
+        );
+    }
+    info!(
+        sched_fifo = %describe(fifo),
+        mlockall = %describe(mlock),
+        pinned = %describe(pinned),
+        "real-time thread running"
+    );
+}
+
+/// Re-reads the config (and its rig, or the `--rig` given at start):
+/// the new control settings, their schedule and the rig that later
+/// re-schedules (supply drift) must use.
+fn reload(loaded: &Loaded, running: &ControlConfig) -> Result<(ControlConfig, Schedule, RigFile)> {
+    let Some(path) = loaded.path.as_deref() else {
+        anyhow::bail!("servod was started without --config: nothing to reload");
+    };
+    let fresh = config::load(Some(path), loaded.rig_override.as_deref())?;
+    if fresh.config.control.loop_hz != running.loop_hz {
+        anyhow::bail!(
+            "control.loop_hz changed from {} to {}: the loop rate cannot change while running; restart servod",
+            running.loop_hz,
+            fresh.config.control.loop_hz
+        );
+    }
+    let schedule = schedule_for(&fresh.rig, &fresh.config.control, None)?;
+    Ok((fresh.config.control, schedule, fresh.rig))
+}
