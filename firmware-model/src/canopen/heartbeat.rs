@@ -39,7 +39,7 @@ impl Producer {
             ms => Some(Duration::from_millis(u64::from(ms))),
         };
         if let Some(p) = self.period {
-            self.next = now + p;
+            self.next = now.saturating_add(p);
         }
     }
 
@@ -63,9 +63,9 @@ impl Producer {
         if now < self.next {
             return None;
         }
-        self.next += period;
+        self.next = self.next.saturating_add(period);
         if self.next <= now {
-            self.next = now + period;
+            self.next = now.saturating_add(period);
         }
         Some(emit(self.node, state))
     }
@@ -270,7 +270,7 @@ impl<const N: usize> Consumer<N> {
     pub fn poll(&mut self, now: Duration) -> Option<HeartbeatEvent> {
         for w in self.watches.iter_mut().flatten() {
             if let Watched::Alive { state, at } = w.seen {
-                if now > at + w.timeout {
+                if now > at.saturating_add(w.timeout) {
                     w.seen = Watched::Silent;
                     return Some(HeartbeatEvent::Lost {
                         node: w.node,
@@ -289,7 +289,7 @@ impl<const N: usize> Consumer<N> {
             .iter()
             .flatten()
             .filter_map(|w| match w.seen {
-                Watched::Alive { at, .. } => Some(at + w.timeout),
+                Watched::Alive { at, .. } => Some(at.saturating_add(w.timeout)),
                 Watched::Silent => None,
             })
             .min()

@@ -16,6 +16,7 @@
 //!  SDO client    sdo::SdoClient       start_upload / start_download → 0x600+n; on_frame / poll → Completed
 //!  EMCY          emcy::EmcyProducer   raise / reset → 0x080+n, error register 0x1001, history 0x1003
 //!  dictionary    od::Dictionary       one static table per device (devices::valve, devices::sensor)
+//!  node stack    slave::Slave         all of the node's side in one: NMT + heartbeat + SDO + EMCY + dictionary
 //! ```
 //!
 //! Frames are the protocol module's [`Frame`] (11-bit id, 0..=8 bytes);
@@ -32,6 +33,7 @@ pub mod heartbeat;
 pub mod nmt;
 pub mod od;
 pub mod sdo;
+pub mod slave;
 
 pub use crate::protocol::Frame;
 pub use core::time::Duration;

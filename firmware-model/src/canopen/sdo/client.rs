@@ -202,7 +202,7 @@ impl<const NODES: usize, const BUF: usize> SdoClient<NODES, BUF> {
         node: NodeId,
         address: ObjectAddress,
     ) -> Result<Frame, StartError> {
-        let deadline = now + self.timeout;
+        let deadline = now.saturating_add(self.timeout);
         let slot = self.free_slot(node)?;
         *slot = Some(Transfer {
             node,
@@ -240,7 +240,7 @@ impl<const NODES: usize, const BUF: usize> SdoClient<NODES, BUF> {
                 capacity: BUF,
             });
         }
-        let deadline = now + self.timeout;
+        let deadline = now.saturating_add(self.timeout);
         let slot = self.free_slot(node)?;
         let mut buf = [0u8; BUF];
         buf[..data.len()].copy_from_slice(data);
@@ -299,7 +299,7 @@ impl<const NODES: usize, const BUF: usize> SdoClient<NODES, BUF> {
         let Some(mut t) = *slot else {
             return ClientOutput::NONE;
         };
-        t.deadline = now + timeout;
+        t.deadline = now.saturating_add(timeout);
         let step = match sdo_bytes(frame) {
             None => Err(SdoAbort::CommandSpecifier),
             Some(d) if specifier(d[0]) == ccs::ABORT => {

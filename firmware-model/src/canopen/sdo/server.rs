@@ -113,7 +113,7 @@ impl SdoServer {
             self.counters.wrong_length += 1;
             return None;
         };
-        let deadline = now + self.timeout;
+        let deadline = now.saturating_add(self.timeout);
         let result = match specifier(d[0]) {
             ccs::INITIATE_DOWNLOAD => self.initiate_download(&d, deadline, dictionary, hooks),
             ccs::DOWNLOAD_SEGMENT => self.download_segment(&d, deadline, dictionary, hooks),
