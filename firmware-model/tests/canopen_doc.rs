@@ -21,18 +21,11 @@ const BEGIN: &str =
     "<!-- BEGIN GENERATED FROM the canopen object tables: do not edit, see above -->\n";
 const END: &str = "<!-- END GENERATED FROM the canopen object tables -->";
 
+/// CiA 306's spelling, strings quoted.
 fn value(v: &Value) -> String {
-    match *v {
-        Value::Boolean(b) => u8::from(b).to_string(),
-        Value::U8(x) => format!("{x:#04x}"),
-        Value::U16(x) => format!("{x:#06x}"),
-        Value::U32(x) => format!("{x:#010x}"),
-        Value::I8(x) => x.to_string(),
-        Value::I16(x) => x.to_string(),
-        Value::I32(x) => x.to_string(),
-        Value::F32(x) => x.to_string(),
+    match v {
         Value::Str(s) => format!("\"{s}\""),
-        Value::Domain(d) => format!("{} bytes", d.len()),
+        v => v.to_string(),
     }
 }
 

@@ -9,7 +9,7 @@
 use core::fmt::Write as _;
 
 use super::devices::{self, sensor, valve};
-use super::od::{Object, ObjectKind, SubObject, Value};
+use super::od::{Object, ObjectKind, SubObject};
 
 /// What an EDS says about the device beyond its objects.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -183,33 +183,16 @@ fn write_variable(s: &mut String, name: &str, sub: &SubObject) -> core::fmt::Res
     writeln!(s, "DataType={:#06X}", sub.data_type().code())?;
     writeln!(s, "AccessType={}", sub.access.eds())?;
     if let Some(low) = sub.low {
-        writeln!(s, "LowLimit={}", value_text(&low))?;
+        writeln!(s, "LowLimit={}", low)?;
     }
     if let Some(high) = sub.high {
-        writeln!(s, "HighLimit={}", value_text(&high))?;
+        writeln!(s, "HighLimit={}", high)?;
     }
     if sub.node_relative {
-        writeln!(s, "DefaultValue=$NODEID+{}", value_text(&sub.default))?;
+        writeln!(s, "DefaultValue=$NODEID+{}", sub.default)?;
     } else {
-        writeln!(s, "DefaultValue={}", value_text(&sub.default))?;
+        writeln!(s, "DefaultValue={}", sub.default)?;
     }
     writeln!(s, "PDOMapping={}", u8::from(sub.pdo_mappable))?;
     writeln!(s)
-}
-
-/// A value as CiA 306 writes it: unsigned in hex, signed in decimal,
-/// strings as they are, domains as hex bytes.
-fn value_text(v: &Value) -> String {
-    match *v {
-        Value::Boolean(b) => u8::from(b).to_string(),
-        Value::U8(x) => format!("{x:#04X}"),
-        Value::U16(x) => format!("{x:#06X}"),
-        Value::U32(x) => format!("{x:#010X}"),
-        Value::I8(x) => x.to_string(),
-        Value::I16(x) => x.to_string(),
-        Value::I32(x) => x.to_string(),
-        Value::F32(x) => format!("{x:?}"),
-        Value::Str(t) => t.to_string(),
-        Value::Domain(d) => d.iter().map(|b| format!("{b:02X}")).collect(),
-    }
 }

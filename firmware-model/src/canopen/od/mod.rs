@@ -247,6 +247,26 @@ impl Value {
     }
 }
 
+impl core::fmt::Display for Value {
+    /// As CiA 306 writes values: unsigned in zero-padded hex (`0x0198` for
+    /// an UNSIGNED16), signed and BOOLEAN in decimal, strings as they are,
+    /// domains as hex bytes.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            Value::Boolean(b) => write!(f, "{}", u8::from(b)),
+            Value::U8(x) => write!(f, "{x:#04X}"),
+            Value::U16(x) => write!(f, "{x:#06X}"),
+            Value::U32(x) => write!(f, "{x:#010X}"),
+            Value::I8(x) => write!(f, "{x}"),
+            Value::I16(x) => write!(f, "{x}"),
+            Value::I32(x) => write!(f, "{x}"),
+            Value::F32(x) => write!(f, "{x:?}"),
+            Value::Str(t) => f.write_str(t),
+            Value::Domain(d) => d.iter().try_for_each(|b| write!(f, "{b:02X}")),
+        }
+    }
+}
+
 /// How an object is organised (EDS `ObjectType=`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ObjectKind {
