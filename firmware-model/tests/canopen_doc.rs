@@ -10,7 +10,7 @@
 
 use firmware_model::canopen::devices::{sensor, valve, ERROR_HISTORY_LEN};
 use firmware_model::canopen::nmt::{NmtCommand, NmtFrame, NmtTarget};
-use firmware_model::canopen::od::{Access, Object, ObjectAddress, Value};
+use firmware_model::canopen::od::{Object, ObjectAddress, Value};
 use firmware_model::canopen::sdo::{DownloadMode, SdoClient};
 use firmware_model::canopen::slave::Slave;
 use firmware_model::canopen::{Duration, Frame, NodeId};
@@ -53,12 +53,7 @@ fn table(out: &mut String, title: &str, objects: &[Object]) {
                 (Some(l), Some(h)) => format!("{} ..= {}", value(&l), value(&h)),
                 _ => String::new(),
             };
-            let access = match s.access {
-                Access::ReadOnly => "ro",
-                Access::WriteOnly => "wo",
-                Access::ReadWrite => "rw",
-                Access::Const => "const",
-            };
+            let access = s.access.eds();
             writeln!(
                 out,
                 "| {} | {name} | {} | {access} | {} | {default} | {limits} |",
