@@ -231,3 +231,41 @@ fn a_cpu_pin_that_fails_is_a_warning() {
         .unwrap_or_else(|| panic!("no warning about the pin: {stderr}"));
     assert!(line.contains("WARN") && line.contains("FAILED"), "{line}");
 }
+
+#[test]
+fn outputs_never_overwrite_the_inputs_or_each_other() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let config = d.join("servod.toml");
+    std::fs::write(&config, "").unwrap();
+    let config = config.to_str().unwrap();
+    refused(
+        &["--config", config, "--record", config],
+        1,
+        &["--record", "same file as --config"],
+    );
+    let trajectory = write(d, "t.csv", "0,0\n1,0.001\n");
+    refused(
+        &[
+            "--reference",
+            &trajectory,
+            "--summary-json",
+            &trajectory[4..],
+        ],
+        1,
+        &["--summary-json", "same file as --reference"],
+    );
+    let out = d.join("out.csv");
+    let out = out.to_str().unwrap();
+    refused(
+        &["--record", out, "--summary-json", out],
+        1,
+        &["same file as --record"],
+    );
+    refused(
+        &["--summary-json", "/no/such/dir/summary.json"],
+        1,
+        &["--summary-json", "directory does not exist"],
+    );
+    assert_eq!(std::fs::read_to_string(config).unwrap(), "");
+}

@@ -11,6 +11,7 @@ pub mod bus;
 pub mod config;
 pub mod counters;
 pub mod loopback;
+pub mod outputs;
 pub mod reference_arg;
 pub mod rt;
 pub mod rt_sys;
@@ -174,6 +175,39 @@ pub fn log_schedule(why: &str, s: &Schedule) {
     );
 }
 
+/// `--record` and `--summary-json` against each other and the files read.
+fn check_outputs(args: &RunArgs, loaded: &Loaded) -> Result<()> {
+    let config_rig = loaded.config.rig.as_ref().map(|rig| {
+        let dir = args.config.as_deref().and_then(std::path::Path::parent);
+        dir.map_or(rig.clone(), |d| d.join(rig))
+    });
+    let csv = args
+        .reference
+        .trim()
+        .strip_prefix("csv:")
+        .map(PathBuf::from);
+    let mut inputs = Vec::new();
+    let named = [
+        ("--config", args.config.as_ref()),
+        ("--rig", args.rig.as_ref()),
+        ("the config's rig", config_rig.as_ref()),
+        ("--reference csv:", csv.as_ref()),
+    ];
+    for (flag, path) in named {
+        if let Some(p) = path {
+            inputs.push((flag, p.as_path()));
+        }
+    }
+    let mut written = Vec::new();
+    if let Some(p) = &args.record {
+        written.push(("--record", p.as_path()));
+    }
+    if let Some(p) = &args.summary_json {
+        written.push(("--summary-json", p.as_path()));
+    }
+    outputs::check(&written, &inputs)
+}
+
 /// `servod run`.
 pub fn run(args: RunArgs) -> Result<()> {
     crate::logging::init(args.journald);
@@ -190,6 +224,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         receive_deadline_fraction: c.realtime.receive_deadline_fraction,
         max_cycles: None,
     };
+    check_outputs(&args, &prepared.loaded)?;
     log_schedule("start", &prepared.schedule);
     let bus = socketcan_bus::SocketCanBus::open(&iface, &c.nodes)?;
     info!(iface, loop_hz = c.control.loop_hz, reference = %args.reference, "servod running");
