@@ -52,7 +52,7 @@ fn malformed_unknown_and_out_of_range_are_rejected_naming_the_key() {
 
 #[test]
 fn settings_that_can_never_work_are_rejected_naming_the_key_and_value() {
-    let cases: [(&str, &[&str]); 6] = [
+    let cases: [(&str, &[&str]); 9] = [
         (
             "[realtime]\ncpu = 9999\n",
             &["realtime.cpu", "9999", "not a CPU of this machine"],
@@ -76,6 +76,20 @@ fn settings_that_can_never_work_are_rejected_naming_the_key_and_value() {
             &["can.bitrate_bps", "1e9", "1000000"],
         ),
         ("[can]\nbitrate_bps = nan\n", &["can.bitrate_bps", "NaN"]),
+        // Accepted before, with an infinite time constant and a
+        // 150-digit damping ratio in the table.
+        (
+            "[control]\ndelay_cycles = 1e300\n",
+            &["control.delay_cycles", "1e300", "at most 100"],
+        ),
+        (
+            "[control]\nposition_limit_m = 0.2\n",
+            &["control.position_limit_m", "0.2", "plant.piston_stroke_m"],
+        ),
+        (
+            "[control]\ndelay_phase_budget_rad = 2\n",
+            &["control.delay_phase_budget_rad", "= 2", "phase margin"],
+        ),
     ];
     for (text, needles) in cases {
         let (ok, _, err) = check(text);

@@ -126,6 +126,46 @@ impl ServodConfig {
             );
         }
         let c = &self.control;
+        for (key, value, most, why) in [
+            (
+                "control.damping_ratio",
+                c.damping_ratio,
+                10.0,
+                "beyond that the gain is too small to move the actuator",
+            ),
+            (
+                "control.delay_phase_budget_rad",
+                c.delay_phase_budget_rad,
+                std::f64::consts::FRAC_PI_2,
+                "pi/2: the delay would take all of the loop's phase margin",
+            ),
+            (
+                "control.delay_cycles",
+                c.delay_cycles,
+                100.0,
+                "a feedback this late leaves no usable gain",
+            ),
+            (
+                "control.ramp_down_s",
+                c.ramp_down_s,
+                60.0,
+                "a stop must not take longer than a minute",
+            ),
+            (
+                "control.supply_drift_fraction",
+                c.supply_drift_fraction,
+                1.0,
+                "the pressure cannot drift by more than all of it",
+            ),
+        ] {
+            // Finite and > 0 (or >= 0) is checked by ControlConfig::validate.
+            if value > most {
+                bail!(
+                    "`{key}` = {} is out of range: at most {most} ({why})",
+                    shown(value)
+                );
+            }
+        }
         if c.overrun_fault_count > c.overrun_window_cycles {
             bail!(
                 "`control.overrun_fault_count` = {} is more than `control.overrun_window_cycles` = {}: \
@@ -199,6 +239,22 @@ fn check_cpu(cpu: usize) -> Result<()> {
     Ok(())
 }
 
+/// What the config and the rig must agree on: a position limit inside the
+/// piston's end stops (beyond them the piston stops first and the limit
+/// could never trip).
+fn check_against_rig(config: &ServodConfig, rig: &RigFile) -> Result<()> {
+    let limit = config.control.position_limit_m;
+    let stroke = rig.plant.piston_stroke_m;
+    if limit >= stroke {
+        bail!(
+            "`control.position_limit_m` = {} is out of range: must be below the rig's \
+             `plant.piston_stroke_m` = {stroke} m (the end stops), or it can never trip",
+            shown(limit)
+        );
+    }
+    Ok(())
+}
+
 /// Parses config text (the rig path is resolved against `base`).
 pub fn parse(
     text: &str,
@@ -215,6 +271,7 @@ pub fn parse(
         })
     });
     let rig = rig_load::load(rig_path.as_deref())?;
+    check_against_rig(&config, &rig)?;
     Ok((config, rig))
 }
 
@@ -230,7 +287,9 @@ pub fn load(path: Option<&Path>, rig_override: Option<&Path>) -> Result<Loaded> 
         None => {
             let config = ServodConfig::default();
             config.validate()?;
-            (config, rig_load::load(rig_override)?)
+            let rig = rig_load::load(rig_override)?;
+            check_against_rig(&config, &rig)?;
+            (config, rig)
         }
     };
     Ok(Loaded {
@@ -264,32 +323,28 @@ mod tests {
 
     #[test]
     fn errors_name_the_key() {
-        let e = format!(
-            "{:#}",
-            parse("[control]\nloop_hz = -5\n", None, None).unwrap_err()
-        );
-        assert!(e.contains("control.loop_hz"), "{e}");
-        let e = format!(
-            "{:#}",
-            parse("[control]\nloop_hzz = 5\n", None, None).unwrap_err()
-        );
-        assert!(e.contains("loop_hzz"), "{e}");
-        let e = format!(
-            "{:#}",
-            parse("[realtime]\npriority = 120\n", None, None).unwrap_err()
-        );
-        assert!(e.contains("realtime.priority"), "{e}");
-        let e = format!(
-            "{:#}",
-            parse("[control.dither]\nfrequency_hz = 300\n", None, None).unwrap_err()
-        );
-        assert!(e.contains("control.dither.frequency_hz"), "{e}");
-        let e = format!(
-            "{:#}",
-            parse("[can]\nbitrate_bps = 1e9\n", None, None).unwrap_err()
-        );
-        assert!(e.contains("can.bitrate_bps") && e.contains("1e9"), "{e}");
-        let e = format!("{:#}", parse("[control\n", None, None).unwrap_err());
-        assert!(e.contains("TOML") || e.contains("expected"), "{e}");
+        let cases = [
+            ("[control]\nloop_hz = -5\n", "control.loop_hz"),
+            ("[control]\nloop_hzz = 5\n", "loop_hzz"),
+            ("[realtime]\npriority = 120\n", "realtime.priority"),
+            (
+                "[control.dither]\nfrequency_hz = 300\n",
+                "control.dither.frequency_hz",
+            ),
+            ("[can]\nbitrate_bps = 1e9\n", "`can.bitrate_bps` = 1e9"),
+            ("[control\n", "expected"),
+            (
+                "[control]\ndelay_cycles = 1e300\n",
+                "`control.delay_cycles` = 1e300",
+            ),
+            (
+                "[control]\nposition_limit_m = 0.06\n",
+                "plant.piston_stroke_m",
+            ),
+        ];
+        for (text, needle) in cases {
+            let e = format!("{:#}", parse(text, None, None).unwrap_err());
+            assert!(e.contains(needle), "{text:?}: {e}");
+        }
     }
 }
