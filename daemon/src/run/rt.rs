@@ -136,7 +136,9 @@ pub fn setup_thread(settings: &RtSettings, shared: &Shared) {
 /// Runs the cycle until the controller reaches `stopped` (or
 /// `max_cycles`). Call [`setup_thread`] first on the same thread.
 /// `trajectory` (for [`ReferenceSource::External`]) is sampled at the time
-/// since the loop became active.
+/// since the loop became active, counted in SYNC slots as the controller
+/// counts it for its own references (a slot skipped after an overrun
+/// still advances it); a new activation starts it again at 0.
 ///
 /// [`ReferenceSource::External`]: firmware_model::control::cycle::ReferenceSource::External
 #[allow(clippy::too_many_arguments)]
@@ -156,7 +158,9 @@ pub fn run_loop(
     let mut overrun = false;
     let mut shutdown_sent = false;
     let mut bus_counters = BusCounters::default();
-    let mut active_cycles = 0u64;
+    // The trajectory's clock, as the controller's for its own references:
+    // SYNC slots since the loop became active (skipped slots count).
+    let mut active_since: Option<u64> = None;
     let mut cursor = Cursor::default();
     let period_s = controller.config().period_s();
     loop {
@@ -192,10 +196,16 @@ pub fn run_loop(
             }
         }
         let compute_start = rt_sys::now_ns();
-        let sample = trajectory.map(|t| t.sample(&mut cursor, active_cycles as f64 * period_s));
+        let since_s = active_since.map_or(0.0, |a| (k - a) as f64 * period_s);
+        let sample = trajectory.map(|t| t.sample(&mut cursor, since_s));
         let out = controller.end_cycle(overrun, sample);
-        if out.state == State::Active {
-            active_cycles += 1;
+        match (out.state == State::Active, active_since) {
+            (true, None) => active_since = Some(k),
+            (false, Some(_)) => {
+                active_since = None;
+                cursor = Cursor::default();
+            }
+            _ => {}
         }
         for frame in out.frames.iter().flatten() {
             if bus.send(frame) == SendOutcome::Dropped {
