@@ -92,7 +92,10 @@ fn parse() -> Cli {
 /// every option that takes a value.
 fn allow_negative_numbers(command: clap::Command) -> clap::Command {
     let command = command.mut_args(|arg| {
-        if arg.get_action().takes_values() {
+        if arg.get_value_delimiter().is_some() {
+            // A list such as `-1,2` is no number to clap: take any value.
+            arg.allow_hyphen_values(true)
+        } else if arg.get_action().takes_values() {
             arg.allow_negative_numbers(true)
         } else {
             arg

@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use firmware_model::plant::{Fidelity, Inputs, Plant};
 use firmware_model::protocol::ControlWord;
 use firmware_model::rig_file::RigFile;
@@ -46,20 +46,50 @@ const SCENARIOS: [(&str, fn(&RigFile, f64) -> f64); 2] = [
     }),
 ];
 
+/// The most SYNC cycles one run may take: 1e5 simulated s at 1 ms, some
+/// ten seconds per run of a release build.
+pub const MAX_CYCLES: f64 = 1e8;
+
+/// Cycles between two updates of the progress bar (its cost stays out of
+/// the figures).
+const PROGRESS_EVERY: u64 = 4096;
+
 /// Runs both fidelities and both drives on `file` for `sim_s` simulated
-/// seconds each.
+/// seconds each, with a progress bar on a terminal's stderr.
 pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>> {
-    let cycles = (sim_s / period_s).round().max(1.0) as u64;
+    let cycles_f = (sim_s / period_s).round().max(1.0);
+    if cycles_f.is_nan() || cycles_f > MAX_CYCLES {
+        bail!(
+            "--sim-seconds {} at a SYNC period of {} us is {cycles_f:.1e} SYNC cycles a run; \
+             the limit is {MAX_CYCLES:.0e} ({} s at this period)",
+            crate::cli::shown(sim_s),
+            crate::cli::shown(period_s * 1e6),
+            crate::cli::shown(MAX_CYCLES * period_s)
+        );
+    }
+    // Below the limit: a whole number that a u64 holds.
+    let cycles = cycles_f as u64;
+    let bar = crate::progress::bar(false, "cycles");
+    // Two fidelities, two drives, the node and the plant alone.
+    bar.set_length(8 * cycles);
+    let tick = |k: u64| {
+        if k % PROGRESS_EVERY == PROGRESS_EVERY - 1 {
+            bar.inc(PROGRESS_EVERY);
+        }
+    };
     let mut results = Vec::new();
     for fidelity in [Fidelity::Paper, Fidelity::Compressible] {
         let mut f = file.clone();
         f.plant.fidelity = fidelity;
         if let Err(e) = f.validate() {
             // E.g. an internal step too long for the compressible model.
-            eprintln!(
-                "hil-sim bench: {} fidelity skipped: {e}",
-                hil_sim::experiment::fidelity_name(fidelity)
-            );
+            bar.inc(4 * cycles);
+            bar.suspend(|| {
+                eprintln!(
+                    "hil-sim bench: {} fidelity skipped: {e}",
+                    hil_sim::experiment::fidelity_name(fidelity)
+                )
+            });
             continue;
         }
         for (scenario, current_a) in SCENARIOS {
@@ -67,6 +97,10 @@ pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>
                 clock: Clock::Sync { period_s },
                 ..NodeConfig::default()
             };
+            bar.set_message(format!(
+                "{} fidelity, {scenario}",
+                hil_sim::experiment::fidelity_name(fidelity)
+            ));
             let mut h = Harness::with_faults(config, &f, FaultConfig::NONE)
                 .context("building the nodes")?;
             h.keep = false;
@@ -75,6 +109,7 @@ pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>
             for k in 0..cycles {
                 let t = k as f64 * period_s;
                 h.cycle(Some((ControlWord::ACTIVE, current_a(&f, t))), period);
+                tick(k);
             }
             let node_wall_s = start.elapsed().as_secs_f64();
             let sim_done = h.node.sim_time_s();
@@ -84,6 +119,7 @@ pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>
             for k in 0..cycles {
                 let t = k as f64 * period_s;
                 plant.step(period_s, &Inputs::current(current_a(&f, t)));
+                tick(k);
             }
             let plant_wall_s = start.elapsed().as_secs_f64();
             results.push(BenchResult {
@@ -97,5 +133,6 @@ pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>
             });
         }
     }
+    bar.finish_and_clear();
     Ok(results)
 }

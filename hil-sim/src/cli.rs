@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 use firmware_model::plant::Fidelity;
 use hil_sim::fault_config::{ErrorFrameKind, FaultConfig, SilentNodes};
 
@@ -52,6 +52,39 @@ pub struct Cli {
     pub command: Option<Command>,
 }
 
+impl Cli {
+    /// `Cli::parse()`, except that every option taking a value accepts one
+    /// that starts with `-` and looks like a number (`--valve-node -1`),
+    /// so that its parser says what range is allowed instead of clap's
+    /// "unexpected argument '-1' found".
+    pub fn parse_args() -> Cli {
+        let matches = allow_negative_numbers(Cli::command()).get_matches();
+        Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+    }
+}
+
+/// `command` and its subcommands with `allow_negative_numbers` on every
+/// option that takes a value.
+fn allow_negative_numbers(command: clap::Command) -> clap::Command {
+    let command = command.mut_args(|arg| {
+        if arg.get_value_delimiter().is_some() {
+            // A list such as `-1,2` is no number to clap: take any value.
+            arg.allow_hyphen_values(true)
+        } else if arg.get_action().takes_values() {
+            arg.allow_negative_numbers(true)
+        } else {
+            arg
+        }
+    });
+    let names: Vec<String> = command
+        .get_subcommands()
+        .map(|s| s.get_name().to_owned())
+        .collect();
+    names.into_iter().fold(command, |command, name| {
+        command.mut_subcommand(name, allow_negative_numbers)
+    })
+}
+
 /// Offline commands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -83,7 +116,9 @@ pub enum Experiment {
     /// spool stroke, y0 = y_m / 0.962617) at the frequency of that mΩ; the
     /// fundamental of the simulated piston velocity, normalized by the
     /// velocity scale of Eq. 2, is printed beside firmware-model's analytic
-    /// trapezoid-method gain. Progress goes to stderr.
+    /// trapezoid-method gain. Progress goes to stderr (a bar as well on a
+    /// terminal). A point may take at most 1e9 plant steps (about a
+    /// minute): mΩ from about 1e-4 to 1e5 with the defaults.
     FrequencyResponse(FrequencyResponseArgs),
 }
 
@@ -91,7 +126,7 @@ pub enum Experiment {
 #[derive(Debug, Args)]
 pub struct FrequencyResponseArgs {
     /// Normalized frequencies mΩ (Eq. 26), comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "0.1,0.3,1,3,10,20")]
+    #[arg(long, value_delimiter = ',', default_value = "0.1,0.3,1,3,10,20", value_parser = positive)]
     pub m_omega: Vec<f64>,
     /// Rig file (TOML); default: the paper's Fig. 11 rig.
     #[arg(long, value_name = "FILE")]
@@ -107,13 +142,13 @@ pub struct FrequencyResponseArgs {
     pub drive: DriveArg,
     /// Whole periods to settle before measuring (at least 0.1 s is settled
     /// in any case).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = whole_in::<u32>(0, 100_000))]
     pub settle_periods: u32,
     /// Whole periods measured.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = whole_in::<u32>(1, 100_000))]
     pub measure_periods: u32,
     /// Velocity samples per period.
-    #[arg(long, default_value_t = 2400)]
+    #[arg(long, default_value_t = 2400, value_parser = whole_in::<usize>(12, 10_000_000))]
     pub samples_per_period: usize,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -129,11 +164,12 @@ pub struct BenchArgs {
     /// Rig file (TOML); default: the paper's Fig. 11 rig.
     #[arg(long, value_name = "FILE")]
     pub rig: Option<PathBuf>,
-    /// Simulated seconds per fidelity.
-    #[arg(long, default_value_t = 2.0)]
+    /// Simulated seconds per fidelity and drive (at most 1e8 SYNC
+    /// periods).
+    #[arg(long, value_name = "S", default_value_t = 2.0, value_parser = positive)]
     pub sim_seconds: f64,
-    /// SYNC period, µs.
-    #[arg(long, default_value_t = 1000)]
+    /// SYNC period, µs (1..=1000000).
+    #[arg(long, value_name = "US", default_value_t = 1000, value_parser = whole_in::<u64>(1, MAX_SYNC_PERIOD_US))]
     pub sync_period_us: u64,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -165,20 +201,21 @@ pub struct RunArgs {
     /// otherwise (deterministic; runs as fast as the SYNCs come).
     #[arg(long, value_enum, default_value_t = ClockArg::Wall)]
     pub clock: ClockArg,
-    /// Nominal SYNC period for --clock sync, µs.
-    #[arg(long, value_name = "US", default_value_t = 1000)]
+    /// Nominal SYNC period for --clock sync, µs (1..=1000000).
+    #[arg(long, value_name = "US", default_value_t = 1000, value_parser = whole_in::<u64>(1, MAX_SYNC_PERIOD_US))]
     pub sync_period_us: u64,
     /// Receive timeout: an enabled valve without a valve_command for this
     /// long goes to FAULT (spool to centre, EMCY 0x8130). With --clock sync
     /// it counts SYNC periods: round(timeout / period) of them.
-    #[arg(long, value_name = "MS", default_value_t = 20.0)]
+    #[arg(long, value_name = "MS", default_value_t = 20.0, value_parser = positive_up_to(MAX_WAIT_MS))]
     pub command_timeout_ms: f64,
     /// How a timeout FAULT is cleared: `command` = a rising edge of the
     /// control word's reset bit R (CiA 408); `auto` = the next command.
     #[arg(long, value_enum, default_value_t = FaultResetArg::Command)]
     pub fault_reset: FaultResetArg,
-    /// Heartbeat producer time of both nodes, ms (wall time).
-    #[arg(long, value_name = "MS", default_value_t = 100)]
+    /// Heartbeat producer time of both nodes, ms (wall time; 1..=65535,
+    /// CiA 301's 16-bit producer heartbeat time).
+    #[arg(long, value_name = "MS", default_value_t = 100, value_parser = whole_in::<u64>(1, 65_535))]
     pub heartbeat_ms: u64,
     /// Plant fidelity; default: the rig file's (paper).
     #[arg(long, value_enum)]
@@ -188,7 +225,7 @@ pub struct RunArgs {
     pub record: Option<PathBuf>,
     /// Stop after this many seconds of wall time (default: run until
     /// SIGINT or SIGTERM).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = non_negative_up_to(MAX_DURATION_S))]
     pub duration_s: Option<f64>,
     /// Fault injection.
     #[command(flatten)]
@@ -205,41 +242,41 @@ pub struct FaultArgs {
     #[arg(long, value_name = "N")]
     pub fault_seed: Option<u64>,
     /// When drop, delay, noise and corruption start, s.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = non_negative)]
     pub faults_after_s: Option<f64>,
     /// Fraction of feedback frames (valve_status, actuator_position,
     /// valve_pressures) to drop, 0..=1.
-    #[arg(long, value_name = "F")]
+    #[arg(long, value_name = "F", value_parser = fraction)]
     pub drop_fraction: Option<f64>,
     /// Hold feedback frames back by this much wall time, ms.
-    #[arg(long, value_name = "MS")]
+    #[arg(long, value_name = "MS", value_parser = non_negative_up_to(MAX_WAIT_MS))]
     pub delay_ms: Option<f64>,
     /// Extra Gaussian noise on the reported actuator position, m (std).
-    #[arg(long, value_name = "M")]
+    #[arg(long, value_name = "M", value_parser = non_negative)]
     pub position_noise_std_m: Option<f64>,
     /// Extra Gaussian noise on the reported spool position, m (std).
-    #[arg(long, value_name = "M")]
+    #[arg(long, value_name = "M", value_parser = non_negative)]
     pub spool_noise_std_m: Option<f64>,
     /// Extra Gaussian noise on each reported pressure, Pa (std).
-    #[arg(long, value_name = "PA")]
+    #[arg(long, value_name = "PA", value_parser = non_negative)]
     pub pressure_noise_std_pa: Option<f64>,
     /// Fraction of feedback frames replaced by malformed ones (wrong length
     /// or a value the codec rejects), 0..=1.
-    #[arg(long, value_name = "F")]
+    #[arg(long, value_name = "F", value_parser = fraction)]
     pub corrupt_fraction: Option<f64>,
     /// Freeze the position sensor at this time: it keeps reporting the last
     /// position it read.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = non_negative)]
     pub freeze_position_after_s: Option<f64>,
     /// Nodes stop sending anything (heartbeats included) at this time.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = non_negative)]
     pub silent_after_s: Option<f64>,
     /// Which nodes fall silent.
     #[arg(long, value_enum)]
     pub silent_nodes: Option<SilentNodesArg>,
     /// Send one CAN error frame at this time (an EMCY instead where the
     /// interface refuses error frames).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = non_negative)]
     pub error_frame_at_s: Option<f64>,
     /// What the error frame reports.
     #[arg(long, value_enum)]
@@ -378,6 +415,103 @@ impl From<ErrorFrameKindArg> for ErrorFrameKind {
     }
 }
 
+/// The longest SYNC period, µs (1 s; a servo loop is far faster).
+pub const MAX_SYNC_PERIOD_US: u64 = 1_000_000;
+/// The longest receive timeout or feedback delay, ms (one hour).
+pub const MAX_WAIT_MS: f64 = 3.6e6;
+/// The longest `--duration-s` (about 32 years; leave it out to run until
+/// a signal).
+pub const MAX_DURATION_S: f64 = 1e9;
+
+/// `text` as a finite number, or a message that says what was typed.
+fn number(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(_) => Err("must be a finite number".into()),
+        Err(_) => Err("not a number".into()),
+    }
+}
+
+/// A clap value parser: a finite number > 0.
+fn positive(text: &str) -> Result<f64, String> {
+    let v = number(text)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err("must be > 0".into())
+    }
+}
+
+/// A clap value parser: a finite number ≥ 0.
+fn non_negative(text: &str) -> Result<f64, String> {
+    let v = number(text)?;
+    if v >= 0.0 {
+        Ok(v)
+    } else {
+        Err("must be >= 0".into())
+    }
+}
+
+/// A clap value parser: a fraction, 0..=1.
+fn fraction(text: &str) -> Result<f64, String> {
+    let v = number(text)?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err("must be a fraction, 0..=1".into())
+    }
+}
+
+/// A clap value parser: a finite number in (0, `max`].
+fn positive_up_to(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
+    move |text| {
+        let v = positive(text)?;
+        if v <= max {
+            Ok(v)
+        } else {
+            Err(format!("must be at most {max:e}"))
+        }
+    }
+}
+
+/// A clap value parser: a finite number in [0, `max`].
+fn non_negative_up_to(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
+    move |text| {
+        let v = non_negative(text)?;
+        if v <= max {
+            Ok(v)
+        } else {
+            Err(format!("must be at most {max:e}"))
+        }
+    }
+}
+
+/// A clap value parser: a whole number in `lo..=hi` (which fits `T`).
+fn whole_in<T: TryFrom<u64>>(
+    lo: u64,
+    hi: u64,
+) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync {
+    move |text| {
+        text.trim()
+            .parse::<u64>()
+            .ok()
+            .filter(|v| (lo..=hi).contains(v))
+            .and_then(|v| T::try_from(v).ok())
+            .ok_or_else(|| format!("must be a whole number in {lo}..={hi}"))
+    }
+}
+
+/// A number as a person reads it: plainly from 0.001 to a million,
+/// scientific beyond (no 300-digit numbers for 1e300).
+pub fn shown(value: f64) -> String {
+    let magnitude = value.abs();
+    if value == 0.0 || (1e-3..1e6).contains(&magnitude) || !value.is_finite() {
+        format!("{value}")
+    } else {
+        format!("{value:e}")
+    }
+}
+
 /// A CANopen node id: decimal or `0x` hex, 1..=127.
 fn parse_node_id(text: &str) -> Result<u8, String> {
     let t = text.trim();
@@ -410,5 +544,18 @@ mod tests {
         assert!(parse_node_id("0").is_err());
         assert!(parse_node_id("128").is_err());
         assert!(parse_node_id("valve").is_err());
+    }
+
+    #[test]
+    fn ranges() {
+        assert_eq!(whole_in::<u32>(1, 10)("10"), Ok(10));
+        assert!(whole_in::<u32>(1, 10)("11").is_err());
+        assert!(whole_in::<u32>(1, 10)("-1").is_err());
+        assert_eq!(fraction("1"), Ok(1.0));
+        assert!(fraction("1.01").is_err());
+        assert!(non_negative("NaN").is_err());
+        assert!(positive("0").is_err());
+        assert_eq!(non_negative_up_to(5.0)("5"), Ok(5.0));
+        assert!(non_negative_up_to(5.0)("5.5").is_err());
     }
 }

@@ -92,6 +92,31 @@ pub enum ExperimentError {
         /// The value.
         value: f64,
     },
+    /// The point (mΩ = `m_omega`) would take longer than [`MAX_PLANT_STEPS_PER_POINT`]
+    /// allows (mΩ so high that the 0.1 s of settling is billions of
+    /// periods, or so low that one period is billions of internal steps).
+    #[error(
+        "this point needs about {steps:.1e} plant steps ({periods:.3e} periods of \
+         {period_s:.2e} s, {samples_per_period} samples each, internal step {internal_step_s:e} s); \
+         the limit is {limit:.0e} steps a point (about a minute): choose an m_omega nearer 1, \
+         or fewer periods or samples"
+    )]
+    TooLong {
+        /// The point.
+        m_omega: f64,
+        /// Estimated plant steps.
+        steps: f64,
+        /// Periods settled and measured.
+        periods: f64,
+        /// The period, s.
+        period_s: f64,
+        /// Samples per period.
+        samples_per_period: usize,
+        /// The plant's internal step, s.
+        internal_step_s: f64,
+        /// [`MAX_PLANT_STEPS_PER_POINT`].
+        limit: f64,
+    },
     /// The simulation produced a non-finite velocity.
     #[error("the simulated piston velocity became non-finite at m_omega = {m_omega}")]
     NotFinite {
@@ -269,13 +294,27 @@ impl DriveParams {
     }
 }
 
+/// The most plant steps (samples plus internal steps) one point may take:
+/// about a minute of a release build (which does some 1.5e7 a second).
+pub const MAX_PLANT_STEPS_PER_POINT: f64 = 1e9;
+
 /// Measures one point of Fig. 12 on the rig of `file` (its fidelity).
 pub fn measure_point(
     file: &RigFile,
     m_omega: f64,
     config: &ExperimentConfig,
 ) -> Result<MeasuredPoint, ExperimentError> {
-    let analytic = FrequencyResponse::new().point(m_omega)?;
+    measure_point_with_progress(file, m_omega, config, |_, _| {})
+}
+
+/// [`measure_point`], calling `progress(periods_done, periods_total)`
+/// after each simulated period (settling and measuring).
+pub fn measure_point_with_progress(
+    file: &RigFile,
+    m_omega: f64,
+    config: &ExperimentConfig,
+    mut progress: impl FnMut(u64, u64),
+) -> Result<MeasuredPoint, ExperimentError> {
     if config.measure_periods == 0 {
         return Err(ExperimentError::BadSetting {
             field: "measure_periods",
@@ -300,6 +339,29 @@ pub fn measure_point(
     let n = Normalization::new(&rig, y0);
     let omega = n.rad_s_from_m_omega(m_omega);
     let period_s = TAU / omega;
+    // In f64 first: at a high mΩ the settling time is more periods than
+    // a u32 holds. Checked before the analysis, which would fail less
+    // clearly at such an mΩ.
+    let settle_periods_f =
+        f64::from(config.settle_periods).max((config.settle_min_s / period_s).ceil());
+    let periods = settle_periods_f + f64::from(config.measure_periods);
+    let internal_step_s = file.plant.internal_step_s;
+    let steps = periods * (config.samples_per_period as f64 + period_s / internal_step_s);
+    if steps.is_nan() || steps > MAX_PLANT_STEPS_PER_POINT {
+        return Err(ExperimentError::TooLong {
+            m_omega,
+            steps,
+            periods,
+            period_s,
+            samples_per_period: config.samples_per_period,
+            internal_step_s,
+            limit: MAX_PLANT_STEPS_PER_POINT,
+        });
+    }
+    // Below the limit, the periods fit a u32 (1e9 steps, ≥ 12 a period).
+    let settle_periods = settle_periods_f as u32;
+    let total = periods as u64;
+    let analytic = FrequencyResponse::new().point(m_omega)?;
     let pulses = PulseTrain::for_m_omega(file, m_omega);
 
     // Excursion of a half period (the analytic displacement, θ time base,
@@ -331,15 +393,12 @@ pub fn measure_point(
         omega_rad_s: omega,
         ramp_angle_rad: trapezoid.ramp_angle_rad,
     };
-    let settle_periods = config
-        .settle_periods
-        .max((config.settle_min_s / period_s).ceil() as u32);
     run_periods(
         &mut plant,
         &drive,
         settle_periods,
         config.samples_per_period,
-        |_, _, _, _| {},
+        |p, _, _, _| progress(u64::from(p), total),
     );
     let (mut a1, mut b1) = (0.0, 0.0);
     let mut finite = true;
@@ -350,7 +409,8 @@ pub fn measure_point(
         &drive,
         config.measure_periods,
         config.samples_per_period,
-        |_, theta, w, out| {
+        |p, theta, w, out| {
+            progress(u64::from(settle_periods + p), total);
             let q = n.q_from_velocity(out.piston_velocity_m_s);
             finite &= q.is_finite();
             max_excursion_m = max_excursion_m.max(out.piston_position_m.abs());

@@ -4,6 +4,7 @@
 mod bench;
 mod can;
 mod cli;
+mod progress;
 mod rig_load;
 
 use std::io::Write;
@@ -13,7 +14,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use clap::Parser;
 use firmware_model::protocol::NodeIds;
 use hil_sim::experiment::{self, Drive, ExperimentConfig, MeasuredPoint};
 use hil_sim::faults::FaultLayer;
@@ -27,7 +27,7 @@ use crate::cli::{
 
 fn main() -> ExitCode {
     init_logging();
-    let cli = Cli::parse();
+    let cli = Cli::parse_args();
     let result = match cli.command {
         None => run_nodes(&cli.run),
         Some(Command::Experiment {
@@ -83,15 +83,6 @@ fn run_nodes(args: &RunArgs) -> Result<()> {
     faults.validate().context("the fault options")?;
     let nodes = NodeIds::new(args.controller_node, args.valve_node, args.sensor_node)
         .context("the node ids")?;
-    if !(args.command_timeout_ms.is_finite() && args.command_timeout_ms > 0.0) {
-        bail!(
-            "--command-timeout-ms must be > 0, got {}",
-            args.command_timeout_ms
-        );
-    }
-    if args.sync_period_us == 0 || args.heartbeat_ms == 0 {
-        bail!("--sync-period-us and --heartbeat-ms must be > 0");
-    }
     let config = NodeConfig {
         nodes,
         clock: match args.clock {
@@ -123,11 +114,8 @@ fn run_nodes(args: &RunArgs) -> Result<()> {
         signal_hook::flag::register(signal, Arc::clone(&stop))
             .context("installing the signal handlers")?;
     }
-    let duration = match args.duration_s {
-        Some(s) if s.is_finite() && s >= 0.0 => Some(Duration::from_secs_f64(s)),
-        Some(s) => bail!("--duration-s must be >= 0, got {s}"),
-        None => None,
-    };
+    // The value parser bounds it (MAX_DURATION_S).
+    let duration = args.duration_s.map(Duration::from_secs_f64);
     can::Shell {
         iface,
         record: args.record.clone(),
@@ -139,11 +127,6 @@ fn run_nodes(args: &RunArgs) -> Result<()> {
 fn frequency_response(args: &FrequencyResponseArgs) -> Result<()> {
     if args.m_omega.is_empty() {
         bail!("--m-omega needs at least one value");
-    }
-    for &m in &args.m_omega {
-        if !(m.is_finite() && m > 0.0) {
-            bail!("--m-omega values must be finite numbers > 0, got {m}");
-        }
     }
     let file = rig_load::load(args.rig.as_deref(), args.fidelity.map(Into::into))?;
     if file.hydraulics.static_load_n != 0.0 {
@@ -171,12 +154,18 @@ fn frequency_response(args: &FrequencyResponseArgs) -> Result<()> {
     let total = args.m_omega.len();
     let start = Instant::now();
     let mut points: Vec<MeasuredPoint> = Vec::with_capacity(total);
+    let bar = progress::bar(args.quiet, "periods");
     for (i, &m_omega) in args.m_omega.iter().enumerate() {
         let t0 = Instant::now();
-        let p = experiment::measure_point(&file, m_omega, &config)
-            .with_context(|| format!("measuring m_omega = {m_omega}"))?;
+        bar.set_message(format!("[{}/{total}] m_omega = {m_omega}", i + 1));
+        let p = experiment::measure_point_with_progress(&file, m_omega, &config, |done, all| {
+            bar.set_length(all);
+            bar.set_position(done);
+        })
+        .with_context(|| format!("measuring m_omega = {}", cli::shown(m_omega)))?;
         if !args.quiet {
-            eprintln!(
+            bar.suspend(|| {
+                eprintln!(
                 "[{}/{total}] m_omega = {m_omega}: {:.2} Hz, measured q1 = {:.5}, analytic {:.5} \
                  (rel. diff {:+.2e}), {} periods settled, {:.2} s",
                 i + 1,
@@ -186,16 +175,20 @@ fn frequency_response(args: &FrequencyResponseArgs) -> Result<()> {
                 p.relative_difference(),
                 p.settle_periods,
                 t0.elapsed().as_secs_f64()
-            );
+            )
+            });
             if p.stroke_lengthened {
-                eprintln!(
-                    "      the excursion needs a longer piston: stroke {:.1} mm used for this point",
-                    p.piston_stroke_m * 1e3
-                );
+                bar.suspend(|| {
+                    eprintln!(
+                        "      the excursion needs a longer piston: stroke {:.1} mm used for this point",
+                        p.piston_stroke_m * 1e3
+                    )
+                });
             }
         }
         points.push(p);
     }
+    bar.finish_and_clear();
     if !args.quiet {
         eprintln!("done in {:.2} s", start.elapsed().as_secs_f64());
     }
@@ -268,12 +261,6 @@ fn frequency_response(args: &FrequencyResponseArgs) -> Result<()> {
 }
 
 fn bench_command(args: &BenchArgs) -> Result<()> {
-    if !(args.sim_seconds.is_finite() && args.sim_seconds > 0.0) {
-        bail!("--sim-seconds must be > 0, got {}", args.sim_seconds);
-    }
-    if args.sync_period_us == 0 {
-        bail!("--sync-period-us must be > 0");
-    }
     let file = rig_load::load(args.rig.as_deref(), None)?;
     let period_s = args.sync_period_us as f64 * 1e-6;
     if cfg!(debug_assertions) {

@@ -60,9 +60,12 @@ fn iface_is_required_and_bad_values_are_named() {
         .args(["--iface", "vcan0", "--drop-fraction", "1.5"])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("faults.drop_fraction"), "{err}");
+    assert!(
+        err.contains("'1.5' for '--drop-fraction <F>': must be a fraction, 0..=1"),
+        "{err}"
+    );
     let out = hil_sim()
         .args(["--iface", "vcan0", "--valve-node", "0x20"])
         .output()
@@ -132,7 +135,123 @@ fn experiment_prints_json_and_a_table() {
         .args(["experiment", "frequency-response", "--m-omega", "0,1"])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(out.status.code(), Some(2));
+}
+
+/// Runs `hil-sim ARGS`, expects exit `code` and every needle on stderr, no
+/// panic, and no number written out in hundreds of digits.
+fn fails_with(args: &[&str], code: i32, needles: &[&str]) {
+    let out = hil_sim().args(args).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(code), "{args:?}: {err}");
+    for needle in needles {
+        assert!(err.contains(needle), "{args:?}: no {needle:?} in {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!err.contains("0000000000"), "{err}");
+}
+
+/// A flag's error names the flag and the value as the user typed it (not
+/// the rig-file key it overrides, nor the value converted to seconds), and
+/// a negative value gets the range, not "unexpected argument".
+#[test]
+fn flag_errors_name_the_flag_and_the_value_as_typed() {
+    let delay = ["--iface", "vcan0", "--delay-ms=-5"];
+    fails_with(&delay, 2, &["'-5' for '--delay-ms <MS>'", "must be >= 0"]);
+    let out = hil_sim().args(delay).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !err.contains("faults.delay_s") && !err.contains("0.005"),
+        "{err}"
+    );
+    for id in ["300", "-1", "0x80"] {
+        fails_with(
+            &["--iface", "vcan0", "--valve-node", id],
+            2,
+            &[&format!("'{id}' for '--valve-node <N>'"), "1..=127"],
+        );
+    }
+    fails_with(
+        &["--iface", "vcan0", "--sensor-node", "-1"],
+        2,
+        &["'-1' for '--sensor-node <N>'", "1..=127"],
+    );
+    fails_with(
+        &["--iface", "vcan0", "--sync-period-us", "-1"],
+        2,
+        &["'-1' for '--sync-period-us <US>'", "1..=1000000"],
+    );
+    fails_with(
+        &["--iface", "vcan0", "--command-timeout-ms", "-5"],
+        2,
+        &["'-5' for '--command-timeout-ms <MS>'", "must be > 0"],
+    );
+    fails_with(
+        &["--iface", "vcan0", "--heartbeat-ms", "70000"],
+        2,
+        &["'70000' for '--heartbeat-ms <MS>'", "1..=65535"],
+    );
+    fails_with(
+        &["--iface", "lo", "--duration-s", "1e300"],
+        2,
+        &["'1e300' for '--duration-s <S>'", "at most 1e9"],
+    );
+    fails_with(
+        &["--iface", "vcan0", "--silent-after-s", "-1"],
+        2,
+        &["'-1' for '--silent-after-s <S>'", "must be >= 0"],
+    );
+    fails_with(
+        &["experiment", "frequency-response", "--m-omega", "-1,2"],
+        2,
+        &["'-1' for '--m-omega <M_OMEGA>'", "must be > 0"],
+    );
+    fails_with(
+        &["experiment", "frequency-response", "--measure-periods", "0"],
+        2,
+        &["'0' for '--measure-periods", "1..=100000"],
+    );
+    fails_with(
+        &["bench", "--sim-seconds", "-1"],
+        2,
+        &["'-1' for '--sim-seconds <S>'", "must be > 0"],
+    );
+}
+
+/// Runs that would take years stop at once and say the limit; progress
+/// drawing stays off stderr when it is not a terminal.
+#[test]
+fn endless_runs_are_refused_with_the_limit() {
+    for m_omega in ["1e300", "1e-300"] {
+        fails_with(
+            &["experiment", "frequency-response", "--m-omega", m_omega],
+            1,
+            &[
+                &format!("measuring m_omega = {m_omega}"),
+                "the limit is 1e9 steps a point",
+            ],
+        );
+    }
+    fails_with(
+        &["bench", "--sim-seconds", "1e300"],
+        1,
+        &["--sim-seconds 1e300", "the limit is 1e8"],
+    );
+    fails_with(
+        &["bench", "--sim-seconds", "200", "--sync-period-us", "1"],
+        1,
+        &[
+            "2.0e8 SYNC cycles",
+            "the limit is 1e8 (100 s at this period)",
+        ],
+    );
+    let out = hil_sim()
+        .args(["bench", "--sim-seconds", "0.01"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains('\r') && !err.contains('\x1b'), "{err:?}");
 }
 
 #[test]
