@@ -30,7 +30,10 @@ pub use config::{
     CompressibleConfig, Fidelity, PilotConfig, PlantConfig, PlantConfigError, PositionSensorConfig,
     PressureSensorConfig, SensorConfig, RK4_STABILITY_LIMIT,
 };
-pub use hydraulics::{HydraulicState, Hydraulics, MAX_HALVINGS, STIFFNESS_LIMIT};
+pub use hydraulics::{
+    CompressibleHydraulics, HydraulicState, Hydraulics, PaperHydraulics, MAX_HALVINGS,
+    STIFFNESS_LIMIT,
+};
 pub use pilot::{PilotStage, SpoolPath, SETTLED_FRACTION, SPOOL_PATH_POINTS};
 pub use sensors::{GaussianNoise, Measurements, SensedTruth, Sensors, Xoshiro256StarStar};
 
