@@ -1,17 +1,17 @@
 //! `servod design`: valve dimensions from performance (Sec. 5,
 //! Eqs. 50–56), and the check that the designed rig meets them.
 
-use anyhow::Result;
+use anyhow::{anyhow, Result};
 use clap::ArgGroup;
 use firmware_model::analysis::design::{
-    design, design_with_dither, DitherDesign, Sizing, Specification, DEFAULT_DISCHARGE_COEFFICIENT,
-    DEFAULT_OIL_DENSITY_KG_M3,
+    design, design_with_dither, DesignError, DitherDesign, Sizing, Specification,
+    DEFAULT_DISCHARGE_COEFFICIENT, DEFAULT_OIL_DENSITY_KG_M3,
 };
 use firmware_model::analysis::dither::Dither;
 use firmware_model::analysis::transfer_function;
 use serde::Serialize;
 
-use crate::analyze::{non_negative_number, positive_number};
+use crate::analyze::{m_omega, non_negative_number, num, positive_number};
 use crate::output::{print_json, sig, Table};
 
 /// Arguments of `servod design`.
@@ -19,43 +19,79 @@ use crate::output::{print_json, sig, Table};
 #[command(group(ArgGroup::new("sizing").required(true).args(["supply_pressure_pa", "piston_area_m2"])))]
 pub struct Args {
     /// v_m, the maximum piston speed, m/s.
-    #[arg(long, value_name = "M_S", allow_negative_numbers = true, value_parser = positive_number)]
+    #[arg(long, value_name = "M_S", allow_hyphen_values = true, value_parser = positive_number)]
     max_speed_m_s: f64,
     /// y_a, the maximum spool displacement (reached at v_m), m.
-    #[arg(long, value_name = "M", allow_negative_numbers = true, value_parser = positive_number)]
+    #[arg(long, value_name = "M", allow_hyphen_values = true, value_parser = positive_number)]
     max_spool_m: f64,
     /// omega_m, the angular frequency of the -3 dB point, rad/s.
-    #[arg(long, value_name = "RAD_S", allow_negative_numbers = true, value_parser = positive_number)]
+    #[arg(long, value_name = "RAD_S", allow_hyphen_values = true, value_parser = positive_number)]
     bandwidth_rad_s: f64,
     /// M_l, the load mass, kg.
-    #[arg(long, value_name = "KG", allow_negative_numbers = true, value_parser = positive_number)]
+    #[arg(long, value_name = "KG", allow_hyphen_values = true, value_parser = positive_number)]
     load_mass_kg: f64,
     /// F_l, the Coulomb friction, N.
-    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = non_negative_number)]
+    #[arg(long, value_name = "N", allow_hyphen_values = true, value_parser = non_negative_number)]
     friction_n: f64,
     /// The supply pressure p_s, Pa (the design gives A_a).
-    #[arg(long, value_name = "PA", allow_negative_numbers = true, value_parser = positive_number)]
+    #[arg(long, value_name = "PA", allow_hyphen_values = true, value_parser = positive_number)]
     supply_pressure_pa: Option<f64>,
     /// The piston area A_a, m^2 (the design gives p_s).
-    #[arg(long, value_name = "M2", allow_negative_numbers = true, value_parser = positive_number)]
+    #[arg(long, value_name = "M2", allow_hyphen_values = true, value_parser = positive_number)]
     piston_area_m2: Option<f64>,
     /// Design with a dither at this m Omega (Eqs. 55-56) instead of without
-    /// (Eqs. 52-53).
-    #[arg(long, value_name = "M", allow_negative_numbers = true, value_parser = positive_number)]
+    /// (Eqs. 52-53), in [1e-12, 1e12].
+    #[arg(long, value_name = "M", allow_hyphen_values = true, value_parser = m_omega)]
     dither_m_omega: Option<f64>,
     /// The dither amplitude y0, m (default: y_a, the case of the printed
     /// Eq. 56).
-    #[arg(long, value_name = "M", requires = "dither_m_omega", allow_negative_numbers = true, value_parser = positive_number)]
+    #[arg(long, value_name = "M", requires = "dither_m_omega", allow_hyphen_values = true, value_parser = positive_number)]
     dither_amplitude_m: Option<f64>,
-    /// C_q, the orifice discharge coefficient.
-    #[arg(long, value_name = "CQ", default_value_t = DEFAULT_DISCHARGE_COEFFICIENT, allow_negative_numbers = true, value_parser = positive_number)]
+    /// C_q, the orifice discharge coefficient, in (0, 1].
+    #[arg(long, value_name = "CQ", default_value_t = DEFAULT_DISCHARGE_COEFFICIENT, allow_hyphen_values = true, value_parser = discharge_coefficient)]
     discharge_coefficient: f64,
     /// rho, the oil density, kg/m^3.
-    #[arg(long, value_name = "KG_M3", default_value_t = DEFAULT_OIL_DENSITY_KG_M3, allow_negative_numbers = true, value_parser = positive_number)]
+    #[arg(long, value_name = "KG_M3", default_value_t = DEFAULT_OIL_DENSITY_KG_M3, allow_hyphen_values = true, value_parser = positive_number)]
     oil_density_kg_m3: f64,
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+}
+
+/// A clap value parser for C_q: a finite number in (0, 1].
+fn discharge_coefficient(text: &str) -> Result<f64, String> {
+    let value = positive_number(text)?;
+    if value > 1.0 {
+        return Err(format!(
+            "{} must be in (0, 1]: an orifice passes at most its ideal flow",
+            text.trim()
+        ));
+    }
+    Ok(value)
+}
+
+/// The flag of a design input named by firmware-model (`max_spool_m` →
+/// `--max-spool-m`), so that its errors name what the user typed.
+fn with_flags(error: DesignError) -> anyhow::Error {
+    let flag = |name: &str| format!("--{}", name.replace('_', "-"));
+    match error {
+        DesignError::NotFinite { name, value } => {
+            anyhow!("{} {} must be a finite number", flag(name), num(value))
+        }
+        DesignError::NotPositive { name, value } => {
+            anyhow!("{} {} must be > 0", flag(name), num(value))
+        }
+        DesignError::NegativeFriction { value } => {
+            anyhow!("--friction-n {} must be >= 0", num(value))
+        }
+        DesignError::DischargeCoefficientOutOfRange { value } => {
+            anyhow!("--discharge-coefficient {} must be in (0, 1]", num(value))
+        }
+        DesignError::DitherBeyondStroke { .. } => {
+            anyhow!(error).context("--dither-amplitude-m against --max-spool-m")
+        }
+        other => anyhow!(other),
+    }
 }
 
 #[derive(Serialize)]
@@ -100,7 +136,10 @@ pub fn run(args: Args) -> Result<()> {
         (None, None) => anyhow::bail!("give --supply-pressure-pa or --piston-area-m2"),
     };
     let (d, equations) = match args.dither_m_omega {
-        None => (design(&spec, sizing)?, "52-54 (no dither)"),
+        None => (
+            design(&spec, sizing).map_err(with_flags)?,
+            "52-54 (no dither)",
+        ),
         Some(m_omega) => (
             design_with_dither(
                 &spec,
@@ -110,11 +149,24 @@ pub fn run(args: Args) -> Result<()> {
                     amplitude_m: args.dither_amplitude_m,
                 },
                 &Dither::new(),
-            )?,
+            )
+            .map_err(with_flags)?,
             "54-56 (dither)",
         ),
     };
-    let rig = d.rig(&spec)?;
+    for i in d.implausible() {
+        eprintln!(
+            "servod: warning: the design's {} = {} {} lies outside {} .. {} {}, \
+             the range of real servo valves and actuators; check the specification",
+            i.quantity,
+            sig(i.value, 4),
+            i.unit,
+            num(i.plausible.0),
+            num(i.plausible.1),
+            i.unit
+        );
+    }
+    let rig = d.rig(&spec).map_err(with_flags)?;
     let g = match &d.dither {
         None => transfer_function::sinusoid(&rig, spec.max_spool_m),
         Some(dr) => transfer_function::dither(&rig, dr.amplitude_m, dr.coefficients),

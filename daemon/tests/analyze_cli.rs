@@ -63,7 +63,7 @@ fn tables_are_printed_by_default() {
 fn bad_lists_name_the_value() {
     fails_with(
         &["analyze", "freq-response", "--m-omega", "-1"],
-        "-1 must be a finite number > 0",
+        "-1: m Omega must lie in [1e-12, 1e12]",
     );
     fails_with(
         &["analyze", "freq-response", "--m-omega", ""],
@@ -79,7 +79,7 @@ fn bad_lists_name_the_value() {
     );
     fails_with(
         &["analyze", "freq-response", "--m-omega", "NaN"],
-        "NaN must be a finite number > 0",
+        "NaN is not a finite number",
     );
 }
 

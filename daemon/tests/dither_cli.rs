@@ -160,7 +160,7 @@ fn design_json_reproduces_the_fig11_rig() {
 fn bad_values_are_named() {
     fails_with(
         &["analyze", "dither", "--m-omega", "-1"],
-        "-1 must be a finite number > 0",
+        "-1: m Omega must lie in [1e-12, 1e12]",
     );
     fails_with(
         &[
@@ -220,7 +220,7 @@ fn bad_values_are_named() {
         "--discharge-coefficient",
         "1.5",
     ]);
-    fails_with(&args, "discharge_coefficient");
+    fails_with(&args, "'--discharge-coefficient <CQ>': 1.5 must be in (0, 1]");
 }
 
 #[test]

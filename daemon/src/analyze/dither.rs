@@ -12,12 +12,12 @@ use crate::output::{print_json, sig, Table};
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Values of m Omega of the dither (Eq. 26 with y0 = the dither
-    /// amplitude), comma-separated, each > 0.
-    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_negative_numbers = true, value_parser = super::positive_number)]
+    /// amplitude), comma-separated, each in [1e-12, 1e12].
+    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_hyphen_values = true, value_parser = super::m_omega)]
     m_omega: Vec<f64>,
     /// Offset ratio y_d/y_m (Fig. 7's parameter) for the zeta and q_T
     /// columns, |y_d/y_m| <= 1.
-    #[arg(long, value_name = "R", default_value_t = 0.1, allow_negative_numbers = true, value_parser = offset_ratio)]
+    #[arg(long, value_name = "R", default_value_t = 0.1, allow_hyphen_values = true, value_parser = offset_ratio)]
     offset_ratio: f64,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -26,13 +26,11 @@ pub struct Args {
 
 /// A clap value parser for y_d/y_m: a finite number with |y_d/y_m| <= 1.
 pub fn offset_ratio(text: &str) -> Result<f64, String> {
-    let value: f64 = text
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{text}' is not a number"))?;
-    if !value.is_finite() || value.abs() > 1.0 {
+    let value = super::finite_number(text)?;
+    if value.abs() > 1.0 {
         return Err(format!(
-            "{value} must be a finite number with |y_d/y_m| <= 1 (the spool must pass through zero in every dither period)"
+            "{} must be a finite number with |y_d/y_m| <= 1 (the spool must pass through zero in every dither period)",
+            text.trim()
         ));
     }
     Ok(value)

@@ -9,8 +9,8 @@ use crate::output::{print_json, sig, Table};
 /// Arguments of `servod analyze freq-response`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Values of m Omega (Eq. 26), comma-separated, each > 0.
-    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_negative_numbers = true, value_parser = super::positive_number)]
+    /// Values of m Omega (Eq. 26), comma-separated, each in [1e-12, 1e12].
+    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_hyphen_values = true, value_parser = super::m_omega)]
     m_omega: Vec<f64>,
     /// Print JSON instead of a table.
     #[arg(long)]

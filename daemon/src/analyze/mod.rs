@@ -17,6 +17,7 @@ mod trapezoid;
 
 use anyhow::Result;
 use clap::{Args, Subcommand};
+use firmware_model::analysis::pulse::{m_omega_in_range, MAX_M_OMEGA, MIN_M_OMEGA};
 
 /// Arguments of `servod analyze`.
 #[derive(Debug, Args)]
@@ -72,27 +73,105 @@ pub fn run(args: AnalyzeArgs) -> Result<()> {
     }
 }
 
-/// A clap value parser for one element of a comma-separated list of
-/// strictly positive, finite numbers (mΩ, mν …).
-pub fn positive_number(text: &str) -> Result<f64, String> {
+/// A number as a person reads it: the shortest text that reads back as the
+/// same number, in scientific notation when it is very large or very small
+/// (`1e300`, not 301 digits).
+pub fn num(value: f64) -> String {
+    let magnitude = value.abs();
+    if magnitude == 0.0 || !value.is_finite() || (1e-4..1e6).contains(&magnitude) {
+        format!("{value}")
+    } else {
+        format!("{value:e}")
+    }
+}
+
+/// `text` as a finite number; the messages quote what the user typed.
+fn finite(text: &str) -> Result<f64, String> {
+    let text = text.trim();
     let value: f64 = text
-        .trim()
         .parse()
         .map_err(|_| format!("'{text}' is not a number"))?;
-    if !value.is_finite() || value <= 0.0 {
-        return Err(format!("{value} must be a finite number > 0"));
+    if !value.is_finite() {
+        return Err(format!("{text} is not a finite number"));
+    }
+    Ok(value)
+}
+
+/// A clap value parser for a finite number (of either sign).
+pub fn finite_number(text: &str) -> Result<f64, String> {
+    finite(text)
+}
+
+/// A clap value parser for one element of a comma-separated list of
+/// strictly positive, finite numbers (mν, frequencies …).
+pub fn positive_number(text: &str) -> Result<f64, String> {
+    let value = finite(text)?;
+    if value <= 0.0 {
+        return Err(format!("{} must be a finite number > 0", text.trim()));
     }
     Ok(value)
 }
 
 /// A clap value parser for a finite number ≥ 0.
 pub fn non_negative_number(text: &str) -> Result<f64, String> {
-    let value: f64 = text
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{text}' is not a number"))?;
-    if !value.is_finite() || value < 0.0 {
-        return Err(format!("{value} must be a finite number >= 0"));
+    let value = finite(text)?;
+    if value < 0.0 {
+        return Err(format!("{} must be a finite number >= 0", text.trim()));
     }
     Ok(value)
+}
+
+/// Refuses a spool displacement `value_m` (given by `flag`) beyond the
+/// stoppers at ±`stroke_m`, as `analyze response` refuses a sample there.
+pub fn check_within_stroke(flag: &str, value_m: f64, stroke_m: f64) -> Result<()> {
+    if value_m.abs() > stroke_m * (1.0 + 1e-12) {
+        anyhow::bail!(
+            "{flag} {} lies beyond the stoppers at ±{} m (spool_stroke_m of the rig)",
+            num(value_m),
+            num(stroke_m)
+        );
+    }
+    Ok(())
+}
+
+/// Why an mΩ is refused, for messages: the range of the half-wave analyses.
+pub fn m_omega_range() -> String {
+    format!(
+        "m Omega must lie in [{}, {}], where the frequency response and the dither are computed \
+         (beyond it they equal their closed-form limits; docs/analysis-dither.md)",
+        num(MIN_M_OMEGA),
+        num(MAX_M_OMEGA)
+    )
+}
+
+/// A clap value parser for mΩ (Eq. 26) of the frequency response and the
+/// dither: [`MIN_M_OMEGA`] ≤ mΩ ≤ [`MAX_M_OMEGA`].
+pub fn m_omega(text: &str) -> Result<f64, String> {
+    let value = finite(text)?;
+    if !m_omega_in_range(value) {
+        return Err(format!("{}: {}", text.trim(), m_omega_range()));
+    }
+    Ok(value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::num;
+
+    #[test]
+    fn numbers_read_back_and_stay_short() {
+        for (value, text) in [
+            (0.0, "0"),
+            (0.01, "0.01"),
+            (1e300, "1e300"),
+            (-2.5e-300, "-2.5e-300"),
+            (123456.0, "123456"),
+            (1e12, "1e12"),
+            (0.0003, "0.0003"),
+            (1e-5, "1e-5"),
+            (f64::NAN, "NaN"),
+        ] {
+            assert_eq!(num(value), text);
+        }
+    }
 }

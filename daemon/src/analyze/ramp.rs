@@ -10,7 +10,7 @@ use crate::output::{print_json, sig, Table};
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Values of m nu (Eqs. 2, 17), comma-separated, each > 0.
-    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_negative_numbers = true, value_parser = super::positive_number)]
+    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_hyphen_values = true, value_parser = super::positive_number)]
     m_nu: Vec<f64>,
     /// Print JSON instead of a table.
     #[arg(long)]

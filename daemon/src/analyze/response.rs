@@ -8,14 +8,18 @@ use firmware_model::analysis::line_fit::fit_lines;
 use firmware_model::analysis::normalize::Normalization;
 use firmware_model::analysis::response::{Breakpoint, Propagator, Sampler};
 
+use serde::Serialize;
+
+use super::num;
 use crate::rig_load;
 
 /// Arguments of `servod analyze response`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Spool motion as CSV with columns `time_s,spool_m` (a header row is
-    /// optional); times increasing, |spool| within the rig's stroke. The
-    /// motion is taken as straight between samples.
+    /// optional, and must name those two columns); times increasing,
+    /// |spool| within the rig's stroke. The motion is taken as straight
+    /// between samples.
     #[arg(long, value_name = "FILE")]
     input: PathBuf,
     /// Rig file (TOML); default: the paper's Fig. 11 rig.
@@ -24,19 +28,42 @@ pub struct Args {
     /// Approximate the input by this many connected straight lines of equal
     /// length (least integrated squared error, Sec. 3) before solving,
     /// instead of using every sample as a corner.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    #[arg(long, value_name = "N", allow_hyphen_values = true, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     segments: Option<u32>,
-    /// Piston velocity at the first sample, m/s (default 0: from rest).
+    /// Piston velocity at the first sample, m/s (default 0: from rest); of
+    /// the sign of the first spool sample (Eq. 3), 0 if that is 0.
     #[arg(
         long,
         value_name = "M_S",
         default_value_t = 0.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true,
+        value_parser = super::finite_number
     )]
     initial_velocity_m_s: f64,
-    /// Write the CSV here instead of stdout.
+    /// Write the CSV (or the JSON) here instead of stdout.
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
+    /// Print JSON (`{"rows": [{time_s, spool_m, velocity_m_s,
+    /// displacement_m}, …]}`) instead of CSV.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The columns of the input, in order.
+const INPUT_COLUMNS: [&str; 2] = ["time_s", "spool_m"];
+
+/// One row of the output.
+#[derive(Serialize)]
+struct Row {
+    time_s: f64,
+    spool_m: f64,
+    velocity_m_s: f64,
+    displacement_m: f64,
+}
+
+#[derive(Serialize)]
+struct Report {
+    rows: Vec<Row>,
 }
 
 /// Reads `time_s,spool_m` rows.
@@ -67,27 +94,45 @@ pub fn read_input(path: &Path, stroke_m: f64) -> Result<(Vec<f64>, Vec<f64>)> {
                 )
             })?;
             if !v.is_finite() {
-                bail!("{} line {line}: {name} = {v} is not finite", path.display());
+                bail!(
+                    "{} line {line}: {name} '{field}' is not a finite number",
+                    path.display()
+                );
             }
             Ok(v)
         };
         if index == 0 && record[0].parse::<f64>().is_err() {
-            continue; // header row
+            // A header row: it must name the columns this reads.
+            let names: Vec<&str> = record.iter().collect();
+            if names != INPUT_COLUMNS {
+                bail!(
+                    "{} line {line}: the header names the columns `{}`, but this reads `{}` \
+                     (a spool motion: time in s, spool displacement in m)",
+                    path.display(),
+                    names.join(","),
+                    INPUT_COLUMNS.join(",")
+                );
+            }
+            continue;
         }
         let t = parse(&record[0], "time_s")?;
         let y = parse(&record[1], "spool_m")?;
         if let Some(&previous) = times.last() {
             if t <= previous {
                 bail!(
-                    "{} line {line}: time_s = {t} does not increase (previous row {previous})",
-                    path.display()
+                    "{} line {line}: time_s = {} does not increase (previous row {})",
+                    path.display(),
+                    num(t),
+                    num(previous)
                 );
             }
         }
         if y.abs() > stroke_m * (1.0 + 1e-12) {
             bail!(
-                "{} line {line}: spool_m = {y} lies beyond the stoppers at ±{stroke_m} m (spool_stroke_m)",
-                path.display()
+                "{} line {line}: spool_m = {} lies beyond the stoppers at ±{} m (spool_stroke_m of the rig)",
+                path.display(),
+                num(y),
+                num(stroke_m)
             );
         }
         times.push(t);
@@ -138,29 +183,84 @@ pub fn run(args: Args) -> Result<()> {
             eta: norm.eta_from_spool(y),
         })
         .collect();
-    let q0 = norm.q_from_velocity(args.initial_velocity_m_s);
+    if let Some((&t, _)) = corner_times
+        .iter()
+        .zip(&breakpoints)
+        .find(|(_, b)| !b.tau.is_finite())
+    {
+        bail!(
+            "{}: time_s = {} lies {} s after the first sample, beyond double precision in the \
+             normalized time of Eq. 2",
+            args.input.display(),
+            num(t),
+            num(t - corner_times[0])
+        );
+    }
+    let v0 = args.initial_velocity_m_s;
+    if v0 != 0.0 && v0 * spools[0] <= 0.0 {
+        bail!(
+            "--initial-velocity-m-s {}: with the first spool sample at {} m the piston {} (Eq. 3 \
+             gives it the sign of the opening)",
+            num(v0),
+            num(spools[0]),
+            if spools[0] == 0.0 {
+                "starts at rest: the valve is closed"
+            } else {
+                "cannot move against the opened orifice"
+            }
+        );
+    }
+    let q0 = norm.q_from_velocity(v0);
     let propagator = Propagator::new(&breakpoints, norm.m(), rig.load_ratio(), q0)?;
     let mut sampler = Sampler::new(propagator);
-    let mut out: Box<dyn Write> = match &args.out {
-        Some(p) => Box::new(std::io::BufWriter::new(
-            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
-        )),
-        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
-    };
-    writeln!(out, "time_s,spool_m,velocity_m_s,displacement_m")?;
-    for (&t, &y) in times.iter().zip(&spools) {
+    let mut rows = Vec::with_capacity(times.len());
+    for (line, (&t, &y)) in times.iter().zip(&spools).enumerate() {
         let tau = norm
             .tau_from_time(t - corner_times[0])
             .min(breakpoints[breakpoints.len() - 1].tau);
         let (q, xi) = sampler
             .sample(tau)
             .context("sample past the end of the input")??;
-        writeln!(
-            out,
-            "{t},{y},{:.9e},{:.9e}",
-            norm.velocity_from_q(q),
-            norm.displacement_from_xi(xi)
-        )?;
+        let (velocity_m_s, displacement_m) =
+            (norm.velocity_from_q(q), norm.displacement_from_xi(xi));
+        if !(velocity_m_s.is_finite() && displacement_m.is_finite()) {
+            bail!(
+                "{}: the response at sample {} (time_s = {}, spool_m = {}) is not a finite \
+                 number: the times or displacements lie beyond double precision",
+                args.input.display(),
+                line + 1,
+                num(t),
+                num(y)
+            );
+        }
+        rows.push(Row {
+            time_s: t,
+            spool_m: y,
+            velocity_m_s,
+            displacement_m,
+        });
+    }
+    let mut out: Box<dyn Write> = match &args.out {
+        Some(p) => Box::new(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        )),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
+    };
+    if args.json {
+        serde_json::to_writer_pretty(&mut out, &Report { rows })?;
+        writeln!(out)?;
+    } else {
+        writeln!(out, "time_s,spool_m,velocity_m_s,displacement_m")?;
+        for r in &rows {
+            writeln!(
+                out,
+                "{},{},{:.9e},{:.9e}",
+                num(r.time_s),
+                num(r.spool_m),
+                r.velocity_m_s,
+                r.displacement_m
+            )?;
+        }
     }
     out.flush()?;
     Ok(())

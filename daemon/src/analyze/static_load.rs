@@ -11,14 +11,14 @@ use crate::output::{print_json, sig, Table};
 /// Arguments of `servod analyze static-load`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// m Omega of the dither (Eq. 26), > 0.
-    #[arg(long, value_name = "M", default_value_t = 5.0, allow_negative_numbers = true, value_parser = super::positive_number)]
+    /// m Omega of the dither (Eq. 26), in [1e-12, 1e12].
+    #[arg(long, value_name = "M", default_value_t = 5.0, allow_hyphen_values = true, value_parser = super::m_omega)]
     m_omega: f64,
     /// Offset ratios y_d/y_m, comma-separated, each with |y_d/y_m| <= 1.
-    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_negative_numbers = true, value_parser = super::dither::offset_ratio)]
+    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_hyphen_values = true, value_parser = super::dither::offset_ratio)]
     offset_ratio: Vec<f64>,
     /// Load ratios lambda (Eq. 45), comma-separated, each with |lambda| < 1.
-    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_negative_numbers = true, value_parser = load_ratio)]
+    #[arg(long, value_name = "LIST", value_delimiter = ',', required = true, allow_hyphen_values = true, value_parser = load_ratio)]
     load_ratio: Vec<f64>,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -27,13 +27,11 @@ pub struct Args {
 
 /// A clap value parser for λ: a finite number with |λ| < 1.
 pub fn load_ratio(text: &str) -> Result<f64, String> {
-    let value: f64 = text
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{text}' is not a number"))?;
-    if !value.is_finite() || value.abs() >= 1.0 {
+    let value = super::finite_number(text)?;
+    if value.abs() >= 1.0 {
         return Err(format!(
-            "{value} must be a finite number with |lambda| < 1 (Eq. 45: at 1 the load stalls the piston)"
+            "{} must be a finite number with |lambda| < 1 (Eq. 45: at 1 the load stalls the piston)",
+            text.trim()
         ));
     }
     Ok(value)

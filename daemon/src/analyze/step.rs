@@ -17,8 +17,9 @@ pub struct Args {
     /// paper's Fig. 11 rig.
     #[arg(long, value_name = "FILE")]
     rig: Option<PathBuf>,
-    /// Step height of the spool, m (default: the rig's full stroke).
-    #[arg(long, value_name = "M", value_parser = super::positive_number)]
+    /// Step height of the spool, m, > 0 and within the rig's stroke
+    /// (default: the full stroke).
+    #[arg(long, value_name = "M", allow_hyphen_values = true, value_parser = super::positive_number)]
     spool_step_m: Option<f64>,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -37,6 +38,7 @@ struct Report {
 pub fn run(args: Args) -> Result<()> {
     let rig = rig_load::load(args.rig.as_deref())?.hydraulics;
     let y0 = args.spool_step_m.unwrap_or(rig.spool_stroke_m);
+    super::check_within_stroke("--spool-step-m", y0, rig.spool_stroke_m)?;
     let g = transfer_function::step(&rig, y0);
     let report = Report {
         t63_over_m: step_t63_over_m(),

@@ -8,9 +8,11 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use firmware_model::analysis::dither::Dither;
 use firmware_model::analysis::normalize::Normalization;
+use firmware_model::analysis::pulse::m_omega_in_range;
 use firmware_model::analysis::transfer_function::{self, TransferFunctionError};
 use serde::Serialize;
 
+use super::{m_omega_range, num};
 use crate::output::{print_json, sig, Table};
 use crate::rig_load;
 
@@ -21,10 +23,10 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     rig: Option<PathBuf>,
     /// Dither amplitude y0, m (with --dither-frequency-hz): Eq. 49.
-    #[arg(long, value_name = "M", requires = "dither_frequency_hz", allow_negative_numbers = true, value_parser = super::positive_number)]
+    #[arg(long, value_name = "M", requires = "dither_frequency_hz", allow_hyphen_values = true, value_parser = super::positive_number)]
     dither_amplitude_m: Option<f64>,
     /// Dither frequency, Hz (with --dither-amplitude-m).
-    #[arg(long, value_name = "HZ", requires = "dither_amplitude_m", allow_negative_numbers = true, value_parser = super::positive_number)]
+    #[arg(long, value_name = "HZ", requires = "dither_amplitude_m", allow_hyphen_values = true, value_parser = super::positive_number)]
     dither_frequency_hz: Option<f64>,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -59,12 +61,23 @@ pub fn run(args: Args) -> Result<()> {
         (Some(amplitude_m), Some(frequency_hz)) => {
             if amplitude_m * Dither::new().trapezoid().height_ratio > rig.spool_stroke_m {
                 bail!(
-                    "--dither-amplitude-m {amplitude_m}: its trapezoid (0.9626 y0) runs past the stoppers at ±{} m (spool_stroke_m)",
-                    rig.spool_stroke_m
+                    "--dither-amplitude-m {}: its trapezoid (0.9626 y0) runs past the stoppers at ±{} m (spool_stroke_m)",
+                    num(amplitude_m),
+                    num(rig.spool_stroke_m)
                 );
             }
             let omega = 2.0 * PI * frequency_hz;
             let n = Normalization::new(&rig, amplitude_m);
+            let m_omega = n.m_omega_from_rad_s(omega);
+            if !m_omega_in_range(m_omega) {
+                bail!(
+                    "--dither-amplitude-m {} with --dither-frequency-hz {} gives m Omega = {} (Eq. 26) on this rig; {}",
+                    num(amplitude_m),
+                    num(frequency_hz),
+                    num(m_omega),
+                    m_omega_range()
+                );
+            }
             let (m_omega, coefficients, source) =
                 match transfer_function::dither_scheduled(&rig, amplitude_m, omega) {
                     Ok(s) => (s.m_omega, s.coefficients, "table"),

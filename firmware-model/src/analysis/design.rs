@@ -387,7 +387,56 @@ pub fn design_with_dither(
     Ok(out)
 }
 
+/// A designed dimension far outside those of real servo valves and
+/// actuators: Eqs. 50–56 are arithmetic and give a design for any
+/// specification, which is no reason to build it ([`Design::implausible`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Implausible {
+    /// The quantity as the paper writes it (`A_a`, `p_s`, `b`).
+    pub quantity: &'static str,
+    /// Its designed value, in `unit`.
+    pub value: f64,
+    /// The SI unit.
+    pub unit: &'static str,
+    /// The plausible range, in `unit`.
+    pub plausible: (f64, f64),
+}
+
+/// The plausible ranges of [`Design::implausible`], rules of thumb a
+/// decade or more beyond the servo valves and actuators on the market:
+/// piston areas from 1 mm² to 1 m², supply pressures from 1 bar to
+/// 1000 bar, orifice widths from 10 µm to 1 m (a spool's full periphery is
+/// π times its diameter, a few mm to some 100 mm).
+pub const PLAUSIBLE_PISTON_AREA_M2: (f64, f64) = (1e-6, 1.0);
+/// See [`PLAUSIBLE_PISTON_AREA_M2`].
+pub const PLAUSIBLE_SUPPLY_PRESSURE_PA: (f64, f64) = (1e5, 1e8);
+/// See [`PLAUSIBLE_PISTON_AREA_M2`].
+pub const PLAUSIBLE_ORIFICE_WIDTH_M: (f64, f64) = (1e-5, 1.0);
+
 impl Design {
+    /// The designed dimensions that lie outside the plausible ranges
+    /// ([`PLAUSIBLE_PISTON_AREA_M2`] …), in the order A_a, p_s, b.
+    pub fn implausible(&self) -> impl Iterator<Item = Implausible> {
+        [
+            ("A_a", self.piston_area_m2, "m^2", PLAUSIBLE_PISTON_AREA_M2),
+            (
+                "p_s",
+                self.supply_pressure_pa,
+                "Pa",
+                PLAUSIBLE_SUPPLY_PRESSURE_PA,
+            ),
+            ("b", self.orifice_width_m, "m", PLAUSIBLE_ORIFICE_WIDTH_M),
+        ]
+        .into_iter()
+        .filter(|&(_, value, _, (low, high))| !(low..=high).contains(&value))
+        .map(|(quantity, value, unit, plausible)| Implausible {
+            quantity,
+            value,
+            unit,
+            plausible,
+        })
+    }
+
     /// The designed valve and actuator as a [`Rig`] (stroke y_a, no static
     /// load), ready for the transfer functions.
     pub fn rig(&self, spec: &Specification) -> Result<Rig, DesignError> {
@@ -431,6 +480,21 @@ mod tests {
             / (spec.max_spool_m * libm::sqrt(2.0e6 - spec.friction_n / d.piston_area_m2));
         assert!((d.orifice_coefficient / kq - 1.0).abs() < 1e-14);
         assert!((d.orifice_width_m / (kq / 0.61 * libm::sqrt(870.0 / 2.0)) - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn implausible_dimensions_are_reported() {
+        // The Fig. 11 rig's own numbers are plausible.
+        let spec = fig11_spec();
+        let d = design(&spec, Sizing::SupplyPressure(Rig::FIG11.supply_pressure_pa)).unwrap();
+        assert_eq!(d.implausible().count(), 0, "{d:?}");
+        // 1 Pa of supply: A_a = F/p_s is tens of m², b hundreds of km.
+        let d = design(&spec, Sizing::SupplyPressure(1.0)).unwrap();
+        let found: std::vec::Vec<&str> = d.implausible().map(|i| i.quantity).collect();
+        assert_eq!(found, ["A_a", "p_s", "b"], "{d:?}");
+        let a = d.implausible().next().unwrap();
+        assert_eq!(a.value, d.piston_area_m2);
+        assert_eq!(a.plausible, PLAUSIBLE_PISTON_AREA_M2);
     }
 
     #[test]

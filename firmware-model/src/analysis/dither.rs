@@ -66,7 +66,9 @@ use core::f64::consts::{PI, SQRT_2};
 use thiserror::Error;
 
 use crate::analysis::normalize::Normalization;
-use crate::analysis::pulse::{HalfWave, HalfWaveResponse};
+use crate::analysis::pulse::{
+    m_omega_in_range, HalfWave, HalfWaveResponse, MAX_M_OMEGA, MIN_M_OMEGA,
+};
 use crate::analysis::quadrature::GaussLegendre;
 use crate::analysis::segment::SegmentError;
 use crate::analysis::trapezoid::{Trapezoid, PRINTED_HEIGHT_RATIO, PRINTED_RAMP_ANGLE_DEG};
@@ -81,8 +83,8 @@ pub const SLOPE_STEP: f64 = 1.0e-3;
 /// Why a dither quantity cannot be computed. Each variant names the value.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum DitherError {
-    /// mΩ must be finite and > 0.
-    #[error("m_omega = {m_omega} must be a finite number > 0")]
+    /// mΩ must lie in [`MIN_M_OMEGA`, `MAX_M_OMEGA`].
+    #[error("m_omega = {m_omega} must be a finite number in [{MIN_M_OMEGA:e}, {MAX_M_OMEGA:e}]")]
     InvalidMOmega {
         /// The rejected mΩ.
         m_omega: f64,
@@ -204,7 +206,7 @@ impl Default for Dither {
 }
 
 fn check_m_omega(m_omega: f64) -> Result<(), DitherError> {
-    if m_omega.is_finite() && m_omega > 0.0 {
+    if m_omega_in_range(m_omega) {
         Ok(())
     } else {
         Err(DitherError::InvalidMOmega { m_omega })
@@ -489,6 +491,33 @@ mod tests {
             assert!((q_t / (r * h) - FRAC_1_SQRT_2).abs() < 1e-3, "{q_t}");
         }
         assert!((d.alpha(1e-4).unwrap() - FRAC_1_SQRT_2).abs() < 1e-3);
+    }
+
+    #[test]
+    fn the_range_ends_meet_the_closed_form_limits() {
+        // mΩ → 0: q_T = (y_d/y₀)/√2, α = 1/√2, β = (y_m/y₀)(π − θ_s)/(2√2 π).
+        // mΩ → ∞: q = θ/mΩ over halves of length π ± 2θ_s r, so
+        // q_T = 2θ_s r/mΩ, α = 2θ_s/((y_m/y₀) mΩ), β = π/(2mΩ).
+        use crate::analysis::static_load::beta;
+        let d = Dither::new();
+        let (ts, h) = (d.trapezoid().ramp_angle_rad, d.trapezoid().height_ratio);
+        let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-10;
+        assert!(close(d.alpha(MIN_M_OMEGA).unwrap(), FRAC_1_SQRT_2));
+        let z0 = h * (PI - ts) / (2.0 * SQRT_2 * PI);
+        assert!(close(beta(&d, MIN_M_OMEGA).unwrap(), z0));
+        let m = MAX_M_OMEGA;
+        assert!(close(d.alpha(m).unwrap(), 2.0 * ts / (h * m)));
+        assert!(close(beta(&d, m).unwrap(), PI / (2.0 * m)));
+        assert!(close(
+            d.average_velocity(m, 0.4, 0.0).unwrap(),
+            2.0 * ts * 0.4 / m
+        ));
+        for bad in [MIN_M_OMEGA * 0.99, MAX_M_OMEGA * 1.01, 1e300] {
+            assert!(matches!(
+                d.alpha(bad),
+                Err(DitherError::InvalidMOmega { .. })
+            ));
+        }
     }
 
     #[test]

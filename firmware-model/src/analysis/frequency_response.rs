@@ -11,7 +11,9 @@ use core::f64::consts::{FRAC_1_SQRT_2, PI};
 
 use thiserror::Error;
 
-use crate::analysis::pulse::{HalfWave, HalfWaveResponse};
+use crate::analysis::pulse::{
+    m_omega_in_range, HalfWave, HalfWaveResponse, MAX_M_OMEGA, MIN_M_OMEGA,
+};
 use crate::analysis::quadrature::GaussLegendre;
 use crate::analysis::segment::SegmentError;
 use crate::analysis::trapezoid::Trapezoid;
@@ -19,8 +21,8 @@ use crate::analysis::trapezoid::Trapezoid;
 /// Why a frequency response point cannot be computed.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum FrequencyResponseError {
-    /// mΩ must be finite and > 0.
-    #[error("m_omega = {m_omega} must be a finite number > 0")]
+    /// mΩ must lie in [`MIN_M_OMEGA`, `MAX_M_OMEGA`].
+    #[error("m_omega = {m_omega} must be a finite number in [{MIN_M_OMEGA:e}, {MAX_M_OMEGA:e}]")]
     InvalidMOmega {
         /// The rejected mΩ.
         m_omega: f64,
@@ -70,7 +72,7 @@ impl FrequencyResponse {
 
     /// The exact response over one half period at mΩ (Fig. 4).
     pub fn half_period(&self, m_omega: f64) -> Result<HalfWaveResponse, FrequencyResponseError> {
-        if !(m_omega.is_finite() && m_omega > 0.0) {
+        if !m_omega_in_range(m_omega) {
             return Err(FrequencyResponseError::InvalidMOmega { m_omega });
         }
         Ok(self.half_wave.respond(m_omega, 0.0)?)
@@ -170,9 +172,30 @@ mod tests {
     }
 
     #[test]
+    fn the_range_ends_meet_the_closed_form_limits() {
+        // mΩ → ∞: q = θ/mΩ on (0, π), a sawtooth whose fundamental has
+        // (a₁, b₁) = (2, −4/π)/mΩ. mΩ → 0: q = η/√2 of the trapezoid,
+        // a₁ = (2/π)(1/√2) ∫₀^π η sin θ dθ = 4 (y_m/y₀) sin θ_s/(√2 π θ_s), b₁ = 0.
+        let fr = FrequencyResponse::new();
+        let heavy = fr.point(MAX_M_OMEGA).unwrap();
+        let gain = libm::sqrt(4.0 + 16.0 / (PI * PI)) / MAX_M_OMEGA;
+        assert!((heavy.gain / gain - 1.0).abs() < 1e-11, "{heavy:?}");
+        assert!(
+            (heavy.phase_rad + libm::atan(2.0 / PI)).abs() < 1e-11,
+            "{heavy:?}"
+        );
+        let light = fr.point(MIN_M_OMEGA).unwrap();
+        let t = Trapezoid::optimal();
+        let (ts, h) = (t.ramp_angle_rad, t.height_ratio);
+        let gain = 4.0 * h * libm::sin(ts) / (core::f64::consts::SQRT_2 * PI * ts);
+        assert!((light.gain / gain - 1.0).abs() < 1e-11, "{light:?} {gain}");
+        assert!(light.phase_rad.abs() < 1e-11, "{light:?}");
+    }
+
+    #[test]
     fn rejects_bad_m_omega() {
         let fr = FrequencyResponse::new();
-        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e-13, 1.1e12, 1e300] {
             assert!(matches!(
                 fr.point(bad),
                 Err(FrequencyResponseError::InvalidMOmega { .. })

@@ -10,6 +10,30 @@
 //! replaced by mΩ, which is why every result depends on mΩ alone.
 
 use crate::analysis::quadrature::GaussLegendre;
+
+/// The smallest mΩ at which the half-wave analyses (the frequency response
+/// of Fig. 5 and the dither of Figs. 7–10) are computed; see
+/// [`MAX_M_OMEGA`].
+pub const MIN_M_OMEGA: f64 = 1e-12;
+
+/// The largest mΩ at which the half-wave analyses are computed.
+///
+/// Over [`MIN_M_OMEGA`] ≤ mΩ ≤ `MAX_M_OMEGA` they are tested against the
+/// closed-form limits, which they reach at both ends to 1e-10: the massless
+/// valve (mΩ → 0, q = √κ η/√2: q₁ = 1/√2, φ₁ = 0, α = 1/√2,
+/// β = (y_m/y₀)(π − θ_s)/(2√2 π) = 0.22309) and the heavy piston
+/// (mΩ → ∞, m dq/dτ = κ wherever η ≠ 0, so q = κθ/mΩ over each half wave:
+/// q₁ mΩ = √(4 + 16/π²) = 2.37089, φ₁ = −atan(2/π) = −32.4816°,
+/// α mΩ = 2θ_s/(y_m/y₀) = 2.24861, β mΩ = π/2). Beyond the range the
+/// results equal those limits to far more digits than are printed, and the
+/// closed forms of the segments lose accuracy from about mΩ = 1e50 (their
+/// intermediate U grows as (mΩ)²).
+pub const MAX_M_OMEGA: f64 = 1e12;
+
+/// Whether mΩ is a finite number in [`MIN_M_OMEGA`, `MAX_M_OMEGA`].
+pub fn m_omega_in_range(m_omega: f64) -> bool {
+    (MIN_M_OMEGA..=MAX_M_OMEGA).contains(&m_omega)
+}
 use crate::analysis::segment::{Line, Segment, SegmentError};
 
 /// One half wave: η rises at `slope` (per unit θ) from 0 to `peak`, stays

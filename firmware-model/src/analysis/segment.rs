@@ -110,15 +110,29 @@ pub enum SegmentError {
 
 /// φ(mν) = √(1 + ½ (4/mν)²) (Eq. 6; printed as ψ from Eq. 5 on).
 pub fn phi(m_nu: f64) -> f64 {
-    libm::sqrt(1.0 + 8.0 / (m_nu * m_nu))
+    if m_nu < 1e-100 {
+        // √8/mν · √(1 + (mν)²/8): 8/(mν)² would overflow below mν ≈ 1e-154.
+        libm::sqrt(8.0) / m_nu * libm::sqrt(1.0 + m_nu * m_nu / 8.0)
+    } else {
+        libm::sqrt(1.0 + 8.0 / (m_nu * m_nu))
+    }
 }
 
-/// φ(mν) − 1 without cancellation: (8/(mν)²)/(φ + 1). Subtracting 1 from
-/// φ loses all digits once 8/(mν)² < 1e-16 (mν > 3e8) and half of them at
-/// mν = 1e4; the product a(φ − 1) → 2/(mν) is the opening slope of Eq. 4.
-fn phi_minus_one(m_nu: f64) -> f64 {
+/// (mν/4)(φ(mν) − 1), the opening slope of Eq. 4, without cancellation:
+/// (mν/4)(8/(mν)²)/(φ + 1). Subtracting 1 from φ loses all digits once
+/// 8/(mν)² < 1e-16 (mν > 3e8) and half of them at mν = 1e4; the slope
+/// tends to 1/(mν) (all of the pressure accelerates the mass).
+fn opening_slope(m_nu: f64) -> f64 {
+    if m_nu < 1e-100 {
+        // φ > 1e100: no cancellation, and 8/(mν)² may overflow.
+        return m_nu / 4.0 * (phi(m_nu) - 1.0);
+    }
+    if m_nu > 1e100 {
+        // 8/(mν)² would underflow: 2/(mν(φ + 1)), the same algebraically.
+        return 2.0 / (m_nu * (phi(m_nu) + 1.0));
+    }
     let x = 8.0 / m_nu / m_nu;
-    x / (libm::sqrt(1.0 + x) + 1.0)
+    m_nu / 4.0 * (x / (libm::sqrt(1.0 + x) + 1.0))
 }
 
 /// The coefficients w of the straight solutions of Eqs. 4 and 10,
@@ -140,9 +154,8 @@ pub struct StraightSolutions {
 /// The straight solutions of Eqs. 4 and 10 at mν (> 0), for |ν| as the
 /// slope of η (φ − 1 without cancellation).
 pub fn straight_solutions(m_nu: f64) -> StraightSolutions {
-    let a = m_nu / 4.0;
-    let plus = a * (phi(m_nu) + 1.0);
-    let minus = a * phi_minus_one(m_nu);
+    let plus = m_nu / 4.0 * (phi(m_nu) + 1.0);
+    let minus = opening_slope(m_nu);
     StraightSolutions {
         opening: minus,
         opening_invalid: -plus,

@@ -21,7 +21,11 @@ pub fn step_t63_over_m() -> f64 {
 /// q/(ν τ) on a ramp η = ν τ from rest (Eq. 16 with Eq. 6): the velocity
 /// gain (mν/4)(φ(mν) − 1), a function of mν alone; → 1/√2 as mν → 0.
 pub fn ramp_q_over_nu_tau(m_nu: f64) -> f64 {
-    // (x/4)(√(1 + 8/x²) − 1) = 2 / (√(x² + 8) + x), without cancellation.
+    // (x/4)(√(1 + 8/x²) − 1) = 2 / (√(x² + 8) + x), without cancellation;
+    // beyond x = 1e150, where x² overflows, it is 1/x to rounding.
+    if m_nu > 1e150 {
+        return 1.0 / m_nu;
+    }
     2.0 / (libm::sqrt(m_nu * m_nu + 8.0) + m_nu)
 }
 
@@ -47,5 +51,6 @@ mod tests {
         assert!((ramp_q_over_nu_tau(1e-9) - FRAC_1_SQRT_2).abs() < 1e-9);
         // Heavy load: q/(ντ) → 1/(mν) (all the supply pressure accelerates the mass).
         assert!((ramp_q_over_nu_tau(1e4) * 1e4 - 1.0).abs() < 1e-6);
+        assert_eq!(ramp_q_over_nu_tau(1e300) * 1e300, 1.0);
     }
 }
