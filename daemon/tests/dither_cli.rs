@@ -220,7 +220,10 @@ fn bad_values_are_named() {
         "--discharge-coefficient",
         "1.5",
     ]);
-    fails_with(&args, "'--discharge-coefficient <CQ>': 1.5 must be in (0, 1]");
+    fails_with(
+        &args,
+        "'--discharge-coefficient <CQ>': 1.5 must be in (0, 1]",
+    );
 }
 
 #[test]
