@@ -379,6 +379,11 @@ fn client_rejects_bad_answers() {
         c.on_frame(t0, &Frame::new(0x710, &[0x05]).unwrap()).frame,
         None
     );
+    assert_eq!(
+        c.stray_responses(),
+        1,
+        "the 0x591 answer; a heartbeat is no SDO response"
+    );
 }
 
 #[test]

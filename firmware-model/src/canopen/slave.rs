@@ -158,8 +158,11 @@ impl<const N: usize, const H: usize> Slave<N, H> {
                     nmt,
                 };
             }
-            NmtAction::Changed { .. } => {
-                self.sdo.reset();
+            NmtAction::Changed { to, .. } => {
+                // Stopped serves no SDO: a transfer in progress ends there.
+                if to == SlaveState::Stopped {
+                    self.sdo.reset();
+                }
                 return SlaveOutput { frame: None, nmt };
             }
             NmtAction::None => {}

@@ -178,6 +178,7 @@ struct Transfer<const BUF: usize> {
 pub struct SdoClient<const NODES: usize, const BUF: usize> {
     timeout: Duration,
     slots: [Option<Transfer<BUF>>; NODES],
+    stray: u64,
 }
 
 impl<const NODES: usize, const BUF: usize> SdoClient<NODES, BUF> {
@@ -187,7 +188,14 @@ impl<const NODES: usize, const BUF: usize> SdoClient<NODES, BUF> {
         SdoClient {
             timeout,
             slots: [None; NODES],
+            stray: 0,
         }
+    }
+
+    /// Server responses that no transfer was waiting for: a late answer
+    /// after a timeout, or a second device answering on the same node id.
+    pub fn stray_responses(&self) -> u64 {
+        self.stray
     }
 
     /// Whether a transfer with `node` is in flight.
@@ -294,6 +302,7 @@ impl<const NODES: usize, const BUF: usize> SdoClient<NODES, BUF> {
             .iter_mut()
             .find(|s| s.is_some_and(|t| t.node == node))
         else {
+            self.stray += 1;
             return ClientOutput::NONE;
         };
         let Some(mut t) = *slot else {
