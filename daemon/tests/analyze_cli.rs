@@ -79,7 +79,7 @@ fn bad_lists_name_the_value() {
     );
     fails_with(
         &["analyze", "freq-response", "--m-omega", "NaN"],
-        "NaN is not a finite number",
+        "NaN: m Omega must lie in [1e-12, 1e12]",
     );
 }
 

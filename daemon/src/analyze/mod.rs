@@ -85,28 +85,28 @@ pub fn num(value: f64) -> String {
     }
 }
 
-/// `text` as a finite number; the messages quote what the user typed.
-fn finite(text: &str) -> Result<f64, String> {
+/// `text` as a number (NaN and ±inf included); the messages of the
+/// parsers below quote what the user typed.
+fn number(text: &str) -> Result<f64, String> {
     let text = text.trim();
-    let value: f64 = text
-        .parse()
-        .map_err(|_| format!("'{text}' is not a number"))?;
-    if !value.is_finite() {
-        return Err(format!("{text} is not a finite number"));
-    }
-    Ok(value)
+    text.parse()
+        .map_err(|_| format!("'{text}' is not a number"))
 }
 
 /// A clap value parser for a finite number (of either sign).
 pub fn finite_number(text: &str) -> Result<f64, String> {
-    finite(text)
+    let value = number(text)?;
+    if !value.is_finite() {
+        return Err(format!("{} is not a finite number", text.trim()));
+    }
+    Ok(value)
 }
 
 /// A clap value parser for one element of a comma-separated list of
 /// strictly positive, finite numbers (mν, frequencies …).
 pub fn positive_number(text: &str) -> Result<f64, String> {
-    let value = finite(text)?;
-    if value <= 0.0 {
+    let value = number(text)?;
+    if !(value.is_finite() && value > 0.0) {
         return Err(format!("{} must be a finite number > 0", text.trim()));
     }
     Ok(value)
@@ -114,8 +114,8 @@ pub fn positive_number(text: &str) -> Result<f64, String> {
 
 /// A clap value parser for a finite number ≥ 0.
 pub fn non_negative_number(text: &str) -> Result<f64, String> {
-    let value = finite(text)?;
-    if value < 0.0 {
+    let value = number(text)?;
+    if !(value.is_finite() && value >= 0.0) {
         return Err(format!("{} must be a finite number >= 0", text.trim()));
     }
     Ok(value)
@@ -147,7 +147,7 @@ pub fn m_omega_range() -> String {
 /// A clap value parser for mΩ (Eq. 26) of the frequency response and the
 /// dither: [`MIN_M_OMEGA`] ≤ mΩ ≤ [`MAX_M_OMEGA`].
 pub fn m_omega(text: &str) -> Result<f64, String> {
-    let value = finite(text)?;
+    let value = number(text)?;
     if !m_omega_in_range(value) {
         return Err(format!("{}: {}", text.trim(), m_omega_range()));
     }
