@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
-use crate::{analyze, bench, check_config, design, plot_record, run};
+use crate::{analyze, bench, canopen, check_config, design, plot_record, run};
 
 /// Electro-hydraulic servo control over CAN, after Sawamura & Hanafusa (1961).
 #[derive(Debug, Parser)]
@@ -35,6 +35,9 @@ enum Command {
     /// Plot reference, position and current of a `servod run --record` CSV
     /// as SVG.
     PlotRecord(plot_record::Args),
+    /// CANopen bench tools: `scan` the bus, `sdo read|write` an object,
+    /// send an `nmt` command (CiA 301).
+    Canopen(canopen::Args),
     /// Valve dimensions from the performance (Sec. 5, Eqs. 50-56): A_a or
     /// p_s, K_q and the orifice width b, without or with dither.
     Design(design::Args),
@@ -55,6 +58,7 @@ pub fn main() -> ExitCode {
             crate::logging::init(false);
             bench::run(args)
         }
+        Command::Canopen(args) => canopen::run(args),
         Command::Design(args) => design::run(args),
         Command::PlotRecord(args) => plot_record::run(args),
     };

@@ -6,6 +6,7 @@
 
 mod analyze;
 mod bench;
+mod canopen;
 mod check_config;
 pub mod cli;
 mod design;

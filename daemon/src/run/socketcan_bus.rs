@@ -66,7 +66,7 @@ impl SocketCanBus {
 /// A raw CAN socket bound to `iface`, close-on-exec. The socket is made
 /// before the name is looked up, so that a kernel without SocketCAN
 /// (EAFNOSUPPORT) is told apart from a missing interface (ENODEV).
-fn open_raw(iface: &str) -> Result<CanSocket> {
+pub(crate) fn open_raw(iface: &str) -> Result<CanSocket> {
     // socket2 sets SOCK_CLOEXEC on the new socket (Linux).
     let socket = socket2::Socket::new(
         socket2::Domain::from(libc::AF_CAN),
