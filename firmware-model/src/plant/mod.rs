@@ -35,7 +35,7 @@ pub use hydraulics::{
     STIFFNESS_LIMIT,
 };
 pub use pilot::{PilotStage, SpoolPath, SETTLED_FRACTION, SPOOL_PATH_POINTS};
-pub use sensors::{GaussianNoise, Measurements, SensedTruth, Sensors, Xoshiro256StarStar};
+pub use sensors::{GaussianNoise, Measurements, Sensors, Xoshiro256StarStar};
 
 use crate::rig::Rig;
 
@@ -207,7 +207,7 @@ impl Plant {
     /// The true state now, with a fresh sensor reading.
     fn outputs(&mut self) -> Outputs {
         let state = self.hydraulics.state();
-        let truth = SensedTruth {
+        let truth = Measurements {
             spool_m: self.pilot.spool_m(),
             piston_position_m: state.piston_position_m,
             supply_pressure_pa: self.rig.supply_pressure_pa,

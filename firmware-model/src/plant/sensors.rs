@@ -7,7 +7,7 @@
 //! this crate's version alone: the same seed and inputs give bit-identical
 //! readings on every target.
 
-use crate::plant::config::{PositionSensorConfig, PressureSensorConfig, SensorConfig};
+use crate::plant::config::{Channel, SensorConfig};
 
 /// xoshiro256**: a small, fast, statistically sound 64-bit generator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -82,24 +82,10 @@ impl GaussianNoise {
     }
 }
 
-/// What the sensors report.
+/// The five sensed quantities: what the sensors report, and (as the
+/// argument of [`Sensors::sample`]) the true values they look at.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Measurements {
-    /// Measured spool position, m.
-    pub spool_m: f64,
-    /// Measured piston position, m.
-    pub piston_position_m: f64,
-    /// Measured supply pressure, Pa.
-    pub supply_pressure_pa: f64,
-    /// Measured chamber A pressure, Pa.
-    pub pressure_a_pa: f64,
-    /// Measured chamber B pressure, Pa.
-    pub pressure_b_pa: f64,
-}
-
-/// The true values the sensors look at.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SensedTruth {
     /// Spool position, m.
     pub spool_m: f64,
     /// Piston position, m.
@@ -138,33 +124,26 @@ impl Sensors {
         }
     }
 
-    fn position(&mut self, c: &PositionSensorConfig, value: f64) -> f64 {
-        let noise = if c.noise_std_m > 0.0 {
-            c.noise_std_m * self.noise.next_standard()
+    /// One reading of `channel` looking at `value` (draws noise only when
+    /// the channel has some).
+    fn read(&mut self, channel: Channel, value: f64) -> f64 {
+        let noise = if channel.noise_std > 0.0 {
+            channel.noise_std * self.noise.next_standard()
         } else {
             0.0
         };
-        quantize(value + c.offset_m + noise, c.resolution_m)
-    }
-
-    fn pressure(&mut self, c: &PressureSensorConfig, value: f64) -> f64 {
-        let noise = if c.noise_std_pa > 0.0 {
-            c.noise_std_pa * self.noise.next_standard()
-        } else {
-            0.0
-        };
-        quantize(value + c.offset_pa + noise, c.resolution_pa)
+        quantize(value + channel.offset + noise, channel.resolution)
     }
 
     /// One reading of every channel (draws fresh noise).
-    pub fn sample(&mut self, truth: &SensedTruth) -> Measurements {
+    pub fn sample(&mut self, truth: &Measurements) -> Measurements {
         let c = self.config;
         Measurements {
-            spool_m: self.position(&c.spool, truth.spool_m),
-            piston_position_m: self.position(&c.piston, truth.piston_position_m),
-            supply_pressure_pa: self.pressure(&c.supply_pressure, truth.supply_pressure_pa),
-            pressure_a_pa: self.pressure(&c.pressure_a, truth.pressure_a_pa),
-            pressure_b_pa: self.pressure(&c.pressure_b, truth.pressure_b_pa),
+            spool_m: self.read(c.spool.channel(), truth.spool_m),
+            piston_position_m: self.read(c.piston.channel(), truth.piston_position_m),
+            supply_pressure_pa: self.read(c.supply_pressure.channel(), truth.supply_pressure_pa),
+            pressure_a_pa: self.read(c.pressure_a.channel(), truth.pressure_a_pa),
+            pressure_b_pa: self.read(c.pressure_b.channel(), truth.pressure_b_pa),
         }
     }
 }
