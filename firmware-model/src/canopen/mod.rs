@@ -19,9 +19,9 @@
 //!  node stack    slave::Slave         all of the node's side in one: NMT + heartbeat + SDO + EMCY + dictionary
 //! ```
 //!
-//! Frames are the protocol module's [`Frame`] (11-bit id, 0..=8 bytes);
-//! only its constructor and accessors are used, so the codec of the
-//! product's PDOs and this layer stay independent. The PDO layouts the
+//! Frames are the protocol module's [`Frame`] (11-bit id, 0..=8 bytes) and
+//! heartbeat states its `NmtState`; nothing else of the codec is used, so
+//! the codec of the product's PDOs and this layer stay independent. The PDO layouts the
 //! dictionaries describe (0x1600, 0x1A00, 0x1A01) are the codec's, and
 //! `tests/canopen_tables.rs` checks them against `protocol::layout`.
 

@@ -133,51 +133,9 @@ impl NmtFrame {
     }
 }
 
-/// A node's NMT state, as its heartbeat reports it (CiA 301 Table 57).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum NmtState {
-    /// 0x00: the boot-up message (sent once, leaving initialisation).
-    BootUp,
-    /// 0x04: stopped: only NMT and heartbeat.
-    Stopped,
-    /// 0x05: operational: PDO, SDO, EMCY.
-    Operational,
-    /// 0x7F: pre-operational: SDO, EMCY, no PDO.
-    PreOperational,
-}
-
-impl NmtState {
-    /// The heartbeat byte (bit 7, the node-guarding toggle, is always 0).
-    pub const fn raw(self) -> u8 {
-        match self {
-            NmtState::BootUp => 0x00,
-            NmtState::Stopped => 0x04,
-            NmtState::Operational => 0x05,
-            NmtState::PreOperational => 0x7F,
-        }
-    }
-
-    /// The state for a heartbeat byte, if it is one.
-    pub const fn from_raw(raw: u8) -> Option<NmtState> {
-        match raw {
-            0x00 => Some(NmtState::BootUp),
-            0x04 => Some(NmtState::Stopped),
-            0x05 => Some(NmtState::Operational),
-            0x7F => Some(NmtState::PreOperational),
-            _ => None,
-        }
-    }
-
-    /// A name for people.
-    pub const fn name(self) -> &'static str {
-        match self {
-            NmtState::BootUp => "boot-up",
-            NmtState::Stopped => "stopped",
-            NmtState::Operational => "operational",
-            NmtState::PreOperational => "pre-operational",
-        }
-    }
-}
+/// A node's NMT state as its heartbeat reports it (CiA 301 Table 57):
+/// the protocol's own type, whose bytes the DBC's value table lists.
+pub use crate::protocol::NmtState;
 
 /// The state of an [`NmtSlave`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -421,15 +379,5 @@ mod tests {
             NmtAction::None
         );
         assert_eq!(s.state(), SlaveState::Initialising);
-    }
-
-    #[test]
-    fn heartbeat_bytes() {
-        for raw in 0..=255u8 {
-            if let Some(s) = NmtState::from_raw(raw) {
-                assert_eq!(s.raw(), raw);
-            }
-        }
-        assert_eq!(NmtState::PreOperational.raw(), 0x7F);
     }
 }

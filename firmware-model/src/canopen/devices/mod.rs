@@ -9,8 +9,6 @@
 pub mod sensor;
 pub mod valve;
 
-use super::od::{Object, ObjectKind, SubObject, Value};
-
 /// Capacity of the error history 0x1003 (sub-indices 1..=8).
 pub const ERROR_HISTORY_LEN: usize = 8;
 
@@ -50,84 +48,88 @@ pub(crate) const fn device_type(profile: u16, additional: u16) -> u32 {
     ((additional as u32) << 16) | profile as u32
 }
 
-/// 0x1001 error register.
-pub(crate) const ERROR_REGISTER: Object = Object {
-    index: 0x1001,
-    name: "Error register",
-    kind: ObjectKind::Var,
-    subs: &[SubObject::ro(0, "Error register", Value::U8(0))],
-};
-
-/// 0x1003 pre-defined error field: writing 0 to sub-index 0 clears it.
-pub(crate) const ERROR_HISTORY: Object = Object {
-    index: 0x1003,
-    name: "Pre-defined error field",
-    kind: ObjectKind::Array,
-    subs: &[
-        SubObject::rw(0, "Number of errors", Value::U8(0)),
-        SubObject::ro(1, "Standard error field 1", Value::U32(0)),
-        SubObject::ro(2, "Standard error field 2", Value::U32(0)),
-        SubObject::ro(3, "Standard error field 3", Value::U32(0)),
-        SubObject::ro(4, "Standard error field 4", Value::U32(0)),
-        SubObject::ro(5, "Standard error field 5", Value::U32(0)),
-        SubObject::ro(6, "Standard error field 6", Value::U32(0)),
-        SubObject::ro(7, "Standard error field 7", Value::U32(0)),
-        SubObject::ro(8, "Standard error field 8", Value::U32(0)),
-    ],
-};
-
-/// 0x1005 COB-ID SYNC: the node consumes SYNC on 0x080.
-pub(crate) const SYNC_COB_ID: Object = Object {
-    index: 0x1005,
-    name: "COB-ID SYNC message",
-    kind: ObjectKind::Var,
-    subs: &[SubObject::ro(0, "COB-ID SYNC message", Value::U32(0x80))],
-};
-
-/// 0x1009 manufacturer hardware version.
-pub(crate) const HARDWARE_VERSION_OBJECT: Object = Object {
-    index: 0x1009,
-    name: "Manufacturer hardware version",
-    kind: ObjectKind::Var,
-    subs: &[SubObject::constant(
-        0,
-        "Manufacturer hardware version",
-        Value::Str(HARDWARE_VERSION),
-    )],
-};
-
-/// 0x100A manufacturer software version.
-pub(crate) const SOFTWARE_VERSION_OBJECT: Object = Object {
-    index: 0x100A,
-    name: "Manufacturer software version",
-    kind: ObjectKind::Var,
-    subs: &[SubObject::constant(
-        0,
-        "Manufacturer software version",
-        Value::Str(SOFTWARE_VERSION),
-    )],
-};
-
-/// 0x1014 COB-ID EMCY: 0x080 + node id.
-pub(crate) const EMCY_COB_ID: Object = Object {
-    index: 0x1014,
-    name: "COB-ID EMCY",
-    kind: ObjectKind::Var,
-    subs: &[SubObject::ro(0, "COB-ID EMCY", Value::U32(0x80)).plus_node_id()],
-};
-
-/// 0x1017 producer heartbeat time, ms (0 = off). Writing it restarts the
-/// node's heartbeat producer with the new period.
-pub(crate) const HEARTBEAT_TIME: Object = Object {
-    index: 0x1017,
-    name: "Producer heartbeat time",
-    kind: ObjectKind::Var,
-    subs: &[SubObject::rw(
-        0,
-        "Producer heartbeat time",
-        Value::U16(HEARTBEAT_TIME_MS),
-    )],
-};
+/// A device's table: the CiA 301 objects 0x1000..=0x1018 both nodes have
+/// (device type, error register, error history, SYNC and EMCY COB-IDs,
+/// name and versions, heartbeat time, identity), then `$rest`, the
+/// objects from 0x1400 on in index order. Callers import `Object`,
+/// `ObjectKind`, `SubObject`, `Value` and `var`.
+///
+/// * 0x1003: writing 0 to sub-index 0 clears the history.
+/// * 0x1005: the node consumes SYNC on 0x080.
+/// * 0x1014: EMCY on 0x080 + node id.
+/// * 0x1017: producer heartbeat time, ms (0 = off); a write restarts the
+///   heartbeat at the new period.
+macro_rules! device_table {
+    (
+        device_type: $device_type:expr,
+        name: $name:expr,
+        product_code: $product_code:expr,
+        serial_number: $serial_number:expr;
+        $($rest:expr),* $(,)?
+    ) => {
+        &[
+            var!(0x1000, SubObject::ro(0, "Device type", Value::U32($device_type))),
+            var!(0x1001, SubObject::ro(0, "Error register", Value::U8(0))),
+            Object {
+                index: 0x1003,
+                name: "Pre-defined error field",
+                kind: ObjectKind::Array,
+                subs: &[
+                    SubObject::rw(0, "Number of errors", Value::U8(0)),
+                    SubObject::ro(1, "Standard error field 1", Value::U32(0)),
+                    SubObject::ro(2, "Standard error field 2", Value::U32(0)),
+                    SubObject::ro(3, "Standard error field 3", Value::U32(0)),
+                    SubObject::ro(4, "Standard error field 4", Value::U32(0)),
+                    SubObject::ro(5, "Standard error field 5", Value::U32(0)),
+                    SubObject::ro(6, "Standard error field 6", Value::U32(0)),
+                    SubObject::ro(7, "Standard error field 7", Value::U32(0)),
+                    SubObject::ro(8, "Standard error field 8", Value::U32(0)),
+                ],
+            },
+            var!(0x1005, SubObject::ro(0, "COB-ID SYNC message", Value::U32(0x80))),
+            var!(0x1008, SubObject::constant(0, "Manufacturer device name", Value::Str($name))),
+            var!(
+                0x1009,
+                SubObject::constant(
+                    0,
+                    "Manufacturer hardware version",
+                    Value::Str($crate::canopen::devices::HARDWARE_VERSION)
+                )
+            ),
+            var!(
+                0x100A,
+                SubObject::constant(
+                    0,
+                    "Manufacturer software version",
+                    Value::Str($crate::canopen::devices::SOFTWARE_VERSION)
+                )
+            ),
+            var!(0x1014, SubObject::ro(0, "COB-ID EMCY", Value::U32(0x80)).plus_node_id()),
+            var!(
+                0x1017,
+                SubObject::rw(
+                    0,
+                    "Producer heartbeat time",
+                    Value::U16($crate::canopen::devices::HEARTBEAT_TIME_MS)
+                )
+            ),
+            Object {
+                index: 0x1018,
+                name: "Identity object",
+                kind: ObjectKind::Record,
+                subs: &[
+                    SubObject::ro(0, "Highest sub-index supported", Value::U8(4)),
+                    SubObject::ro(1, "Vendor-ID", Value::U32($crate::canopen::devices::VENDOR_ID)),
+                    SubObject::ro(2, "Product code", Value::U32($product_code)),
+                    SubObject::ro(3, "Revision number", Value::U32($crate::canopen::devices::REVISION)),
+                    SubObject::ro(4, "Serial number", Value::U32($serial_number)),
+                ],
+            },
+            $($rest),*
+        ]
+    };
+}
+pub(crate) use device_table;
 
 /// A TPDO communication parameter record (0x1800 + n): COB-ID
 /// `function_code` + node id (bit 30: no RTR), synchronous on every SYNC

@@ -15,11 +15,7 @@
 //! * TPDO1 (0x1800/0x1A00) maps 0x6004 and the manufacturer object 0x2011,
 //!   the SYNC counter the answer carries.
 
-use super::{
-    device_type, tpdo_communication, var, EMCY_COB_ID, ERROR_HISTORY, ERROR_REGISTER,
-    HARDWARE_VERSION_OBJECT, HEARTBEAT_TIME, REVISION, SOFTWARE_VERSION_OBJECT, SYNC_COB_ID,
-    VENDOR_ID,
-};
+use super::{device_table, device_type, tpdo_communication, var};
 use crate::canopen::od::{
     mapping_entry, sub_object_count_of, Object, ObjectKind, SubObject, Value,
 };
@@ -46,34 +42,11 @@ pub const POSITION_STEP_NM: u32 = 100;
 pub const TPDO1_MAPPING: [u32; 2] = [mapping_entry(0x6004, 0, 32), mapping_entry(0x2011, 0, 8)];
 
 /// The table, in index order.
-pub const OBJECTS: &[Object] = &[
-    var!(
-        0x1000,
-        SubObject::ro(0, "Device type", Value::U32(DEVICE_TYPE))
-    ),
-    ERROR_REGISTER,
-    ERROR_HISTORY,
-    SYNC_COB_ID,
-    var!(
-        0x1008,
-        SubObject::constant(0, "Manufacturer device name", Value::Str(DEVICE_NAME))
-    ),
-    HARDWARE_VERSION_OBJECT,
-    SOFTWARE_VERSION_OBJECT,
-    EMCY_COB_ID,
-    HEARTBEAT_TIME,
-    Object {
-        index: 0x1018,
-        name: "Identity object",
-        kind: ObjectKind::Record,
-        subs: &[
-            SubObject::ro(0, "Highest sub-index supported", Value::U8(4)),
-            SubObject::ro(1, "Vendor-ID", Value::U32(VENDOR_ID)),
-            SubObject::ro(2, "Product code", Value::U32(PRODUCT_CODE)),
-            SubObject::ro(3, "Revision number", Value::U32(REVISION)),
-            SubObject::ro(4, "Serial number", Value::U32(SERIAL_NUMBER)),
-        ],
-    },
+pub const OBJECTS: &[Object] = device_table! {
+    device_type: DEVICE_TYPE,
+    name: DEVICE_NAME,
+    product_code: PRODUCT_CODE,
+    serial_number: SERIAL_NUMBER;
     tpdo_communication!(0x1800, 0x180),
     Object {
         index: 0x1A00,
@@ -107,7 +80,7 @@ pub const OBJECTS: &[Object] = &[
             SubObject::constant(1, "Position step setting", Value::U32(POSITION_STEP_NM)),
         ],
     },
-];
+};
 
 /// The number of sub-objects: the `N` of the sensor's
 /// [`Dictionary`](crate::canopen::od::Dictionary).

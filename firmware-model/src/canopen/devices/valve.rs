@@ -29,11 +29,7 @@
 //! * Receive (command) timeout: 0x1400:05, the RPDO event timer, which
 //!   CiA 301 uses for RPDO deadline monitoring: 20 ms, 0 = off.
 
-use super::{
-    device_type, tpdo_communication, var, EMCY_COB_ID, ERROR_HISTORY, ERROR_REGISTER,
-    HARDWARE_VERSION_OBJECT, HEARTBEAT_TIME, REVISION, SOFTWARE_VERSION_OBJECT, SYNC_COB_ID,
-    VENDOR_ID,
-};
+use super::{device_table, device_type, tpdo_communication, var};
 use crate::canopen::od::{
     mapping_entry, sub_object_count_of, Object, ObjectKind, SubObject, Value,
 };
@@ -116,34 +112,11 @@ macro_rules! vpoc {
 }
 
 /// The table, in index order.
-pub const OBJECTS: &[Object] = &[
-    var!(
-        0x1000,
-        SubObject::ro(0, "Device type", Value::U32(DEVICE_TYPE))
-    ),
-    ERROR_REGISTER,
-    ERROR_HISTORY,
-    SYNC_COB_ID,
-    var!(
-        0x1008,
-        SubObject::constant(0, "Manufacturer device name", Value::Str(DEVICE_NAME))
-    ),
-    HARDWARE_VERSION_OBJECT,
-    SOFTWARE_VERSION_OBJECT,
-    EMCY_COB_ID,
-    HEARTBEAT_TIME,
-    Object {
-        index: 0x1018,
-        name: "Identity object",
-        kind: ObjectKind::Record,
-        subs: &[
-            SubObject::ro(0, "Highest sub-index supported", Value::U8(4)),
-            SubObject::ro(1, "Vendor-ID", Value::U32(VENDOR_ID)),
-            SubObject::ro(2, "Product code", Value::U32(PRODUCT_CODE)),
-            SubObject::ro(3, "Revision number", Value::U32(REVISION)),
-            SubObject::ro(4, "Serial number", Value::U32(SERIAL_NUMBER)),
-        ],
-    },
+pub const OBJECTS: &[Object] = device_table! {
+    device_type: DEVICE_TYPE,
+    name: DEVICE_NAME,
+    product_code: PRODUCT_CODE,
+    serial_number: SERIAL_NUMBER;
     Object {
         index: 0x1400,
         name: "RPDO communication parameter",
@@ -230,7 +203,7 @@ pub const OBJECTS: &[Object] = &[
         "Spool position actual value",
         SubObject::ro(1, "Actual value", Value::I16(0)).mappable()
     ),
-];
+};
 
 /// The number of sub-objects: the `N` of the valve's
 /// [`Dictionary`](crate::canopen::od::Dictionary).
