@@ -4,8 +4,15 @@
 //!
 //! Nothing else in the crate knows a start bit, a size, a factor or a COB-ID
 //! offset: the typed codec ([`super::Codec`]) and the bus-load budget
-//! ([`super::bus_load`]) read them from here.
+//! ([`super::bus_load`]) read them from here. This module has the types of
+//! the table and the list [`MESSAGES`]; each message's entry sits in its
+//! own module beside its typed form and codec ([`super::message`]),
+//! re-exported here as `layout::valve_command::CURRENT_SETPOINT` etc.
 
+pub use super::message::{
+    actuator_position, controller_status, emcy, heartbeat, position_setpoint, sync, valve_command,
+    valve_pressures, valve_status,
+};
 use super::{EmitError, NodeIds, NodeRole, ParseError};
 
 /// Byte order of a signal. CANopen (CiA 301) packs every multi-byte value
@@ -263,6 +270,16 @@ impl MessageLayout {
         }
     }
 
+    /// The node whose id forms the COB-ID of a node-addressed message
+    /// ([`CobId::Node`]); `None` for a fixed id and for messages that every
+    /// node sends.
+    pub const fn addressed_node(&self) -> Option<NodeRole> {
+        match self.cob_id {
+            CobId::Node { node, .. } => Some(node),
+            CobId::Fixed(_) | CobId::EveryNode { .. } => None,
+        }
+    }
+
     /// The signal called `name`, if this message has one.
     pub fn signal(&self, name: &str) -> Option<&'static SignalLayout> {
         self.signals.iter().find(|s| s.name == name)
@@ -285,7 +302,7 @@ pub mod function_code {
     pub const HEARTBEAT: u16 = 0x700;
 }
 
-const fn unsigned(
+pub(super) const fn unsigned(
     name: &'static str,
     start_bit: u8,
     size: u8,
@@ -307,12 +324,12 @@ const fn unsigned(
 }
 
 /// SYNC counter field (1..=240) at `start_bit`.
-const fn sync_counter(start_bit: u8) -> SignalLayout {
+pub(super) const fn sync_counter(start_bit: u8) -> SignalLayout {
     unsigned("sync_counter", start_bit, 8, 1, 240)
 }
 
 /// A position in metres, 0.1 µm per count, ±10 m, as an INTEGER32.
-const fn position_m(name: &'static str, start_bit: u8) -> SignalLayout {
+pub(super) const fn position_m(name: &'static str, start_bit: u8) -> SignalLayout {
     SignalLayout {
         name,
         start_bit,
@@ -329,7 +346,7 @@ const fn position_m(name: &'static str, start_bit: u8) -> SignalLayout {
 
 /// A gauge pressure in pascals: 1 kPa per count from −100 kPa (vacuum) to
 /// 65.435 MPa, as an UNSIGNED16.
-const fn pressure_pa(name: &'static str, start_bit: u8) -> SignalLayout {
+pub(super) const fn pressure_pa(name: &'static str, start_bit: u8) -> SignalLayout {
     SignalLayout {
         name,
         start_bit,
@@ -342,250 +359,6 @@ const fn pressure_pa(name: &'static str, start_bit: u8) -> SignalLayout {
         raw_max: 65_535,
         unit: "Pa",
     }
-}
-
-/// `sync` (0x080): the SYNC counter.
-pub mod sync {
-    use super::*;
-    /// `sync_counter`: 1..=240.
-    pub const SYNC_COUNTER: SignalLayout = sync_counter(0);
-    /// The message.
-    pub const MESSAGE: MessageLayout = MessageLayout {
-        kind: MessageKind::Sync,
-        name: "sync",
-        cob_id: CobId::Fixed(function_code::SYNC_EMCY),
-        sender: Sender::Node(NodeRole::Controller),
-        len: 1,
-        signals: &[SYNC_COUNTER],
-    };
-}
-
-/// `valve_command` (RPDO1 of the valve).
-pub mod valve_command {
-    use super::*;
-    /// `control_word`: CiA 408-style bits, see
-    /// [`ControlWord`](crate::protocol::ControlWord).
-    pub const CONTROL_WORD: SignalLayout = unsigned("control_word", 0, 16, 0, 0xFFFF);
-    /// `current_setpoint`: torque-motor current, 1 µA per count, ±1 A.
-    pub const CURRENT_SETPOINT: SignalLayout = SignalLayout {
-        name: "current_setpoint",
-        start_bit: 16,
-        size: 32,
-        byte_order: ByteOrder::LittleEndian,
-        signed: true,
-        factor: 1e-6,
-        offset: 0.0,
-        raw_min: -1_000_000,
-        raw_max: 1_000_000,
-        unit: "A",
-    };
-    /// `sync_counter` of the cycle the command belongs to.
-    pub const SYNC_COUNTER: SignalLayout = sync_counter(48);
-    /// The message.
-    pub const MESSAGE: MessageLayout = MessageLayout {
-        kind: MessageKind::ValveCommand,
-        name: "valve_command",
-        cob_id: CobId::Node {
-            function_code: function_code::RPDO1,
-            node: NodeRole::Valve,
-        },
-        sender: Sender::Node(NodeRole::Controller),
-        len: 7,
-        signals: &[CONTROL_WORD, CURRENT_SETPOINT, SYNC_COUNTER],
-    };
-}
-
-/// `valve_status` (TPDO1 of the valve).
-pub mod valve_status {
-    use super::*;
-    /// `status_word`: CiA 408-style bits, see
-    /// [`StatusWord`](crate::protocol::StatusWord).
-    pub const STATUS_WORD: SignalLayout = unsigned("status_word", 0, 16, 0, 0xFFFF);
-    /// `spool_position`: 0.1 µm per count, ±10 mm.
-    pub const SPOOL_POSITION: SignalLayout = SignalLayout {
-        name: "spool_position",
-        start_bit: 16,
-        size: 32,
-        byte_order: ByteOrder::LittleEndian,
-        signed: true,
-        factor: 1e-7,
-        offset: 0.0,
-        raw_min: -100_000,
-        raw_max: 100_000,
-        unit: "m",
-    };
-    /// `sync_counter` of the SYNC answered.
-    pub const SYNC_COUNTER: SignalLayout = sync_counter(48);
-    /// The message.
-    pub const MESSAGE: MessageLayout = MessageLayout {
-        kind: MessageKind::ValveStatus,
-        name: "valve_status",
-        cob_id: CobId::Node {
-            function_code: function_code::TPDO1,
-            node: NodeRole::Valve,
-        },
-        sender: Sender::Node(NodeRole::Valve),
-        len: 7,
-        signals: &[STATUS_WORD, SPOOL_POSITION, SYNC_COUNTER],
-    };
-}
-
-/// `actuator_position` (TPDO1 of the sensor).
-pub mod actuator_position {
-    use super::*;
-    /// `position`: 0.1 µm per count, ±10 m.
-    pub const POSITION: SignalLayout = position_m("position", 0);
-    /// `sync_counter` of the SYNC answered.
-    pub const SYNC_COUNTER: SignalLayout = sync_counter(32);
-    /// The message.
-    pub const MESSAGE: MessageLayout = MessageLayout {
-        kind: MessageKind::ActuatorPosition,
-        name: "actuator_position",
-        cob_id: CobId::Node {
-            function_code: function_code::TPDO1,
-            node: NodeRole::Sensor,
-        },
-        sender: Sender::Node(NodeRole::Sensor),
-        len: 5,
-        signals: &[POSITION, SYNC_COUNTER],
-    };
-}
-
-/// `valve_pressures` (TPDO2 of the valve).
-pub mod valve_pressures {
-    use super::*;
-    /// `supply_pressure`.
-    pub const SUPPLY_PRESSURE: SignalLayout = pressure_pa("supply_pressure", 0);
-    /// `pressure_a`: chamber A.
-    pub const PRESSURE_A: SignalLayout = pressure_pa("pressure_a", 16);
-    /// `pressure_b`: chamber B.
-    pub const PRESSURE_B: SignalLayout = pressure_pa("pressure_b", 32);
-    /// The message.
-    pub const MESSAGE: MessageLayout = MessageLayout {
-        kind: MessageKind::ValvePressures,
-        name: "valve_pressures",
-        cob_id: CobId::Node {
-            function_code: function_code::TPDO2,
-            node: NodeRole::Valve,
-        },
-        sender: Sender::Node(NodeRole::Valve),
-        len: 6,
-        signals: &[SUPPLY_PRESSURE, PRESSURE_A, PRESSURE_B],
-    };
-}
-
-/// `position_setpoint` (RPDO2 of the controller).
-pub mod position_setpoint {
-    use super::*;
-    /// `position`: the reference, 0.1 µm per count, ±10 m.
-    pub const POSITION: SignalLayout = position_m("position", 0);
-    /// The message.
-    pub const MESSAGE: MessageLayout = MessageLayout {
-        kind: MessageKind::PositionSetpoint,
-        name: "position_setpoint",
-        cob_id: CobId::Node {
-            function_code: function_code::RPDO2,
-            node: NodeRole::Controller,
-        },
-        sender: Sender::TestAutomation,
-        len: 4,
-        signals: &[POSITION],
-    };
-}
-
-/// `controller_status` (TPDO1 of the controller).
-pub mod controller_status {
-    use super::*;
-    /// `state`: [`ControllerState`](crate::protocol::ControllerState), 0..=4.
-    pub const STATE: SignalLayout = unsigned("state", 0, 8, 0, 4);
-    /// `fault_code`: an EMCY error code, 0 when none.
-    pub const FAULT_CODE: SignalLayout = unsigned("fault_code", 8, 16, 0, 0xFFFF);
-    /// `scheduled_gain`: A/m, 0.01 A/m per count.
-    pub const SCHEDULED_GAIN: SignalLayout = SignalLayout {
-        name: "scheduled_gain",
-        start_bit: 24,
-        size: 16,
-        byte_order: ByteOrder::LittleEndian,
-        signed: false,
-        factor: 0.01,
-        offset: 0.0,
-        raw_min: 0,
-        raw_max: 0xFFFF,
-        unit: "A/m",
-    };
-    /// `dither_m_omega`: the paper's mΩ, 0.001 per count.
-    pub const DITHER_M_OMEGA: SignalLayout = SignalLayout {
-        name: "dither_m_omega",
-        start_bit: 40,
-        size: 16,
-        byte_order: ByteOrder::LittleEndian,
-        signed: false,
-        factor: 0.001,
-        offset: 0.0,
-        raw_min: 0,
-        raw_max: 0xFFFF,
-        unit: "",
-    };
-    /// `loop_overruns`: count modulo 256.
-    pub const LOOP_OVERRUNS: SignalLayout = unsigned("loop_overruns", 56, 8, 0, 0xFF);
-    /// The message.
-    pub const MESSAGE: MessageLayout = MessageLayout {
-        kind: MessageKind::ControllerStatus,
-        name: "controller_status",
-        cob_id: CobId::Node {
-            function_code: function_code::TPDO1,
-            node: NodeRole::Controller,
-        },
-        sender: Sender::Node(NodeRole::Controller),
-        len: 8,
-        signals: &[
-            STATE,
-            FAULT_CODE,
-            SCHEDULED_GAIN,
-            DITHER_M_OMEGA,
-            LOOP_OVERRUNS,
-        ],
-    };
-}
-
-/// `heartbeat_{node}` (0x700 + node id).
-pub mod heartbeat {
-    use super::*;
-    /// `nmt_state`: [`NmtState`](crate::protocol::NmtState).
-    pub const NMT_STATE: SignalLayout = unsigned("nmt_state", 0, 8, 0, 127);
-    /// The message.
-    pub const MESSAGE: MessageLayout = MessageLayout {
-        kind: MessageKind::Heartbeat,
-        name: "heartbeat",
-        cob_id: CobId::EveryNode {
-            function_code: function_code::HEARTBEAT,
-        },
-        sender: Sender::AddressedNode,
-        len: 1,
-        signals: &[NMT_STATE],
-    };
-}
-
-/// `emcy_{node}` (0x080 + node id), CiA 301 layout.
-pub mod emcy {
-    use super::*;
-    /// `error_code`: [`EmcyCode`](crate::protocol::EmcyCode).
-    pub const ERROR_CODE: SignalLayout = unsigned("error_code", 0, 16, 0, 0xFFFF);
-    /// `error_register`: [`ErrorRegister`](crate::protocol::ErrorRegister).
-    pub const ERROR_REGISTER: SignalLayout = unsigned("error_register", 16, 8, 0, 0xFF);
-    /// `vendor_data`: five manufacturer-specific bytes.
-    pub const VENDOR_DATA: SignalLayout = unsigned("vendor_data", 24, 40, 0, 0xFF_FFFF_FFFF);
-    /// The message.
-    pub const MESSAGE: MessageLayout = MessageLayout {
-        kind: MessageKind::Emcy,
-        name: "emcy",
-        cob_id: CobId::EveryNode {
-            function_code: function_code::SYNC_EMCY,
-        },
-        sender: Sender::AddressedNode,
-        len: 8,
-        signals: &[ERROR_CODE, ERROR_REGISTER, VENDOR_DATA],
-    };
 }
 
 /// Every message of the protocol.

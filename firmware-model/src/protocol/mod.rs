@@ -48,290 +48,66 @@
 //! | `position_setpoint` | 0x300 + controller (RPDO2) | test automation |
 //! | `heartbeat_{node}` | 0x700 + node | each node |
 //!
+//! # One module per message
+//!
+//! Each message has its own module under [`message`] (re-exported as
+//! [`layout`]`::valve_command` …): its layout entry, its typed struct and
+//! its [`MessageRepr`] impl (`decode`/`encode`, like smoltcp's `Repr`).
+//! The [`Codec`] looks the id up in the table and dispatches; ids and
+//! roles come from the layout. Messages whose field types hold only
+//! encodable values ([`SyncObject`], [`Heartbeat`]) emit infallibly.
+//!
 //! # Using it
 //!
 //! ```
 //! use firmware_model::protocol::*;
 //!
 //! let codec = Codec::new(NodeIds::DEFAULT);
-//! let cmd = Message::ValveCommand(ValveCommand {
+//! let cmd = ValveCommand {
 //!     control_word: ControlWord::ACTIVE,
 //!     current_setpoint_a: 0.0125,
 //!     sync_counter: SyncCounter::FIRST,
-//! });
-//! let frame = codec.emit(&cmd)?;
+//! };
+//! let frame = codec.emit_repr(&cmd)?;
 //! assert_eq!(frame.id(), 0x210);
-//! assert_eq!(codec.parse(frame.id(), frame.data())?, cmd);
+//! assert_eq!(codec.parse(frame.id(), frame.data())?, Message::ValveCommand(cmd));
+//! // The same through the enum of every message.
+//! assert_eq!(codec.emit(&Message::ValveCommand(cmd))?, frame);
+//! // A SYNC cannot fail to encode: its error type is `Infallible`.
+//! let Ok(sync) = codec.emit_repr(&SyncObject { counter: SyncCounter::FIRST });
+//! assert_eq!((sync.id(), sync.data()), (0x080, &[1u8][..]));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
 pub mod bus_load;
+mod error;
 mod frame;
 pub mod layout;
-mod messages;
+pub mod message;
+mod node;
 pub mod sequence;
+mod words;
 
+pub use error::{EmitError, ParseError};
 pub use frame::Frame;
 pub use layout::{MessageKind, MessageLayout, SignalLayout};
-pub use messages::{
-    ActuatorPosition, ControlWord, ControllerState, ControllerStatus, Emcy, EmcyCode,
-    ErrorRegister, Heartbeat, Message, NmtState, PositionSetpoint, StatusWord, SyncObject,
-    ValveCommand, ValvePressures, ValveState, ValveStatus,
+pub use message::{
+    visit_messages, ActuatorPosition, ControllerStatus, Emcy, Heartbeat, Message, MessageRepr,
+    MessageVisitor, PositionSetpoint, SyncObject, ValveCommand, ValvePressures, ValveStatus,
 };
+pub use node::{NodeIdError, NodeIds, NodeRole};
 pub use sequence::{classify, Freshness, FreshnessTracker, SyncCounter};
+pub use words::{
+    ControlWord, ControllerState, EmcyCode, ErrorRegister, NmtState, StatusWord, ValveState,
+};
 
 use embedded_can::{Id, StandardId};
-use thiserror::Error;
-
-/// The three CANopen nodes of the product.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum NodeRole {
-    /// servod: SYNC producer and position controller.
-    Controller,
-    /// The servo valve.
-    Valve,
-    /// The actuator position sensor.
-    Sensor,
-}
-
-impl NodeRole {
-    /// Every role.
-    pub const ALL: [NodeRole; 3] = [NodeRole::Controller, NodeRole::Valve, NodeRole::Sensor];
-
-    /// The node's name in the DBC (`BU_`), also the suffix of its heartbeat
-    /// and EMCY messages.
-    pub const fn dbc_name(self) -> &'static str {
-        match self {
-            NodeRole::Controller => "controller",
-            NodeRole::Valve => "valve",
-            NodeRole::Sensor => "sensor",
-        }
-    }
-}
-
-/// CANopen node ids (1..=127, pairwise distinct) of the three nodes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
-pub struct NodeIds {
-    controller: u8,
-    valve: u8,
-    sensor: u8,
-}
-
-/// Why a [`NodeIds`] was rejected.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
-pub enum NodeIdError {
-    /// A node id outside CANopen's 1..=127.
-    #[error("{} node id {id} is outside 1..=127", role.dbc_name())]
-    OutOfRange {
-        /// Whose id.
-        role: NodeRole,
-        /// The rejected id.
-        id: u8,
-    },
-    /// Two nodes share an id, so their PDOs, EMCYs and heartbeats collide.
-    #[error("{} and {} share node id {id}", a.dbc_name(), b.dbc_name())]
-    Duplicate {
-        /// One node.
-        a: NodeRole,
-        /// The other.
-        b: NodeRole,
-        /// The shared id.
-        id: u8,
-    },
-}
-
-impl NodeIds {
-    /// The defaults, shared by servod and hil-sim so that they work together
-    /// unconfigured, and used for the ids in `servo.dbc`: controller 0x01,
-    /// valve 0x10, sensor 0x20.
-    pub const DEFAULT: NodeIds = NodeIds {
-        controller: 0x01,
-        valve: 0x10,
-        sensor: 0x20,
-    };
-
-    /// Checks and bundles the three node ids.
-    pub const fn new(controller: u8, valve: u8, sensor: u8) -> Result<NodeIds, NodeIdError> {
-        let ids = NodeIds {
-            controller,
-            valve,
-            sensor,
-        };
-        match ids.validate() {
-            Ok(()) => Ok(ids),
-            Err(e) => Err(e),
-        }
-    }
-
-    /// Checks the invariants (for a deserialized value).
-    pub const fn validate(&self) -> Result<(), NodeIdError> {
-        let all = [
-            (NodeRole::Controller, self.controller),
-            (NodeRole::Valve, self.valve),
-            (NodeRole::Sensor, self.sensor),
-        ];
-        let mut i = 0;
-        while i < all.len() {
-            let (role, id) = all[i];
-            if id == 0 || id > 127 {
-                return Err(NodeIdError::OutOfRange { role, id });
-            }
-            let mut j = 0;
-            while j < i {
-                if all[j].1 == id {
-                    return Err(NodeIdError::Duplicate {
-                        a: all[j].0,
-                        b: role,
-                        id,
-                    });
-                }
-                j += 1;
-            }
-            i += 1;
-        }
-        Ok(())
-    }
-
-    /// The id of `role`.
-    pub const fn get(&self, role: NodeRole) -> u8 {
-        match role {
-            NodeRole::Controller => self.controller,
-            NodeRole::Valve => self.valve,
-            NodeRole::Sensor => self.sensor,
-        }
-    }
-
-    /// The controller's node id.
-    pub const fn controller(&self) -> u8 {
-        self.controller
-    }
-
-    /// The valve's node id.
-    pub const fn valve(&self) -> u8 {
-        self.valve
-    }
-
-    /// The position sensor's node id.
-    pub const fn sensor(&self) -> u8 {
-        self.sensor
-    }
-
-    /// The role whose node id is `id`, if any.
-    pub fn role_of(&self, id: u8) -> Option<NodeRole> {
-        NodeRole::ALL.into_iter().find(|r| self.get(*r) == id)
-    }
-}
-
-impl Default for NodeIds {
-    fn default() -> Self {
-        NodeIds::DEFAULT
-    }
-}
-
-/// Why a received frame was rejected. Each cause has its own variant.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
-pub enum ParseError {
-    /// No message of the protocol has this 11-bit id (with the configured
-    /// node ids); also any id above 0x7FF.
-    #[error("unknown CAN id {id:#05x}")]
-    UnknownId {
-        /// The id received.
-        id: u16,
-    },
-    /// A 29-bit id: the protocol uses 11-bit ids only.
-    #[error("extended CAN id {id:#010x}: the protocol uses 11-bit ids")]
-    ExtendedId {
-        /// The id received.
-        id: u32,
-    },
-    /// A remote (RTR) frame: the protocol uses none.
-    #[error("remote frame on id {id:#05x}")]
-    RemoteFrame {
-        /// The id received (standard ids as is, extended ids too).
-        id: u32,
-    },
-    /// A known id with the wrong number of data bytes.
-    #[error("`{message}` has {expected} data bytes, got {actual}")]
-    WrongLength {
-        /// The message the id belongs to.
-        message: &'static str,
-        /// Its length.
-        expected: u8,
-        /// The length received.
-        actual: usize,
-    },
-    /// A raw value outside the signal's range (or not one of its
-    /// enumerated values).
-    #[error("`{message}.{signal}` has out-of-range raw value {raw}")]
-    OutOfRange {
-        /// The message.
-        message: &'static str,
-        /// The signal.
-        signal: &'static str,
-        /// The raw value received.
-        raw: i64,
-    },
-    /// Reserved bits of a bit-field signal are set.
-    #[error("`{message}.{signal}` has reserved bits {bits:#x} set")]
-    ReservedBits {
-        /// The message.
-        message: &'static str,
-        /// The signal.
-        signal: &'static str,
-        /// The reserved bits that were set.
-        bits: u64,
-    },
-}
-
-/// Why a message could not be put into a frame. Each names the signal.
-#[derive(Debug, Clone, Copy, PartialEq, Error)]
-pub enum EmitError {
-    /// The value is NaN or infinite.
-    #[error("`{message}.{signal}` must be finite")]
-    NotFinite {
-        /// The message.
-        message: &'static str,
-        /// The signal.
-        signal: &'static str,
-    },
-    /// The value is outside the signal's range.
-    #[error("`{message}.{signal}` value {value} is out of range")]
-    OutOfRange {
-        /// The message.
-        message: &'static str,
-        /// The signal.
-        signal: &'static str,
-        /// The rejected value (physical units).
-        value: f64,
-    },
-    /// Reserved bits of a bit-field signal are set.
-    #[error("`{message}.{signal}` has reserved bits {bits:#x} set")]
-    ReservedBits {
-        /// The message.
-        message: &'static str,
-        /// The signal.
-        signal: &'static str,
-        /// The reserved bits that were set.
-        bits: u64,
-    },
-}
 
 /// The codec: parses frames into [`Message`]s and emits them, for one set
 /// of [`NodeIds`]. It holds no state and never allocates or panics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Codec {
     nodes: NodeIds,
-}
-
-/// Raw value as the unsigned integer type of an in-range field.
-///
-/// Only used on values that `SignalLayout::decode_raw` range-checked
-/// against a layout whose `raw_min..=raw_max` fits the target type, so the
-/// conversion is exact; the fallback is never taken.
-fn narrow<T: TryFrom<i64> + Default>(raw: i64) -> T {
-    T::try_from(raw).unwrap_or_default()
 }
 
 impl Codec {
@@ -392,226 +168,31 @@ impl Codec {
     /// Parses the data frame with 11-bit `id` and payload `data`.
     pub fn parse(&self, id: u16, data: &[u8]) -> Result<Message, ParseError> {
         let (m, node) = self.lookup(id).ok_or(ParseError::UnknownId { id })?;
-        if data.len() != usize::from(m.len) {
-            return Err(ParseError::WrongLength {
-                message: m.name,
-                expected: m.len,
-                actual: data.len(),
-            });
-        }
-        let mut d = [0u8; 8];
-        d[..data.len()].copy_from_slice(data);
-        let name = m.name;
-        let counter = |s: &SignalLayout| -> Result<SyncCounter, ParseError> {
-            let raw = s.decode_raw(name, &d)?;
-            SyncCounter::new(narrow(raw)).ok_or(ParseError::OutOfRange {
-                message: name,
-                signal: s.name,
-                raw,
-            })
-        };
-        let reserved = |s: &SignalLayout, bits: u64| -> Result<(), ParseError> {
-            if bits != 0 {
-                Err(ParseError::ReservedBits {
-                    message: name,
-                    signal: s.name,
-                    bits,
-                })
-            } else {
-                Ok(())
-            }
-        };
-        Ok(match m.kind {
-            MessageKind::Sync => {
-                use layout::sync::*;
-                Message::Sync(SyncObject {
-                    counter: counter(&SYNC_COUNTER)?,
-                })
-            }
-            MessageKind::ValveCommand => {
-                use layout::valve_command::*;
-                let cw = ControlWord(narrow(CONTROL_WORD.decode_raw(name, &d)?));
-                reserved(&CONTROL_WORD, u64::from(cw.reserved_bits()))?;
-                Message::ValveCommand(ValveCommand {
-                    control_word: cw,
-                    current_setpoint_a: CURRENT_SETPOINT.decode(name, &d)?,
-                    sync_counter: counter(&SYNC_COUNTER)?,
-                })
-            }
-            MessageKind::ValveStatus => {
-                use layout::valve_status::*;
-                let sw = StatusWord(narrow(STATUS_WORD.decode_raw(name, &d)?));
-                reserved(&STATUS_WORD, u64::from(sw.reserved_bits()))?;
-                Message::ValveStatus(ValveStatus {
-                    status_word: sw,
-                    spool_position_m: SPOOL_POSITION.decode(name, &d)?,
-                    sync_counter: counter(&SYNC_COUNTER)?,
-                })
-            }
-            MessageKind::ActuatorPosition => {
-                use layout::actuator_position::*;
-                Message::ActuatorPosition(ActuatorPosition {
-                    position_m: POSITION.decode(name, &d)?,
-                    sync_counter: counter(&SYNC_COUNTER)?,
-                })
-            }
-            MessageKind::ValvePressures => {
-                use layout::valve_pressures::*;
-                Message::ValvePressures(ValvePressures {
-                    supply_pressure_pa: SUPPLY_PRESSURE.decode(name, &d)?,
-                    pressure_a_pa: PRESSURE_A.decode(name, &d)?,
-                    pressure_b_pa: PRESSURE_B.decode(name, &d)?,
-                })
-            }
-            MessageKind::PositionSetpoint => {
-                use layout::position_setpoint::*;
-                Message::PositionSetpoint(PositionSetpoint {
-                    position_m: POSITION.decode(name, &d)?,
-                })
-            }
-            MessageKind::ControllerStatus => {
-                use layout::controller_status::*;
-                let raw = STATE.decode_raw(name, &d)?;
-                let state =
-                    ControllerState::from_raw(narrow(raw)).ok_or(ParseError::OutOfRange {
-                        message: name,
-                        signal: STATE.name,
-                        raw,
-                    })?;
-                Message::ControllerStatus(ControllerStatus {
-                    state,
-                    fault_code: EmcyCode(narrow(FAULT_CODE.decode_raw(name, &d)?)),
-                    scheduled_gain_a_per_m: SCHEDULED_GAIN.decode(name, &d)?,
-                    dither_m_omega: DITHER_M_OMEGA.decode(name, &d)?,
-                    loop_overruns: narrow(LOOP_OVERRUNS.decode_raw(name, &d)?),
-                })
-            }
-            MessageKind::Heartbeat => {
-                use layout::heartbeat::*;
-                let raw = NMT_STATE.decode_raw(name, &d)?;
-                let state = NmtState::from_raw(narrow(raw)).ok_or(ParseError::OutOfRange {
-                    message: name,
-                    signal: NMT_STATE.name,
-                    raw,
-                })?;
-                Message::Heartbeat(Heartbeat { node, state })
-            }
-            MessageKind::Emcy => {
-                use layout::emcy::*;
-                let register = ErrorRegister(narrow(ERROR_REGISTER.decode_raw(name, &d)?));
-                reserved(
-                    &ERROR_REGISTER,
-                    u64::from(register.0 & ErrorRegister::RESERVED_MASK),
-                )?;
-                let vendor = VENDOR_DATA.decode_raw(name, &d)?.to_le_bytes();
-                Message::Emcy(Emcy {
-                    node,
-                    error_code: EmcyCode(narrow(ERROR_CODE.decode_raw(name, &d)?)),
-                    error_register: register,
-                    vendor_data: [vendor[0], vendor[1], vendor[2], vendor[3], vendor[4]],
-                })
-            }
-        })
+        Message::parse(m.kind, node, data)
     }
 
-    /// Puts `message` into a frame with the configured node ids.
+    /// Puts one message into a frame with the configured node ids; the
+    /// error type is the message's own (`Infallible` for [`SyncObject`]
+    /// and [`Heartbeat`]).
+    pub fn emit_repr<M: MessageRepr>(&self, message: &M) -> Result<Frame, M::EmitError> {
+        let mut d = [0u8; 8];
+        message.encode(&mut d)?;
+        Ok(self.frame(M::LAYOUT, message.node(), d))
+    }
+
+    /// Puts any `message` into a frame with the configured node ids.
     pub fn emit(&self, message: &Message) -> Result<Frame, EmitError> {
         let mut d = [0u8; 8];
-        let (m, node): (&MessageLayout, NodeRole) = match message {
-            Message::Sync(s) => {
-                use layout::sync::*;
-                SYNC_COUNTER.encode_raw(MESSAGE.name, i64::from(s.counter.get()), &mut d)?;
-                (&MESSAGE, NodeRole::Controller)
-            }
-            Message::ValveCommand(c) => {
-                use layout::valve_command::*;
-                let name = MESSAGE.name;
-                let reserved = c.control_word.reserved_bits();
-                if reserved != 0 {
-                    return Err(EmitError::ReservedBits {
-                        message: name,
-                        signal: CONTROL_WORD.name,
-                        bits: u64::from(reserved),
-                    });
-                }
-                CONTROL_WORD.encode_raw(name, i64::from(c.control_word.0), &mut d)?;
-                CURRENT_SETPOINT.encode(name, c.current_setpoint_a, &mut d)?;
-                SYNC_COUNTER.encode_raw(name, i64::from(c.sync_counter.get()), &mut d)?;
-                (&MESSAGE, NodeRole::Valve)
-            }
-            Message::ValveStatus(s) => {
-                use layout::valve_status::*;
-                let name = MESSAGE.name;
-                let reserved = s.status_word.reserved_bits();
-                if reserved != 0 {
-                    return Err(EmitError::ReservedBits {
-                        message: name,
-                        signal: STATUS_WORD.name,
-                        bits: u64::from(reserved),
-                    });
-                }
-                STATUS_WORD.encode_raw(name, i64::from(s.status_word.0), &mut d)?;
-                SPOOL_POSITION.encode(name, s.spool_position_m, &mut d)?;
-                SYNC_COUNTER.encode_raw(name, i64::from(s.sync_counter.get()), &mut d)?;
-                (&MESSAGE, NodeRole::Valve)
-            }
-            Message::ActuatorPosition(p) => {
-                use layout::actuator_position::*;
-                POSITION.encode(MESSAGE.name, p.position_m, &mut d)?;
-                SYNC_COUNTER.encode_raw(MESSAGE.name, i64::from(p.sync_counter.get()), &mut d)?;
-                (&MESSAGE, NodeRole::Sensor)
-            }
-            Message::ValvePressures(p) => {
-                use layout::valve_pressures::*;
-                SUPPLY_PRESSURE.encode(MESSAGE.name, p.supply_pressure_pa, &mut d)?;
-                PRESSURE_A.encode(MESSAGE.name, p.pressure_a_pa, &mut d)?;
-                PRESSURE_B.encode(MESSAGE.name, p.pressure_b_pa, &mut d)?;
-                (&MESSAGE, NodeRole::Valve)
-            }
-            Message::PositionSetpoint(p) => {
-                use layout::position_setpoint::*;
-                POSITION.encode(MESSAGE.name, p.position_m, &mut d)?;
-                (&MESSAGE, NodeRole::Controller)
-            }
-            Message::ControllerStatus(s) => {
-                use layout::controller_status::*;
-                let name = MESSAGE.name;
-                STATE.encode_raw(name, i64::from(s.state.raw()), &mut d)?;
-                FAULT_CODE.encode_raw(name, i64::from(s.fault_code.0), &mut d)?;
-                SCHEDULED_GAIN.encode(name, s.scheduled_gain_a_per_m, &mut d)?;
-                DITHER_M_OMEGA.encode(name, s.dither_m_omega, &mut d)?;
-                LOOP_OVERRUNS.encode_raw(name, i64::from(s.loop_overruns), &mut d)?;
-                (&MESSAGE, NodeRole::Controller)
-            }
-            Message::Heartbeat(h) => {
-                use layout::heartbeat::*;
-                NMT_STATE.encode_raw(MESSAGE.name, i64::from(h.state.raw()), &mut d)?;
-                (&MESSAGE, h.node)
-            }
-            Message::Emcy(e) => {
-                use layout::emcy::*;
-                let name = MESSAGE.name;
-                let reserved = e.error_register.0 & ErrorRegister::RESERVED_MASK;
-                if reserved != 0 {
-                    return Err(EmitError::ReservedBits {
-                        message: name,
-                        signal: ERROR_REGISTER.name,
-                        bits: u64::from(reserved),
-                    });
-                }
-                ERROR_CODE.encode_raw(name, i64::from(e.error_code.0), &mut d)?;
-                ERROR_REGISTER.encode_raw(name, i64::from(e.error_register.0), &mut d)?;
-                let v = e.vendor_data;
-                let vendor = i64::from_le_bytes([v[0], v[1], v[2], v[3], v[4], 0, 0, 0]);
-                VENDOR_DATA.encode_raw(name, vendor, &mut d)?;
-                (&MESSAGE, e.node)
-            }
-        };
+        message.encode(&mut d)?;
+        Ok(self.frame(message.layout(), message.node(), d))
+    }
+
+    fn frame(&self, m: &MessageLayout, node: NodeRole, data: [u8; 8]) -> Frame {
         let id = m.id(&self.nodes, node);
         // NodeIds keeps every node id in 1..=127, and the largest function
         // code is 0x700, so every id is at most 0x77F and fits 11 bits.
         let id = StandardId::new(id).unwrap_or(StandardId::MAX);
-        Ok(Frame::from_parts(id, m.len, d))
+        Frame::from_parts(id, m.len, data)
     }
 }
 
