@@ -80,6 +80,17 @@ impl SignalLayout {
         self.physical(self.raw_max)
     }
 
+    /// `value` limited to [`SignalLayout::min`]..=[`SignalLayout::max`], for
+    /// a value that saturates on the wire (a status figure). NaN stays
+    /// NaN, and encoding it is then [`EmitError::NotFinite`].
+    pub fn clamp(&self, value: f64) -> f64 {
+        if value.is_nan() {
+            value
+        } else {
+            value.clamp(self.min(), self.max())
+        }
+    }
+
     fn mask(&self) -> u64 {
         if self.size >= 64 {
             u64::MAX

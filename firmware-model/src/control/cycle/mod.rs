@@ -6,11 +6,12 @@ use crate::control::dither_signal;
 use crate::control::law::{self, LawInput};
 use crate::control::reference::Reference;
 use crate::control::schedule::Schedule;
-use crate::control::supervisor::{Observations, State, Supervisor};
+use crate::control::supervisor::{Decision, Observations, State, Supervisor};
+use crate::protocol::layout::controller_status::{DITHER_M_OMEGA, SCHEDULED_GAIN};
 use crate::protocol::{
-    Codec, ControlWord, ControllerStatus, Emcy, EmcyCode, ErrorRegister, Frame, Freshness,
-    FreshnessTracker, Heartbeat, Message, NmtState, NodeIds, NodeRole, ParseError, StatusWord,
-    SyncCounter, SyncObject, ValveCommand,
+    Codec, ControlWord, ControllerStatus, Emcy, EmcyCode, EmitError, ErrorRegister, Frame,
+    Freshness, FreshnessTracker, Heartbeat, Message, MessageRepr, NmtState, NodeIds, NodeRole,
+    ParseError, StatusWord, SyncCounter, SyncObject, ValveCommand,
 };
 
 /// Where the reference comes from.
@@ -58,6 +59,11 @@ pub struct Counters {
     pub overruns: u64,
     /// Gain schedules installed.
     pub schedules: u64,
+    /// Frames that could not be encoded (a non-finite value the law or the
+    /// schedule produced); each also stored as
+    /// [`Controller::last_encode_error`]. A valve command that fails is
+    /// replaced by the disabled one, any other frame is not sent.
+    pub encode_errors: u64,
 }
 
 /// One row of the cycle record (`--record`), filled by the controller; the
@@ -126,6 +132,7 @@ pub struct Controller {
     shutdown: bool,
     reset: bool,
     counters: Counters,
+    last_encode_error: Option<EmitError>,
 }
 
 impl Controller {
@@ -166,6 +173,7 @@ impl Controller {
                 schedules: 1,
                 ..Counters::default()
             },
+            last_encode_error: None,
         }
     }
 
@@ -192,12 +200,11 @@ impl Controller {
         self.position_m = None;
         self.valve = None;
         self.node_emcy = false;
-        // Invariant: a SYNC with a counter in 1..=240 always encodes.
-        self.codec
-            .emit(&Message::Sync(SyncObject {
-                counter: self.counter,
-            }))
-            .unwrap_or_else(|_| unreachable_frame())
+        // A SYNC's counter type holds only encodable values.
+        let Ok(sync) = self.codec.emit_repr(&SyncObject {
+            counter: self.counter,
+        });
+        sync
     }
 
     /// Takes one received frame (any id, any length).
@@ -279,61 +286,12 @@ impl Controller {
     /// sample (offset m, velocity m/s) for [`ReferenceSource::External`].
     #[must_use = "the frames must be sent"]
     pub fn end_cycle(&mut self, overrun: bool, external: Option<(f64, f64)>) -> CycleOutput {
-        self.counters.cycles += 1;
-        if overrun {
-            self.counters.overruns += 1;
-        }
-        let complete = self.position_m.is_some() && self.valve.is_some();
-        if !complete {
-            self.counters.missing_feedback += 1;
-        }
-        let status = self.valve.map(|(w, _)| w).unwrap_or(StatusWord(0));
-        let obs = Observations {
-            feedback_complete: complete,
-            position_m: self.position_m,
-            valve_limit: status.contains(StatusWord::LIMIT),
-            valve_fault: status.contains(StatusWord::FAULT),
-            node_emcy: self.node_emcy,
-            overrun,
-            shutdown: self.shutdown,
-            reset: core::mem::take(&mut self.reset),
-        };
+        let obs = self.observe(overrun);
         let before = self.supervisor.state();
         let decision = self.supervisor.step(&obs, &self.config);
-        if let Some(x) = self.position_m {
-            self.last_position_m = x;
-        }
-        // Hold where the actuator is when the valve is first enabled, and
-        // where it is when the shutdown ramp starts.
-        if before == State::Init && decision.state == State::Ready {
-            self.origin_m = self.last_position_m;
-            self.hold_m = self.last_position_m;
-        }
-        if before != State::Stopping && decision.state == State::Stopping {
-            self.hold_m = self.last_position_m;
-        }
-        if decision.activated {
-            self.origin_m = self.last_position_m;
-            self.active_since = self.tick;
-        }
-        let (reference_m, reference_velocity) = if decision.follow_reference {
-            let t = self.tick.saturating_sub(self.active_since) as f64 * self.config.period_s();
-            match self.source {
-                ReferenceSource::Program(r) => {
-                    let (p, v) = r.sample(t);
-                    (self.origin_m + p, v)
-                }
-                ReferenceSource::Bus => (self.bus_setpoint_m.unwrap_or(self.origin_m), 0.0),
-                ReferenceSource::External => {
-                    let (p, v) = external.unwrap_or((0.0, 0.0));
-                    (self.origin_m + p, v)
-                }
-            }
-        } else {
-            (self.hold_m, 0.0)
-        };
-        let dither_on = self.config.dither.is_on() && decision.run_law;
-        let dither_sign = if dither_on {
+        self.latch_positions(before, &decision);
+        let (reference_m, reference_velocity_m_s) = self.reference(&decision, external);
+        let dither_sign = if self.config.dither.is_on() && decision.run_law {
             dither_signal::sign(self.tick, self.config.dither_half_period_cycles())
         } else {
             0.0
@@ -343,7 +301,7 @@ impl Controller {
                 &self.schedule,
                 &LawInput {
                     reference_m,
-                    reference_velocity_m_s: reference_velocity,
+                    reference_velocity_m_s,
                     position_m: self.last_position_m,
                     dither_sign,
                     dither_amplitude_a: self.config.dither.amplitude_a,
@@ -355,55 +313,7 @@ impl Controller {
         } else {
             (0.0, 0.0)
         };
-        let mut frames = [None; 4];
-        frames[0] = Some(self.emit_command(decision.control_word, current_a));
-        let mut next = 1;
-        if let Some(code) = decision.emcy {
-            let register = if code == EmcyCode::NO_ERROR {
-                ErrorRegister(0)
-            } else {
-                ErrorRegister(ErrorRegister::GENERIC)
-            };
-            frames[next] = self
-                .codec
-                .emit(&Message::Emcy(Emcy {
-                    node: NodeRole::Controller,
-                    error_code: code,
-                    error_register: register,
-                    vendor_data: [0; 5],
-                }))
-                .ok();
-            next += 1;
-        }
-        if due(
-            self.tick,
-            &mut self.next_status_tick,
-            self.config.status_every_cycles,
-        ) {
-            frames[next] = self
-                .codec
-                .emit(&Message::ControllerStatus(self.status()))
-                .ok();
-            next += 1;
-        }
-        if due(
-            self.tick,
-            &mut self.next_heartbeat_tick,
-            self.config.heartbeat_every_cycles,
-        ) {
-            let state = match decision.state {
-                State::Init => NmtState::PreOperational,
-                State::Stopped => NmtState::Stopped,
-                _ => NmtState::Operational,
-            };
-            frames[next] = self
-                .codec
-                .emit(&Message::Heartbeat(Heartbeat {
-                    node: NodeRole::Controller,
-                    state,
-                }))
-                .ok();
-        }
+        let frames = self.frames(&decision, current_a);
         let record = CycleRecord {
             cycle: self.cycle,
             sync_counter: self.counter.get(),
@@ -424,26 +334,162 @@ impl Controller {
         }
     }
 
-    /// The valve command; if it cannot be encoded (a non-finite current,
-    /// which the law's clamps prevent), the disabled command instead.
-    fn emit_command(&mut self, control_word: ControlWord, current_a: f64) -> Frame {
-        let command = |control_word, current_setpoint_a| {
-            Message::ValveCommand(ValveCommand {
-                control_word,
-                current_setpoint_a,
-                sync_counter: self.counter,
-            })
-        };
-        match self.codec.emit(&command(control_word, current_a)) {
-            Ok(frame) => frame,
-            Err(_) => {
-                self.counters.malformed += 1;
-                // Invariant: zero current with the disabled word always encodes.
-                self.codec
-                    .emit(&command(ControlWord::DISABLED, 0.0))
-                    .unwrap_or_else(|_| unreachable_frame())
+    /// What the supervisor sees of this cycle; counts the cycle, the
+    /// overrun and missing feedback.
+    fn observe(&mut self, overrun: bool) -> Observations {
+        self.counters.cycles += 1;
+        if overrun {
+            self.counters.overruns += 1;
+        }
+        let complete = self.feedback_complete();
+        if !complete {
+            self.counters.missing_feedback += 1;
+        }
+        let status = self.valve.map(|(w, _)| w).unwrap_or(StatusWord(0));
+        Observations {
+            feedback_complete: complete,
+            position_m: self.position_m,
+            valve_limit: status.contains(StatusWord::LIMIT),
+            valve_fault: status.contains(StatusWord::FAULT),
+            node_emcy: self.node_emcy,
+            overrun,
+            shutdown: self.shutdown,
+            reset: core::mem::take(&mut self.reset),
+        }
+    }
+
+    /// Keeps the last measured position, and latches where to hold and the
+    /// reference origin on the transitions that need them.
+    fn latch_positions(&mut self, before: State, decision: &Decision) {
+        if let Some(x) = self.position_m {
+            self.last_position_m = x;
+        }
+        // Hold where the actuator is when the valve is first enabled, and
+        // where it is when the shutdown ramp starts.
+        if before == State::Init && decision.state == State::Ready {
+            self.origin_m = self.last_position_m;
+            self.hold_m = self.last_position_m;
+        }
+        if before != State::Stopping && decision.state == State::Stopping {
+            self.hold_m = self.last_position_m;
+        }
+        if decision.activated {
+            self.origin_m = self.last_position_m;
+            self.active_since = self.tick;
+        }
+    }
+
+    /// The reference position (absolute, m) and velocity (m/s) of this
+    /// cycle: the source's while active, the hold position otherwise.
+    fn reference(&self, decision: &Decision, external: Option<(f64, f64)>) -> (f64, f64) {
+        if !decision.follow_reference {
+            return (self.hold_m, 0.0);
+        }
+        let t = self.tick.saturating_sub(self.active_since) as f64 * self.config.period_s();
+        match self.source {
+            ReferenceSource::Program(r) => {
+                let (p, v) = r.sample(t);
+                (self.origin_m + p, v)
+            }
+            ReferenceSource::Bus => (self.bus_setpoint_m.unwrap_or(self.origin_m), 0.0),
+            ReferenceSource::External => {
+                let (p, v) = external.unwrap_or((0.0, 0.0));
+                (self.origin_m + p, v)
             }
         }
+    }
+
+    /// valve_command, then EMCY, controller_status and heartbeat as due,
+    /// packed from the front (a frame that failed to encode leaves no gap).
+    fn frames(&mut self, decision: &Decision, current_a: f64) -> [Option<Frame>; 4] {
+        let mut frames = [None; 4];
+        let mut next = 0;
+        let mut push = |frame: Option<Frame>| {
+            if let Some(f) = frame {
+                frames[next] = Some(f);
+                next += 1;
+            }
+        };
+        push(self.emit_command(decision.control_word, current_a));
+        if let Some(code) = decision.emcy {
+            let register = if code == EmcyCode::NO_ERROR {
+                ErrorRegister(0)
+            } else {
+                ErrorRegister(ErrorRegister::GENERIC)
+            };
+            push(self.emit_or_count(&Emcy {
+                node: NodeRole::Controller,
+                error_code: code,
+                error_register: register,
+                vendor_data: [0; 5],
+            }));
+        }
+        if due(
+            self.tick,
+            &mut self.next_status_tick,
+            self.config.status_every_cycles,
+        ) {
+            push(self.emit_or_count(&self.status()));
+        }
+        if due(
+            self.tick,
+            &mut self.next_heartbeat_tick,
+            self.config.heartbeat_every_cycles,
+        ) {
+            let state = match decision.state {
+                State::Init => NmtState::PreOperational,
+                State::Stopped => NmtState::Stopped,
+                _ => NmtState::Operational,
+            };
+            // A heartbeat's fields hold only encodable values.
+            let Ok(frame) = self.codec.emit_repr(&Heartbeat {
+                node: NodeRole::Controller,
+                state,
+            });
+            push(Some(frame));
+        }
+        frames
+    }
+
+    /// The valve command. One that cannot be encoded (a non-finite current:
+    /// the law's clamps keep finite inputs in range) is counted in
+    /// [`Counters::encode_errors`] and replaced by the disabled command with
+    /// zero current, so the valve goes safe at once rather than at its
+    /// receive timeout.
+    fn emit_command(&mut self, control_word: ControlWord, current_a: f64) -> Option<Frame> {
+        let command = ValveCommand {
+            control_word,
+            current_setpoint_a: current_a,
+            sync_counter: self.counter,
+        };
+        match self.codec.emit_repr(&command) {
+            Ok(frame) => Some(frame),
+            Err(e) => {
+                self.count_encode_error(e);
+                self.emit_or_count(&ValveCommand {
+                    control_word: ControlWord::DISABLED,
+                    current_setpoint_a: 0.0,
+                    ..command
+                })
+            }
+        }
+    }
+
+    /// The frame of `message`, or `None` with the error counted in
+    /// [`Counters::encode_errors`] and kept for [`Controller::last_encode_error`].
+    fn emit_or_count<M: MessageRepr<EmitError = EmitError>>(
+        &mut self,
+        message: &M,
+    ) -> Option<Frame> {
+        self.codec
+            .emit_repr(message)
+            .map_err(|e| self.count_encode_error(e))
+            .ok()
+    }
+
+    fn count_encode_error(&mut self, e: EmitError) {
+        self.counters.encode_errors += 1;
+        self.last_encode_error = Some(e);
     }
 
     /// The `controller_status` of now.
@@ -451,8 +497,8 @@ impl Controller {
         ControllerStatus {
             state: self.supervisor.state().wire(),
             fault_code: self.supervisor.fault(),
-            scheduled_gain_a_per_m: self.schedule.gain_a_per_m.clamp(0.0, 655.35),
-            dither_m_omega: self.schedule.m_omega.clamp(0.0, 65.535),
+            scheduled_gain_a_per_m: SCHEDULED_GAIN.clamp(self.schedule.gain_a_per_m),
+            dither_m_omega: DITHER_M_OMEGA.clamp(self.schedule.m_omega),
             loop_overruns: (self.counters.overruns % 256) as u8,
         }
     }
@@ -506,6 +552,12 @@ impl Controller {
         self.supervisor.fault()
     }
 
+    /// The last frame that could not be encoded, and why (counted in
+    /// [`Counters::encode_errors`]).
+    pub fn last_encode_error(&self) -> Option<EmitError> {
+        self.last_encode_error
+    }
+
     /// The counters.
     pub fn counters(&self) -> &Counters {
         &self.counters
@@ -530,31 +582,5 @@ fn due(tick: u64, next: &mut u64, every: u32) -> bool {
     true
 }
 
-/// What a frame that provably always encodes falls back to, so that no
-/// `unwrap` is needed: a SYNC with counter 1. Never sent in practice.
-fn unreachable_frame() -> Frame {
-    const SYNC_ID: embedded_can::StandardId = match embedded_can::StandardId::new(0x080) {
-        Some(id) => id,
-        None => panic!("0x080 is an 11-bit id"),
-    };
-    Frame::from_parts(SYNC_ID, 1, [1, 0, 0, 0, 0, 0, 0, 0])
-}
-
 #[cfg(test)]
-mod tests {
-    use super::due;
-
-    #[test]
-    fn due_at_each_multiple_and_once_after_a_gap() {
-        // Every 4 ticks: 0, 4, 8, 12 …; slots 6..=8 skipped, so the frame of
-        // 8 goes out at 9, and 12 is due again on time.
-        let ticks = [0, 1, 2, 3, 4, 5, 9, 10, 11, 12, 13];
-        let expected = [
-            true, false, false, false, true, false, true, false, false, true, false,
-        ];
-        let mut next = 0;
-        for (tick, want) in ticks.into_iter().zip(expected) {
-            assert_eq!(due(tick, &mut next, 4), want, "tick {tick}");
-        }
-    }
-}
+mod tests;
