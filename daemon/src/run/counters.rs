@@ -142,6 +142,7 @@ mod tests {
             emcy_received: 12,
             overruns: 13,
             schedules: 14,
+            encode_errors: 17,
         };
         let bus = BusCounters {
             bus_errors: 15,
