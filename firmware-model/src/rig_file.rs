@@ -37,6 +37,10 @@ use thiserror::Error;
 use crate::plant::{PilotConfig, Plant, PlantConfig, PlantConfigError, SensorConfig};
 use crate::rig::{Rig, RigError};
 
+/// A rig-file value out of its range (every section's range checks, the
+/// plant's and hil-sim's `[faults]`).
+pub use crate::plant::KeyError;
+
 /// Why a [`RigFile`] was rejected: the section and the key.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum RigFileError {
@@ -188,32 +192,40 @@ mod tests {
         file.pilot.supply_pressure_pa = f64::NAN;
         assert!(matches!(
             file.validate(),
-            Err(RigFileError::Plant(PlantConfigError::NotFinite {
-                field: "pilot.supply_pressure_pa",
-                ..
-            }))
+            Err(RigFileError::Plant(PlantConfigError::Key(
+                KeyError::NotFinite {
+                    key: "pilot.supply_pressure_pa",
+                    ..
+                }
+            )))
         ));
         let mut file = RigFile::FIG11;
         file.plant.piston_stroke_m = 0.0;
         assert!(matches!(
             file.validate(),
-            Err(RigFileError::Plant(PlantConfigError::NotPositive {
-                field: "plant.piston_stroke_m",
-                ..
-            }))
+            Err(RigFileError::Plant(PlantConfigError::Key(
+                KeyError::NotPositive {
+                    key: "plant.piston_stroke_m",
+                    ..
+                }
+            )))
         ));
         let mut file = RigFile::FIG11;
         file.sensors.piston.resolution_m = -1e-6;
         assert!(matches!(
             file.validate(),
-            Err(RigFileError::Plant(PlantConfigError::Negative {
-                field: "sensors.piston.resolution_m",
-                ..
-            }))
+            Err(RigFileError::Plant(PlantConfigError::Key(
+                KeyError::Negative {
+                    key: "sensors.piston.resolution_m",
+                    ..
+                }
+            )))
         ));
         assert!(matches!(
             Plant::try_from(&file),
-            Err(RigFileError::Plant(PlantConfigError::Negative { .. }))
+            Err(RigFileError::Plant(PlantConfigError::Key(
+                KeyError::Negative { .. }
+            )))
         ));
     }
 }

@@ -7,37 +7,7 @@
 //! section from the same text with [`FaultsSection`]. The command line can
 //! override each key (`hil-sim --help`).
 
-use thiserror::Error;
-
-/// Why the `[faults]` section was rejected. Every variant names the key as
-/// `faults.key`.
-#[derive(Debug, Clone, Copy, PartialEq, Error)]
-pub enum FaultConfigError {
-    /// A field is NaN or infinite.
-    #[error("rig file key `{field}` must be a finite number, got {value}")]
-    NotFinite {
-        /// The key, as `faults.key`.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
-    /// A time or standard deviation is negative.
-    #[error("rig file key `{field}` must be >= 0, got {value}")]
-    Negative {
-        /// The key, as `faults.key`.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
-    /// A fraction lies outside 0..=1.
-    #[error("rig file key `{field}` must be a fraction in [0, 1], got {value}")]
-    NotAFraction {
-        /// The key, as `faults.key`.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
-}
+use firmware_model::rig_file::KeyError;
 
 /// Which simulated nodes fall silent at [`FaultConfig::silent_after_s`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -172,33 +142,15 @@ impl FaultConfig {
     }
 
     /// Checks every field; errors name the key as `faults.<key>`.
-    pub fn validate(&self) -> Result<(), FaultConfigError> {
-        fn time(field: &'static str, value: f64) -> Result<(), FaultConfigError> {
-            if !value.is_finite() {
-                Err(FaultConfigError::NotFinite { field, value })
-            } else if value < 0.0 {
-                Err(FaultConfigError::Negative { field, value })
-            } else {
-                Ok(())
-            }
-        }
-        fn fraction(field: &'static str, value: f64) -> Result<(), FaultConfigError> {
-            if !value.is_finite() {
-                Err(FaultConfigError::NotFinite { field, value })
-            } else if !(0.0..=1.0).contains(&value) {
-                Err(FaultConfigError::NotAFraction { field, value })
-            } else {
-                Ok(())
-            }
-        }
-        time("faults.after_s", self.after_s)?;
-        fraction("faults.drop_fraction", self.drop_fraction)?;
-        time("faults.delay_s", self.delay_s)?;
-        time("faults.position_noise_std_m", self.position_noise_std_m)?;
-        time("faults.spool_noise_std_m", self.spool_noise_std_m)?;
-        time("faults.pressure_noise_std_pa", self.pressure_noise_std_pa)?;
-        fraction("faults.corrupt_fraction", self.corrupt_fraction)?;
-        for (field, value) in [
+    pub fn validate(&self) -> Result<(), KeyError> {
+        KeyError::non_negative("faults.after_s", self.after_s)?;
+        KeyError::fraction("faults.drop_fraction", self.drop_fraction)?;
+        KeyError::non_negative("faults.delay_s", self.delay_s)?;
+        KeyError::non_negative("faults.position_noise_std_m", self.position_noise_std_m)?;
+        KeyError::non_negative("faults.spool_noise_std_m", self.spool_noise_std_m)?;
+        KeyError::non_negative("faults.pressure_noise_std_pa", self.pressure_noise_std_pa)?;
+        KeyError::fraction("faults.corrupt_fraction", self.corrupt_fraction)?;
+        for (key, value) in [
             (
                 "faults.freeze_position_after_s",
                 self.freeze_position_after_s,
@@ -207,7 +159,7 @@ impl FaultConfig {
             ("faults.error_frame_at_s", self.error_frame_at_s),
         ] {
             if let Some(value) = value {
-                time(field, value)?;
+                KeyError::non_negative(key, value)?;
             }
         }
         Ok(())
@@ -243,8 +195,8 @@ mod tests {
         };
         assert_eq!(
             faults.validate(),
-            Err(FaultConfigError::NotAFraction {
-                field: "faults.drop_fraction",
+            Err(KeyError::NotAFraction {
+                key: "faults.drop_fraction",
                 value: 1.5
             })
         );
@@ -254,8 +206,8 @@ mod tests {
         };
         assert!(matches!(
             faults.validate(),
-            Err(FaultConfigError::Negative {
-                field: "faults.silent_after_s",
+            Err(KeyError::Negative {
+                key: "faults.silent_after_s",
                 ..
             })
         ));

@@ -37,10 +37,12 @@
 //! pressure_b = { resolution_pa = 1.0e3, noise_std_pa = 2.0e3, offset_pa = 0.0 }
 //! ```
 
+mod key_error;
 mod pilot;
 mod plant;
 mod sensors;
 
+pub use key_error::KeyError;
 pub use pilot::PilotConfig;
 pub use plant::{CompressibleConfig, Fidelity, PlantConfig, RK4_STABILITY_LIMIT};
 pub(crate) use sensors::Channel;
@@ -48,34 +50,13 @@ pub use sensors::{PositionSensorConfig, PressureSensorConfig, SensorConfig};
 
 use thiserror::Error;
 
-/// Why a plant section of the rig file was rejected. Every variant names
-/// the offending key as `section.key` (e.g. `pilot.time_constant_s`).
+/// Why a plant section of the rig file was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum PlantConfigError {
-    /// A field is NaN or infinite.
-    #[error("rig file key `{field}` must be a finite number, got {value}")]
-    NotFinite {
-        /// The key, as `section.key`.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
-    /// A field that must be strictly positive is not.
-    #[error("rig file key `{field}` must be > 0, got {value}")]
-    NotPositive {
-        /// The key, as `section.key`.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
-    /// A field that must be ≥ 0 is negative.
-    #[error("rig file key `{field}` must be >= 0, got {value}")]
-    Negative {
-        /// The key, as `section.key`.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
+    /// A value is out of its range; the error names the key as
+    /// `section.key` (e.g. `pilot.time_constant_s`).
+    #[error(transparent)]
+    Key(#[from] KeyError),
     /// The internal step is too long for the explicit integrator on the
     /// compressible model's fastest mode (see [`RK4_STABILITY_LIMIT`]).
     #[error(
@@ -97,33 +78,18 @@ pub enum PlantConfigError {
 }
 
 /// Checks that `value` is finite and > 0.
-pub(super) fn positive(field: &'static str, value: f64) -> Result<(), PlantConfigError> {
-    if !value.is_finite() {
-        return Err(PlantConfigError::NotFinite { field, value });
-    }
-    if value <= 0.0 {
-        return Err(PlantConfigError::NotPositive { field, value });
-    }
-    Ok(())
+pub(super) fn positive(key: &'static str, value: f64) -> Result<(), PlantConfigError> {
+    Ok(KeyError::positive(key, value)?)
 }
 
 /// Checks that `value` is finite and ≥ 0.
-pub(super) fn non_negative(field: &'static str, value: f64) -> Result<(), PlantConfigError> {
-    if !value.is_finite() {
-        return Err(PlantConfigError::NotFinite { field, value });
-    }
-    if value < 0.0 {
-        return Err(PlantConfigError::Negative { field, value });
-    }
-    Ok(())
+pub(super) fn non_negative(key: &'static str, value: f64) -> Result<(), PlantConfigError> {
+    Ok(KeyError::non_negative(key, value)?)
 }
 
 /// Checks that `value` is finite (any sign).
-pub(super) fn finite(field: &'static str, value: f64) -> Result<(), PlantConfigError> {
-    if !value.is_finite() {
-        return Err(PlantConfigError::NotFinite { field, value });
-    }
-    Ok(())
+pub(super) fn finite(key: &'static str, value: f64) -> Result<(), PlantConfigError> {
+    Ok(KeyError::finite(key, value)?)
 }
 
 #[cfg(test)]
@@ -152,28 +118,28 @@ mod tests {
         pilot.time_constant_s = 0.0;
         assert_eq!(
             pilot.validate(),
-            Err(PlantConfigError::NotPositive {
-                field: "pilot.time_constant_s",
+            Err(PlantConfigError::Key(KeyError::NotPositive {
+                key: "pilot.time_constant_s",
                 value: 0.0
-            })
+            }))
         );
         let mut plant = PlantConfig::DEFAULT;
         plant.compressible.leakage_coefficient_m3_s_pa = -1.0;
         assert!(matches!(
             plant.validate(&Rig::FIG11),
-            Err(PlantConfigError::Negative {
-                field: "plant.compressible.leakage_coefficient_m3_s_pa",
+            Err(PlantConfigError::Key(KeyError::Negative {
+                key: "plant.compressible.leakage_coefficient_m3_s_pa",
                 ..
-            })
+            }))
         ));
         let mut sensors = SensorConfig::DEFAULT;
         sensors.pressure_b.offset_pa = f64::INFINITY;
         assert!(matches!(
             sensors.validate(),
-            Err(PlantConfigError::NotFinite {
-                field: "sensors.pressure_b.offset_pa",
+            Err(PlantConfigError::Key(KeyError::NotFinite {
+                key: "sensors.pressure_b.offset_pa",
                 ..
-            })
+            }))
         ));
         let plant = PlantConfig {
             fidelity: Fidelity::Compressible,
