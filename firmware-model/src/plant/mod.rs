@@ -116,7 +116,6 @@ pub struct Plant {
     pilot: PilotStage,
     hydraulics: Hydraulics,
     sensors: Sensors,
-    internal_step_s: f64,
     time_s: f64,
 }
 
@@ -141,7 +140,6 @@ impl Plant {
             pilot: PilotStage::new(rig, pilot),
             hydraulics: Hydraulics::new(rig, config),
             sensors: Sensors::new(sensors),
-            internal_step_s: config.internal_step_s,
             time_s: 0.0,
         })
     }
@@ -182,7 +180,7 @@ impl Plant {
     /// still read). Cost: ⌈dt/h⌉ internal steps.
     pub fn step(&mut self, dt_s: f64, inputs: &Inputs) -> Outputs {
         if dt_s > 0.0 && dt_s.is_finite() {
-            let n = hydraulics::step_count(dt_s, self.internal_step_s);
+            let n = hydraulics::step_count(dt_s, self.hydraulics.internal_step_s());
             let h = dt_s / n as f64;
             match inputs.spool_override_m {
                 Some(target) => {
