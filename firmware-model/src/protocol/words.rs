@@ -217,6 +217,17 @@ impl NmtState {
         (NmtState::PreOperational, "pre_operational"),
     ];
 
+    /// The state as CiA 301 writes it (`boot-up`, `pre-operational` …),
+    /// for people: `servod canopen` prints it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            NmtState::BootUp => "boot-up",
+            NmtState::Stopped => "stopped",
+            NmtState::Operational => "operational",
+            NmtState::PreOperational => "pre-operational",
+        }
+    }
+
     /// The byte on the wire.
     pub const fn raw(self) -> u8 {
         match self {
