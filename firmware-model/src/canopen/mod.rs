@@ -103,6 +103,18 @@ pub fn node_of(cob_id: u16, function_code: u16) -> Option<NodeId> {
     u8::try_from(offset).ok().and_then(|n| NodeId::new(n).ok())
 }
 
+/// The frame of any `embedded_can` driver (socketcan's, …) as this layer's
+/// [`Frame`]; `None` for extended-id and remote frames, which the
+/// pre-defined connection set never uses.
+pub fn standard_frame<F: embedded_can::Frame>(frame: &F) -> Option<Frame> {
+    match frame.id() {
+        embedded_can::Id::Standard(id) if !frame.is_remote_frame() => {
+            Frame::new(id.as_raw(), frame.data())
+        }
+        _ => None,
+    }
+}
+
 /// A frame with the 11-bit `id` and at most 8 bytes of `data`.
 pub(crate) fn frame(id: u16, data: &[u8]) -> Frame {
     // Invariant: masked to 11 bits and cut to 8 bytes, `Frame::new` cannot
@@ -126,5 +138,7 @@ mod tests {
         assert_eq!(node_of(0x680, function_code::SDO_RX), None);
         assert_eq!(node_of(0x5FF, function_code::SDO_RX), None);
         assert_eq!(n.to_string(), "0x10");
+        let f = Frame::new(0x610, &[0x40, 0x00, 0x10, 0]).unwrap();
+        assert_eq!(standard_frame(&f), Some(f));
     }
 }
