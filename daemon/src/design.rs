@@ -11,7 +11,7 @@ use firmware_model::analysis::dither::Dither;
 use firmware_model::analysis::transfer_function;
 use serde::Serialize;
 
-use crate::analyze::{m_omega, non_negative_number, num, positive_number};
+use crate::analyze::{check_finite, m_omega, non_negative_number, num, positive_number};
 use crate::output::{print_json, sig, Table};
 
 /// Arguments of `servod design`.
@@ -89,6 +89,21 @@ fn with_flags(error: DesignError) -> anyhow::Error {
         }
         DesignError::DitherBeyondStroke { .. } => {
             anyhow!(error).context("--dither-amplitude-m against --max-spool-m")
+        }
+        DesignError::ResultOutOfRange { name, value } => {
+            let quantity = match name {
+                "piston_area_m2" => "A_a, m^2",
+                "supply_pressure_pa" => "p_s, Pa",
+                "orifice_coefficient" => "K_q",
+                "orifice_width_m" => "b, m",
+                "frequency_rad_s" => "the dither frequency, rad/s",
+                other => other,
+            };
+            anyhow!(
+                "the design's {quantity} = {} is not a finite positive number: the specification \
+                 lies beyond double precision",
+                num(value)
+            )
         }
         other => anyhow!(other),
     }
@@ -190,6 +205,16 @@ pub fn run(args: Args) -> Result<()> {
         check_max_speed_m_s: g.gain_per_s * spec.max_spool_m,
         check_bandwidth_rad_s: 1.0 / g.time_constant_s,
     };
+    check_finite(
+        &[
+            ("check: v_m from K_v, m/s", report.check_max_speed_m_s),
+            (
+                "check: omega_m = 1/T_v, rad/s",
+                report.check_bandwidth_rad_s,
+            ),
+        ],
+        "the specification's values",
+    )?;
     if args.json {
         return print_json(&report);
     }

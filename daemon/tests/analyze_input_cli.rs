@@ -466,3 +466,55 @@ fn analyze_help_names_every_subcommand_in_its_about_line() {
         assert!(about.contains(name), "{name} missing from {about}");
     }
 }
+
+#[test]
+fn a_design_beyond_double_precision_names_the_quantity() {
+    let args = design_args(&["--supply-pressure-pa", "1e-300"]);
+    fails_with(
+        &args,
+        "the design's K_q = inf is not a finite positive number",
+    );
+    let out = servod().args(&args).assert().failure().get_output().clone();
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("design result"));
+}
+
+#[test]
+fn tiny_ratios_print_in_scientific_notation() {
+    let text = stdout_of(&[
+        "analyze",
+        "static-load",
+        "--offset-ratio",
+        "1e-300,0.2",
+        "--load-ratio",
+        "1e-300,-0.5",
+    ]);
+    assert!(
+        text.contains("1e-300") && !text.contains("0000000000"),
+        "{text}"
+    );
+    let text = stdout_of(&[
+        "analyze",
+        "dither",
+        "--m-omega",
+        "1",
+        "--offset-ratio",
+        "1e-300",
+    ]);
+    assert!(text.contains("y_d/y_m = 1e-300,"), "{text}");
+}
+
+#[test]
+fn a_transfer_function_beyond_double_precision_is_an_error_not_null() {
+    fails_with(
+        &[
+            "analyze",
+            "transfer-function",
+            "--dither-amplitude-m",
+            "1e-310",
+            "--dither-frequency-hz",
+            "1e305",
+            "--json",
+        ],
+        "1/T_v, rad/s = inf is not a finite number",
+    );
+}

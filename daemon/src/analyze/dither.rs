@@ -115,7 +115,8 @@ pub fn run(args: Args) -> Result<()> {
         return print_json(&report);
     }
     println!(
-        "Dither by the optimal trapezoid (Sec. 4): y_d/y_m = {r}, y_d/y0 = {:.6}\n",
+        "Dither by the optimal trapezoid (Sec. 4): y_d/y_m = {}, y_d/y0 = {:.6}\n",
+        super::num(r),
         d.offset_over_amplitude(r)
     );
     let mut table = Table::new(&[

@@ -121,6 +121,19 @@ pub fn non_negative_number(text: &str) -> Result<f64, String> {
     Ok(value)
 }
 
+/// Refuses results that are not finite (`(name, value)` pairs), for inputs
+/// that are valid one by one but whose products leave double precision;
+/// `inputs` names the flags.
+pub fn check_finite(results: &[(&str, f64)], inputs: &str) -> Result<()> {
+    if let Some((name, value)) = results.iter().find(|(_, v)| !v.is_finite()) {
+        anyhow::bail!(
+            "{name} = {} is not a finite number: {inputs} lie beyond double precision",
+            num(*value)
+        );
+    }
+    Ok(())
+}
+
 /// Refuses a spool displacement `value_m` (given by `flag`) beyond the
 /// stoppers at ±`stroke_m`, as `analyze response` refuses a sample there.
 pub fn check_within_stroke(flag: &str, value_m: f64, stroke_m: f64) -> Result<()> {

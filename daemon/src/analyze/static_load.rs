@@ -6,6 +6,7 @@ use firmware_model::analysis::dither::Dither;
 use firmware_model::analysis::static_load::{self, eq46_average_velocity};
 use serde::Serialize;
 
+use super::num;
 use crate::output::{print_json, sig, Table};
 
 /// Arguments of `servod analyze static-load`.
@@ -83,11 +84,11 @@ pub fn run(args: Args) -> Result<()> {
         sig(m_omega, 4)
     );
     let mut header = vec!["y_d/y_m \\ lambda".to_string()];
-    header.extend(args.load_ratio.iter().map(|l| format!("{l}")));
+    header.extend(args.load_ratio.iter().map(|&l| num(l)));
     let header: Vec<&str> = header.iter().map(String::as_str).collect();
     let mut table = Table::new(&header);
     for (i, &r) in args.offset_ratio.iter().enumerate() {
-        let mut row = vec![format!("{r}")];
+        let mut row = vec![num(r)];
         for p in &report.points[i * args.load_ratio.len()..(i + 1) * args.load_ratio.len()] {
             row.push(format!("{:.5} ({:.5})", p.q_t, p.q_t_eq46));
         }

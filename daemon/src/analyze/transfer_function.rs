@@ -74,7 +74,7 @@ pub fn run(args: Args) -> Result<()> {
                     "--dither-amplitude-m {} with --dither-frequency-hz {} gives m Omega = {} (Eq. 26) on this rig; {}",
                     num(amplitude_m),
                     num(frequency_hz),
-                    num(m_omega),
+                    sig(m_omega, 5),
                     m_omega_range()
                 );
             }
@@ -123,6 +123,14 @@ pub fn run(args: Args) -> Result<()> {
             }
         }
     };
+    super::check_finite(
+        &[
+            ("K_v, 1/s", report.gain_per_s),
+            ("T_v, s", report.time_constant_s),
+            ("1/T_v, rad/s", report.corner_rad_s),
+        ],
+        "--dither-amplitude-m and --dither-frequency-hz with this rig",
+    )?;
     if args.json {
         return print_json(&report);
     }
