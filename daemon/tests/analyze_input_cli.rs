@@ -38,6 +38,16 @@ fn csv(text: &str) -> (tempfile::TempDir, PathBuf) {
     (dir, path)
 }
 
+/// Runs `servod ARGS`, expects failure with none of `leaked` on stderr
+/// (internal names, clap's "unexpected argument").
+fn fails_without(args: &[&str], leaked: &[&str]) {
+    let out = servod().args(args).assert().failure().get_output().clone();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    for word in leaked {
+        assert!(!stderr.contains(word), "{word:?} in {stderr}");
+    }
+}
+
 fn stdout_of(args: &[&str]) -> String {
     let out = servod().args(args).assert().success();
     String::from_utf8_lossy(&out.get_output().stdout).into_owned()
@@ -168,12 +178,7 @@ fn a_tiny_m_omega_is_named_as_typed() {
         let args = ["analyze", command, "--m-omega", "1e-200"];
         fails_with(&args, "--m-omega");
         fails_with(&args, "1e-200: m Omega must lie in");
-        let out = servod().args(args).assert().failure().get_output().clone();
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !stderr.contains("q0") && !stderr.contains("segment"),
-            "{stderr}"
-        );
+        fails_without(&args, &["q0", "segment"]);
     }
     let args = design_args(&["--piston-area-m2", "1.374e-4", "--dither-m-omega", "1e-300"]);
     fails_with(&args, "--dither-m-omega");
@@ -194,12 +199,7 @@ fn a_tiny_dither_amplitude_is_named_as_typed() {
         &args,
         "--dither-amplitude-m 1e-300 with --dither-frequency-hz 100 gives m Omega = ",
     );
-    let out = servod().args(args).assert().failure().get_output().clone();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !stderr.contains("q0") && !stderr.contains("segment"),
-        "{stderr}"
-    );
+    fails_without(&args, &["q0", "segment"]);
 }
 
 #[test]
@@ -212,8 +212,7 @@ fn a_discharge_coefficient_above_one_names_the_flag() {
     ]);
     fails_with(&args, "--discharge-coefficient");
     fails_with(&args, "1.5 must be in (0, 1]");
-    let out = servod().args(&args).assert().failure().get_output().clone();
-    assert!(!String::from_utf8_lossy(&out.stderr).contains("design input"));
+    fails_without(&args, &["design input"]);
 }
 
 // 12.13: negative numbers.
@@ -287,8 +286,7 @@ fn negative_values_get_the_range_message() {
         ),
     ] {
         fails_with(&args, needle);
-        let out = servod().args(&args).assert().failure().get_output().clone();
-        assert!(!String::from_utf8_lossy(&out.stderr).contains("unexpected argument"));
+        fails_without(&args, &["unexpected argument"]);
     }
     fails_with(
         &design_args(&["--piston-area-m2", "-1"]),
@@ -312,8 +310,7 @@ fn a_negative_segment_count_gets_the_range_message() {
         "-1",
     ];
     fails_with(&args, "--segments");
-    let out = servod().args(args).assert().failure().get_output().clone();
-    assert!(!String::from_utf8_lossy(&out.stderr).contains("unexpected argument"));
+    fails_without(&args, &["unexpected argument"]);
 }
 
 #[test]
@@ -474,8 +471,7 @@ fn a_design_beyond_double_precision_names_the_quantity() {
         &args,
         "the design's K_q = inf is not a finite positive number",
     );
-    let out = servod().args(&args).assert().failure().get_output().clone();
-    assert!(!String::from_utf8_lossy(&out.stderr).contains("design result"));
+    fails_without(&args, &["design result"]);
 }
 
 #[test]

@@ -148,32 +148,62 @@ pub fn read_input(path: &Path, stroke_m: f64) -> Result<(Vec<f64>, Vec<f64>)> {
     Ok((times, spools))
 }
 
+/// The corners of `n` connected straight lines of equal length fitted to
+/// the samples (least integrated squared error, Sec. 3), within the stroke.
+fn fitted_corners(
+    n: usize,
+    times: &[f64],
+    spools: &[f64],
+    stroke_m: f64,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    let (t0, t1) = (times[0], times[times.len() - 1]);
+    let mut knots: Vec<f64> = (0..=n)
+        .map(|k| t0 + (t1 - t0) * k as f64 / n as f64)
+        .collect();
+    knots[n] = t1;
+    let mut values = vec![0.0; n + 1];
+    let mut scratch = vec![0.0; 2 * (n + 1)];
+    let error = fit_lines(times, spools, &knots, &mut values, &mut scratch)?;
+    eprintln!(
+        "fitted {n} straight lines: rms error {:.3e} m",
+        (error / (t1 - t0)).sqrt()
+    );
+    // The fit may overshoot the stoppers slightly; the spool cannot.
+    for v in &mut values {
+        *v = v.clamp(-stroke_m, stroke_m);
+    }
+    Ok((knots, values))
+}
+
+/// Writes the rows as CSV, or as JSON with `json`.
+fn write_rows(out: &mut dyn Write, rows: Vec<Row>, json: bool) -> Result<()> {
+    if json {
+        serde_json::to_writer_pretty(&mut *out, &Report { rows })?;
+        writeln!(out)?;
+    } else {
+        writeln!(out, "time_s,spool_m,velocity_m_s,displacement_m")?;
+        for r in &rows {
+            writeln!(
+                out,
+                "{},{},{:.9e},{:.9e}",
+                num(r.time_s),
+                num(r.spool_m),
+                r.velocity_m_s,
+                r.displacement_m
+            )?;
+        }
+    }
+    out.flush()?;
+    Ok(())
+}
+
 pub fn run(args: Args) -> Result<()> {
     let rig = rig_load::load(args.rig.as_deref())?.hydraulics;
     let (times, spools) = read_input(&args.input, rig.spool_stroke_m)?;
     let norm = Normalization::new(&rig, rig.spool_stroke_m);
     let (corner_times, corner_spools) = match args.segments {
         None => (times.clone(), spools.clone()),
-        Some(n) => {
-            let n = n as usize;
-            let (t0, t1) = (times[0], times[times.len() - 1]);
-            let mut knots: Vec<f64> = (0..=n)
-                .map(|k| t0 + (t1 - t0) * k as f64 / n as f64)
-                .collect();
-            knots[n] = t1;
-            let mut values = vec![0.0; n + 1];
-            let mut scratch = vec![0.0; 2 * (n + 1)];
-            let error = fit_lines(&times, &spools, &knots, &mut values, &mut scratch)?;
-            eprintln!(
-                "fitted {n} straight lines: rms error {:.3e} m",
-                (error / (t1 - t0)).sqrt()
-            );
-            // The fit may overshoot the stoppers slightly; the spool cannot.
-            for v in &mut values {
-                *v = v.clamp(-rig.spool_stroke_m, rig.spool_stroke_m);
-            }
-            (knots, values)
-        }
+        Some(n) => fitted_corners(n as usize, &times, &spools, rig.spool_stroke_m)?,
     };
     let breakpoints: Vec<Breakpoint> = corner_times
         .iter()
@@ -246,22 +276,5 @@ pub fn run(args: Args) -> Result<()> {
         )),
         None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
     };
-    if args.json {
-        serde_json::to_writer_pretty(&mut out, &Report { rows })?;
-        writeln!(out)?;
-    } else {
-        writeln!(out, "time_s,spool_m,velocity_m_s,displacement_m")?;
-        for r in &rows {
-            writeln!(
-                out,
-                "{},{},{:.9e},{:.9e}",
-                num(r.time_s),
-                num(r.spool_m),
-                r.velocity_m_s,
-                r.displacement_m
-            )?;
-        }
-    }
-    out.flush()?;
-    Ok(())
+    write_rows(&mut out, rows, args.json)
 }
