@@ -2,7 +2,8 @@
 //! phases from every bus state, the episodes of the issue (error passive,
 //! bus off and restart, node reset, transmit drops), and random sequences.
 
-use firmware_model::bus_health::policy::{ClassCounts, Trigger, CLASS_COUNT, POLICY};
+use firmware_model::bus_health::policy::ClassCounts;
+use firmware_model::bus_health::table::{Trigger, CLASS_COUNT, POLICY};
 use firmware_model::bus_health::{
     BusEvent, BusHealth, BusState, Class, Fault, Input, Phase, PolicyConfig, Recover,
 };

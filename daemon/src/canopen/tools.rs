@@ -13,9 +13,9 @@ use super::link::{Link, Received};
 use super::{check_iface, parse_address, parse_node, transfer, value, BusArgs, TypeName};
 use crate::output::print_json;
 
-/// `servod canopen sdo read`.
+/// The object a tool reads or writes, and where.
 #[derive(Debug, ClapArgs)]
-pub struct ReadArgs {
+struct Target {
     #[command(flatten)]
     bus: BusArgs,
     /// The node id (1..=127; 16 or 0x10).
@@ -25,6 +25,13 @@ pub struct ReadArgs {
     /// (0x1018:1, 1018:01; sub-index 0 when omitted).
     #[arg(value_parser = parse_address)]
     address: ObjectAddress,
+}
+
+/// `servod canopen sdo read`.
+#[derive(Debug, ClapArgs)]
+pub struct ReadArgs {
+    #[command(flatten)]
+    target: Target,
     /// How to show the value; without it the bytes are shown, with the
     /// number or text they most likely are.
     #[arg(long = "type", value_enum)]
@@ -35,13 +42,7 @@ pub struct ReadArgs {
 #[derive(Debug, ClapArgs)]
 pub struct WriteArgs {
     #[command(flatten)]
-    bus: BusArgs,
-    /// The node id (1..=127; 16 or 0x10).
-    #[arg(value_parser = parse_node)]
-    node: NodeId,
-    /// The object, INDEX[:SUB] in hex (0x1017, 0x1400:1).
-    #[arg(value_parser = parse_address)]
-    address: ObjectAddress,
+    target: Target,
     /// The value, in the notation of --type (integers also as 0x…).
     value: String,
     /// The object's data type: it decides the bytes written.
@@ -102,27 +103,30 @@ fn parse_target(text: &str) -> Result<NmtTarget, String> {
 
 /// Runs `servod canopen sdo read`.
 pub fn read(args: ReadArgs) -> Result<()> {
-    check_iface(&args.bus.iface)?;
-    let mut link = Link::open(&args.bus.iface)?;
-    let bytes = match transfer::upload(&mut link, args.node, args.address, args.bus.sdo_timeout())?
-    {
+    let ReadArgs {
+        target: Target { bus, node, address },
+        ty,
+    } = args;
+    check_iface(&bus.iface)?;
+    let mut link = Link::open(&bus.iface)?;
+    let bytes = match transfer::upload(&mut link, node, address, bus.sdo_timeout())? {
         Ok(bytes) => bytes,
         Err(abort) => {
             link.check_acknowledged()?;
             bail!("{abort}");
         }
     };
-    if args.bus.json {
-        let mut out = value::json(&bytes, args.ty)?;
-        out["node"] = json!(args.node.get());
-        out["object"] = json!(args.address.to_string());
+    if bus.json {
+        let mut out = value::json(&bytes, ty)?;
+        out["node"] = json!(node.get());
+        out["object"] = json!(address.to_string());
         print_json(&out)
     } else {
         println!(
             "node {} {}: {}",
-            args.node,
-            args.address,
-            value::describe(&bytes, args.ty)?
+            node,
+            address,
+            value::describe(&bytes, ty)?
         );
         Ok(())
     }
@@ -130,32 +134,31 @@ pub fn read(args: ReadArgs) -> Result<()> {
 
 /// Runs `servod canopen sdo write`.
 pub fn write(args: WriteArgs) -> Result<()> {
-    check_iface(&args.bus.iface)?;
-    let bytes = value::encode(&args.value, args.ty)?;
-    let mut link = Link::open(&args.bus.iface)?;
-    if let Err(abort) = transfer::download(
-        &mut link,
-        args.node,
-        args.address,
-        &bytes,
-        args.bus.sdo_timeout(),
-    )? {
+    let WriteArgs {
+        target: Target { bus, node, address },
+        value: text,
+        ty,
+    } = args;
+    check_iface(&bus.iface)?;
+    let bytes = value::encode(&text, ty)?;
+    let mut link = Link::open(&bus.iface)?;
+    if let Err(abort) = transfer::download(&mut link, node, address, &bytes, bus.sdo_timeout())? {
         link.check_acknowledged()?;
         bail!("{abort}");
     }
-    if args.bus.json {
+    if bus.json {
         print_json(&json!({
-            "node": args.node.get(),
-            "object": args.address.to_string(),
-            "written": args.value,
+            "node": node.get(),
+            "object": address.to_string(),
+            "written": text,
             "bytes": bytes.len(),
         }))
     } else {
         println!(
             "node {} {}: wrote {} ({} bytes)",
-            args.node,
-            args.address,
-            args.value,
+            node,
+            address,
+            text,
             bytes.len()
         );
         Ok(())
