@@ -10,6 +10,7 @@ mod canopen;
 mod check_config;
 pub mod cli;
 mod design;
+mod figure;
 mod logging;
 mod output;
 mod plot_record;

@@ -7,18 +7,17 @@
 //! the functions and draws the curves.
 
 use std::f64::consts::{FRAC_1_SQRT_2, PI};
-use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::Result;
 use firmware_model::analysis::dither::Dither;
 use firmware_model::analysis::frequency_response::{eq33_gain, eq33_phase_rad, FrequencyResponse};
 use firmware_model::analysis::segment::{straight_solutions, Line, Segment};
 use firmware_model::analysis::static_load;
 use firmware_model::analysis::trapezoid::Trapezoid;
-use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
-use plotters::coord::Shift;
 use plotters::prelude::*;
+
+use crate::figure::{self, chart, px, Area, Axis, Curve, Note, Panel, Stroke};
 
 /// Arguments of `servod analyze plot`.
 #[derive(Debug, clap::Args)]
@@ -26,7 +25,7 @@ pub struct Args {
     /// Which figure of the paper to draw.
     #[arg(value_enum)]
     figure: Figure,
-    /// Write the SVG here.
+    /// Write the SVG here (`-`: stdout).
     #[arg(long, value_name = "FILE.svg")]
     out: PathBuf,
 }
@@ -60,68 +59,6 @@ pub enum Figure {
     Fig10,
 }
 
-type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
-
-fn drawing(e: impl std::fmt::Display) -> anyhow::Error {
-    anyhow!("drawing the figure: {e}")
-}
-
-/// How a curve is stroked.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Stroke {
-    Solid,
-    /// Broken line.
-    Dashed,
-    /// Chain line (dash-dot), as the paper draws its equivalent transfer
-    /// functions.
-    Chain,
-}
-
-struct Curve {
-    label: Option<String>,
-    points: Vec<(f64, f64)>,
-    color: RGBColor,
-    stroke: Stroke,
-}
-
-impl Curve {
-    fn new(
-        label: impl Into<String>,
-        points: Vec<(f64, f64)>,
-        color: RGBColor,
-        stroke: Stroke,
-    ) -> Self {
-        Curve {
-            label: Some(label.into()),
-            points,
-            color,
-            stroke,
-        }
-    }
-
-    fn unlabelled(points: Vec<(f64, f64)>, color: RGBColor, stroke: Stroke) -> Self {
-        Curve {
-            label: None,
-            points,
-            color,
-            stroke,
-        }
-    }
-}
-
-const FONT: &str = "sans-serif";
-
-/// One colour per curve, from blue to red.
-fn palette(i: usize, n: usize) -> RGBColor {
-    let t = if n > 1 {
-        i as f64 / (n - 1) as f64
-    } else {
-        0.0
-    };
-    let lerp = |a: f64, b: f64| (a + (b - a) * t).round() as u8;
-    RGBColor(lerp(20.0, 200.0), lerp(60.0, 30.0), lerp(200.0, 40.0))
-}
-
 /// Log-spaced samples over [lo, hi].
 fn log_samples(lo: f64, hi: f64, per_decade: usize) -> Vec<f64> {
     let decades = (hi / lo).log10();
@@ -138,91 +75,9 @@ fn samples(lo: f64, hi: f64, n: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Draws `curves` on one chart with axes `x` (linear or log) and `y`.
-#[allow(clippy::too_many_arguments)]
-fn chart<X>(
-    area: &Area,
-    caption: &str,
-    x_desc: &str,
-    y_desc: &str,
-    x: X,
-    y: Range<f64>,
-    curves: &[Curve],
-    legend: SeriesLabelPosition,
-) -> Result<()>
-where
-    X: AsRangedCoord<Value = f64>,
-    X::CoordDescType: Ranged<ValueType = f64> + ValueFormatter<f64>,
-{
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, (FONT, 20))
-        .margin(12)
-        .margin_right(36)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
-        .build_cartesian_2d(x, y)
-        .map_err(drawing)?;
-    chart
-        .configure_mesh()
-        .x_desc(x_desc)
-        .y_desc(y_desc)
-        .label_style((FONT, 14))
-        .axis_desc_style((FONT, 16))
-        .light_line_style(RGBColor(235, 235, 235))
-        .bold_line_style(RGBColor(200, 200, 200))
-        .draw()
-        .map_err(drawing)?;
-    let mut any_label = false;
-    for curve in curves {
-        let color = curve.color;
-        let style = ShapeStyle::from(color).stroke_width(2);
-        let points = curve.points.clone();
-        let annotation = match curve.stroke {
-            Stroke::Solid => chart
-                .draw_series(LineSeries::new(points, style))
-                .map_err(drawing)?,
-            Stroke::Dashed => chart
-                .draw_series(DashedLineSeries::new(points, 10, 6, style))
-                .map_err(drawing)?,
-            Stroke::Chain => {
-                chart
-                    .draw_series(DottedLineSeries::new(points.clone(), 17, 22, move |c| {
-                        Circle::new(c, 1, ShapeStyle::from(color).filled())
-                    }))
-                    .map_err(drawing)?;
-                chart
-                    .draw_series(DashedLineSeries::new(points, 14, 8, style))
-                    .map_err(drawing)?
-            }
-        };
-        if let Some(label) = &curve.label {
-            any_label = true;
-            let stroke = curve.stroke;
-            annotation.label(label.clone()).legend(move |(x, y)| {
-                let s = ShapeStyle::from(color).stroke_width(2);
-                let path = match stroke {
-                    Stroke::Solid => vec![(x, y), (x + 24, y)],
-                    _ => vec![(x, y), (x + 9, y)],
-                };
-                PathElement::new(path, s)
-            });
-        }
-    }
-    if any_label {
-        chart
-            .configure_series_labels()
-            .position(legend)
-            .label_font((FONT, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .draw()
-            .map_err(drawing)?;
-    }
-    Ok(())
-}
-
-/// The y range that holds every curve, padded by 5 %.
-fn y_range(curves: &[Curve], floor: Option<f64>) -> Range<f64> {
+/// The y axis that holds every curve, padded by 5 % (not below `floor`
+/// when given).
+fn y_range(curves: &[Curve], floor: Option<f64>) -> Axis {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for c in curves {
         for &(_, y) in &c.points {
@@ -234,31 +89,27 @@ fn y_range(curves: &[Curve], floor: Option<f64>) -> Range<f64> {
         lo = lo.min(f);
     }
     let pad = 0.05 * (hi - lo);
-    (lo - if floor == Some(lo) { 0.0 } else { pad })..(hi + pad)
+    Axis::Linear(lo - if floor == Some(lo) { 0.0 } else { pad }, hi + pad)
 }
 
-/// Renders one figure into `path`.
-pub fn render(figure: Figure, path: &Path) -> Result<()> {
-    let root = SVGBackend::new(path, (860, 600)).into_drawing_area();
-    root.fill(&WHITE).map_err(drawing)?;
-    match figure {
-        Figure::Fig1 => fig1(&root)?,
-        Figure::Fig2 => fig2(&root)?,
-        Figure::Fig4 => fig4(&root)?,
-        Figure::Fig5 => fig5(&root)?,
-        Figure::Fig7 => fig7(&root)?,
-        Figure::Fig8 => fig8(&root)?,
-        Figure::Fig9 => fig9(&root)?,
-        Figure::Fig10 => fig10(&root)?,
-    }
-    root.present()
-        .map_err(drawing)
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+/// The figure as SVG text.
+pub fn render(figure: Figure) -> Result<String> {
+    figure::svg(860, 600, |root| match figure {
+        Figure::Fig1 => fig1(root),
+        Figure::Fig2 => fig2(root),
+        Figure::Fig4 => fig4(root),
+        Figure::Fig5 => fig5(root),
+        Figure::Fig7 => fig7(root),
+        Figure::Fig8 => fig8(root),
+        Figure::Fig9 => fig9(root),
+        Figure::Fig10 => fig10(root),
+    })
 }
 
 pub fn run(args: Args) -> Result<()> {
-    render(args.figure, &args.out)
+    figure::check_svg_name("--out", &args.out)?;
+    let svg = render(args.figure)?;
+    figure::write(&args.out, &svg)
 }
 
 /// m and ν of Figs. 1 and 2 (mν = 1, φ = 3).
@@ -289,9 +140,9 @@ fn fig1(root: &Area) -> Result<()> {
         ),
         Curve::new(
             "Eq. 4: q = ντ₁(mν/4)(−1 − φ), q < 0: not valid",
-            vec![(0.0, 0.0), (1.5 / -minus, 1.5 * minus / -minus)],
-            RGBColor(120, 120, 120),
-            Stroke::Dashed,
+            vec![(0.0, 0.0), (tau_max, minus * tau_max)],
+            RGBColor(130, 130, 130),
+            Stroke::Dotted,
         ),
     ];
     let starts = [
@@ -313,26 +164,28 @@ fn fig1(root: &Area) -> Result<()> {
             },
             q_a,
         )?;
-        let points = samples(0.0, tau_max - tau1_a, 200)
+        let points = samples(0.0, tau_max - tau1_a, 400)
             .into_iter()
             .map(|t| (tau1_a + t, seg.q(t)))
             .collect();
         curves.push(Curve::new(
             format!("Eq. 5 from q_A = {q_a} at τ₁ = {tau1_a}"),
             points,
-            palette(i, starts.len()),
+            figure::palette(i),
             Stroke::Solid,
         ));
     }
     chart(
         root,
-        "Fig. 1  Opening the orifice: q against τ₁ (mν = 1)",
-        "τ₁ = τ + η₀/ν",
-        "q",
-        0.0..tau_max,
-        -1.5..2.0,
-        &curves,
-        SeriesLabelPosition::LowerRight,
+        &Panel {
+            caption: "Fig. 1  Opening the orifice: q against τ₁ (mν = 1)",
+            x_desc: "τ₁ = τ + η₀/ν",
+            y_desc: "q",
+            x: Axis::Linear(0.0, tau_max),
+            y: Axis::Linear(-1.5, 2.0),
+            curves: &curves,
+            notes: &[],
+        },
     )
 }
 
@@ -349,8 +202,8 @@ fn fig2(root: &Area) -> Result<()> {
         Curve::new(
             "Eq. 10: q = ντ₂(mν/4)(1 − φ), q < 0: not valid",
             vec![(0.0, 0.0), (tau_max, minus * tau_max)],
-            RGBColor(120, 120, 120),
-            Stroke::Dashed,
+            RGBColor(130, 130, 130),
+            Stroke::Dotted,
         ),
     ];
     let starts = [
@@ -372,33 +225,35 @@ fn fig2(root: &Area) -> Result<()> {
             },
             q_c,
         )?;
-        let points = samples(0.0, tau2_c, 200)
+        let points = samples(0.0, tau2_c, 400)
             .into_iter()
             .map(|t| (tau2_c - t, seg.q(t)))
             .collect();
         curves.push(Curve::new(
             format!("Eq. 11 from q_C = {q_c} at τ₂ = {tau2_c}"),
             points,
-            palette(i, starts.len()),
+            figure::palette(i),
             Stroke::Solid,
         ));
     }
     chart(
         root,
-        "Fig. 2  Closing the orifice: q against τ₂ (mν = 1; time runs to the left)",
-        "τ₂ = η₀/ν − τ",
-        "q",
-        0.0..tau_max,
-        -1.5..4.5,
-        &curves,
-        SeriesLabelPosition::UpperLeft,
+        &Panel {
+            caption: "Fig. 2  Closing the orifice: q against τ₂ (mν = 1; time runs to the left)",
+            x_desc: "τ₂ = η₀/ν − τ",
+            y_desc: "q",
+            x: Axis::Linear(0.0, tau_max),
+            y: Axis::Linear(-1.5, 4.5),
+            curves: &curves,
+            notes: &[],
+        },
     )
 }
 
 fn fig4(root: &Area) -> Result<()> {
     let fr = FrequencyResponse::new();
     let trapezoid = Trapezoid::optimal();
-    let thetas = samples(0.0, PI, 360);
+    let thetas = samples(0.0, PI, 720);
     let mut curves = vec![Curve::new(
         "input y/y₀ (optimal trapezoid)",
         thetas
@@ -417,25 +272,32 @@ fn fig4(root: &Area) -> Result<()> {
                 .iter()
                 .map(|&t| (t.to_degrees(), response.q(t)))
                 .collect(),
-            palette(i, m_omegas.len()),
+            figure::palette(i),
             Stroke::Solid,
         ));
     }
     chart(
         root,
-        "Fig. 4  Velocity responses to the trapezoidal input over a half period",
-        "θ = ωt, deg",
-        "y/y₀,  q",
-        0.0..180.0,
-        0.0..1.0,
-        &curves,
-        SeriesLabelPosition::UpperRight,
+        &Panel {
+            caption: "Fig. 4  Velocity responses to the trapezoidal input over a half period",
+            x_desc: "θ = ωt, deg",
+            y_desc: "y/y₀,  q",
+            x: Axis::Linear(0.0, 180.0),
+            y: Axis::Linear(0.0, 1.0),
+            curves: &curves,
+            notes: &[],
+        },
     )
 }
 
+/// The mΩ axis of Figs. 5, 7, 8 and 10.
+const M_OMEGA_AXIS: Axis = Axis::Log(0.01, 100.0);
+/// Samples per decade of mΩ.
+const PER_DECADE: usize = 60;
+
 fn fig5(root: &Area) -> Result<()> {
     let fr = FrequencyResponse::new();
-    let m_omegas = log_samples(0.01, 100.0, 20);
+    let m_omegas = log_samples(0.01, 100.0, PER_DECADE);
     let mut gain = Vec::new();
     let mut phase = Vec::new();
     for &m in &m_omegas {
@@ -443,125 +305,161 @@ fn fig5(root: &Area) -> Result<()> {
         gain.push((m, p.gain));
         phase.push((m, p.phase_rad.to_degrees()));
     }
-    let (top, bottom) = root.split_vertically(300);
-    let blue = RGBColor(20, 60, 200);
-    let red = RGBColor(200, 30, 40);
+    let (top, bottom) = root.split_vertically(px(300));
+    let blue = figure::palette(0);
+    let red = figure::palette(1);
     chart(
         &top,
-        "Fig. 5  Normalized gain and phase of the frequency response",
-        "mΩ",
-        "gain q₁",
-        (0.01f64..100.0).log_scale(),
-        0.0..0.8,
-        &[
-            Curve::new("q₁ (trapezoids, exact)", gain, blue, Stroke::Solid),
-            Curve::new(
-                "Eq. 33: (1/√2)/√(1 + (mΩ/3)²)",
-                m_omegas.iter().map(|&m| (m, eq33_gain(m))).collect(),
-                blue,
-                Stroke::Chain,
-            ),
-        ],
-        SeriesLabelPosition::LowerLeft,
+        &Panel {
+            caption: "Fig. 5  Normalized gain and phase of the frequency response",
+            x_desc: "mΩ",
+            y_desc: "gain q₁",
+            x: M_OMEGA_AXIS,
+            y: Axis::Linear(0.0, 0.8),
+            curves: &[
+                Curve::new("q₁ (trapezoids, exact)", gain, blue, Stroke::Solid),
+                Curve::new(
+                    "Eq. 33: (1/√2)/√(1 + (mΩ/3)²)",
+                    m_omegas.iter().map(|&m| (m, eq33_gain(m))).collect(),
+                    blue,
+                    Stroke::Chain,
+                ),
+            ],
+            notes: &[],
+        },
     )?;
     chart(
         &bottom,
-        "",
-        "mΩ",
-        "phase φ₁, deg",
-        (0.01f64..100.0).log_scale(),
-        -90.0..0.0,
-        &[
-            Curve::new("φ₁ (trapezoids, exact)", phase, red, Stroke::Solid),
-            Curve::new(
-                "Eq. 33: −atan(mΩ/3)",
-                m_omegas
-                    .iter()
-                    .map(|&m| (m, eq33_phase_rad(m).to_degrees()))
-                    .collect(),
-                red,
-                Stroke::Chain,
-            ),
-        ],
-        SeriesLabelPosition::LowerLeft,
+        &Panel {
+            caption: "",
+            x_desc: "mΩ",
+            y_desc: "phase φ₁, deg",
+            x: M_OMEGA_AXIS,
+            y: Axis::Linear(-90.0, 0.0),
+            curves: &[
+                Curve::new("φ₁ (trapezoids, exact)", phase, red, Stroke::Solid),
+                Curve::new(
+                    "Eq. 33: −atan(mΩ/3)",
+                    m_omegas
+                        .iter()
+                        .map(|&m| (m, eq33_phase_rad(m).to_degrees()))
+                        .collect(),
+                    red,
+                    Stroke::Chain,
+                ),
+            ],
+            notes: &[],
+        },
     )
 }
 
 fn fig7(root: &Area) -> Result<()> {
     let d = Dither::new();
-    let m_omegas = log_samples(0.01, 100.0, 20);
+    let m_omegas = log_samples(0.01, 100.0, PER_DECADE);
     let ratios = [-0.8, -0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
     let mut curves = Vec::new();
+    let mut notes = Vec::new();
     for (i, &r) in ratios.iter().enumerate() {
         let mut points = Vec::with_capacity(m_omegas.len());
         for &m in &m_omegas {
             points.push((m, d.zeta(m, r)?.total()));
         }
-        curves.push(Curve::new(
-            format!("y_d/y_m = {r}"),
+        // Colours cycle; negative y_d/y_m dashed. Each curve is labelled
+        // where the curves lie far apart (low mΩ).
+        let color = figure::palette(i);
+        notes.push(Note {
+            text: figure::tick_label(r, 1),
+            at: (0.0115, points[0].1),
+            color,
+        });
+        curves.push(Curve {
+            label: None,
             points,
-            palette(i, ratios.len()),
-            Stroke::Solid,
-        ));
+            color,
+            stroke: if r < 0.0 {
+                Stroke::Dashed
+            } else {
+                Stroke::Solid
+            },
+            width: 2.0,
+        });
     }
-    let range = y_range(&curves, Some(0.0));
-    // Eq. 44's broken lines for mΩ = 5, λ = 0.6.
+    let Axis::Linear(y_lo, y_hi) = y_range(&curves, Some(0.0)) else {
+        unreachable!("y_range gives a linear axis")
+    };
+    let y = Axis::Linear(y_lo, y_hi * 1.04);
+    notes.push(Note {
+        text: "y_d/y_m".into(),
+        at: (0.0115, y_hi * 0.985),
+        color: BLACK,
+    });
+    // Eq. 44's abscissae for mΩ = 5, λ = 0.6: three strokes, one each.
     let (primed, double_primed) = static_load::eq44_m_omega(5.0, 0.6);
-    for (m, label) in [
-        (5.0, "mΩ = 5".to_string()),
-        (primed, format!("(mΩ)′ = {primed:.3} (λ = 0.6)")),
-        (double_primed, format!("(mΩ)″ = {double_primed:.3}")),
-    ] {
-        curves.push(Curve::new(
-            label,
-            vec![(m, range.start), (m, range.end)],
-            RGBColor(90, 90, 90),
+    for (m, label, stroke) in [
+        (5.0, "mΩ = 5".to_string(), Stroke::Dotted),
+        (
+            primed,
+            format!("Eq. 44: (mΩ)′ = {primed:.3} (λ = 0.6)"),
             Stroke::Dashed,
+        ),
+        (
+            double_primed,
+            format!("Eq. 44: (mΩ)″ = {double_primed:.3}"),
+            Stroke::Chain,
+        ),
+    ] {
+        curves.push(Curve::reference(
+            Some(label),
+            vec![(m, y_lo), (m, y_hi * 1.04)],
+            stroke,
         ));
     }
     chart(
         root,
-        "Fig. 7  ζ (half wave A–D) against mΩ, parameter y_d/y_m",
-        "mΩ",
-        "ζ",
-        (0.01f64..100.0).log_scale(),
-        range,
-        &curves,
-        SeriesLabelPosition::UpperRight,
+        &Panel {
+            caption: "Fig. 7  ζ (half wave A–D) against mΩ, parameter y_d/y_m",
+            x_desc: "mΩ",
+            y_desc: "ζ",
+            x: M_OMEGA_AXIS,
+            y,
+            curves: &curves,
+            notes: &notes,
+        },
     )
 }
 
 fn fig8(root: &Area) -> Result<()> {
     let d = Dither::new();
-    let m_omegas = log_samples(0.01, 100.0, 20);
+    let m_omegas = log_samples(0.01, 100.0, PER_DECADE);
     let mut points = Vec::new();
     for &m in &m_omegas {
         points.push((m, d.alpha(m)?));
     }
     chart(
         root,
-        "Fig. 8  DC gain α with dither against mΩ",
-        "mΩ",
-        "α = dq_T / d(y_d/y₀)",
-        (0.01f64..100.0).log_scale(),
-        0.0..0.8,
-        &[
-            Curve::new("α", points, RGBColor(20, 60, 200), Stroke::Solid),
-            Curve::new(
-                "1/√2 (mΩ → 0)",
-                vec![(0.01, FRAC_1_SQRT_2), (100.0, FRAC_1_SQRT_2)],
-                BLACK,
-                Stroke::Dashed,
-            ),
-        ],
-        SeriesLabelPosition::LowerLeft,
+        &Panel {
+            caption: "Fig. 8  DC gain α with dither against mΩ",
+            x_desc: "mΩ",
+            y_desc: "α = dq_T / d(y_d/y₀)",
+            x: M_OMEGA_AXIS,
+            y: Axis::Linear(0.0, 0.8),
+            curves: &[
+                Curve::new("α", points, figure::palette(0), Stroke::Solid),
+                Curve::reference(
+                    Some("1/√2 (mΩ → 0)".into()),
+                    vec![(0.01, FRAC_1_SQRT_2), (100.0, FRAC_1_SQRT_2)],
+                    Stroke::Dashed,
+                ),
+            ],
+            notes: &[],
+        },
     )
 }
 
 fn fig9(root: &Area) -> Result<()> {
     let d = Dither::new();
     let m_omega = 5.0;
-    let loads = samples(-0.99, 0.99, 198);
+    let loads = samples(-0.99, 0.99, 396);
     let ratios = [-1.0, -0.6, -0.2, 0.0, 0.2, 0.6, 1.0];
     let mut curves = Vec::new();
     for (i, &r) in ratios.iter().enumerate() {
@@ -570,10 +468,14 @@ fn fig9(root: &Area) -> Result<()> {
             points.push((l, d.average_velocity(m_omega, r, l)?));
         }
         curves.push(Curve::new(
-            format!("y_d/y_m = {r}"),
+            format!("y_d/y_m = {}", figure::tick_label(r, 1)),
             points,
-            palette(i, ratios.len()),
-            Stroke::Solid,
+            figure::palette(i),
+            if r < 0.0 {
+                Stroke::Dashed
+            } else {
+                Stroke::Solid
+            },
         ));
     }
     let beta = static_load::beta(&d, m_omega)?;
@@ -581,46 +483,40 @@ fn fig9(root: &Area) -> Result<()> {
         format!("Eq. 46 at y_d = 0: q_T = −βλ, β = {beta:.4}"),
         vec![(-0.99, 0.99 * beta), (0.99, -0.99 * beta)],
         BLACK,
-        Stroke::Dashed,
+        Stroke::Chain,
     ));
-    curves.push(Curve::unlabelled(
-        vec![(-1.0, 0.0), (1.0, 0.0)],
-        RGBColor(150, 150, 150),
-        Stroke::Solid,
-    ));
-    let range = y_range(&curves, None);
+    let y = y_range(&curves, None);
     chart(
         root,
-        "Fig. 9  Static characteristics with dither, mΩ = 5",
-        "λ = (P_l/A_a)/(p_s − F_l/A_a)",
-        "q_T",
-        -1.0..1.0,
-        range,
-        &curves,
-        SeriesLabelPosition::UpperRight,
+        &Panel {
+            caption: "Fig. 9  Static characteristics with dither, mΩ = 5",
+            x_desc: "λ = (P_l/A_a)/(p_s − F_l/A_a)",
+            y_desc: "q_T",
+            x: Axis::Linear(-1.0, 1.0),
+            y,
+            curves: &curves,
+            notes: &[],
+        },
     )
 }
 
 fn fig10(root: &Area) -> Result<()> {
     let d = Dither::new();
-    let m_omegas = log_samples(0.01, 100.0, 20);
+    let m_omegas = log_samples(0.01, 100.0, PER_DECADE);
     let mut points = Vec::new();
     for &m in &m_omegas {
         points.push((m, static_load::beta(&d, m)?));
     }
     chart(
         root,
-        "Fig. 10  Load slope β against mΩ",
-        "mΩ",
-        "β = −∂q_T/∂λ",
-        (0.01f64..100.0).log_scale(),
-        0.0..0.26,
-        &[Curve::new(
-            "β",
-            points,
-            RGBColor(200, 30, 40),
-            Stroke::Solid,
-        )],
-        SeriesLabelPosition::LowerLeft,
+        &Panel {
+            caption: "Fig. 10  Load slope β against mΩ",
+            x_desc: "mΩ",
+            y_desc: "β = −∂q_T/∂λ",
+            x: M_OMEGA_AXIS,
+            y: Axis::Linear(0.0, 0.26),
+            curves: &[Curve::new("β", points, figure::palette(1), Stroke::Solid)],
+            notes: &[],
+        },
     )
 }
