@@ -74,14 +74,7 @@ fn logs_to_a_file_have_no_colour() {
 /// the help lists.
 #[test]
 fn analyze_help_names_every_subcommand() {
-    let out = servod()
-        .args(["analyze", "--help"])
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let help = String::from_utf8(out).unwrap();
+    let help = common::stdout_of(&["analyze", "--help"]);
     let about = help.split("\n\n").next().unwrap();
     let commands = help
         .split("Commands:\n")

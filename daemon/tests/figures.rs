@@ -46,14 +46,7 @@ fn attr(n: &roxmltree::Node, name: &str) -> f64 {
 }
 
 fn draw(name: &str) -> (String, Drawing) {
-    let out = servod()
-        .args(["analyze", "plot", name, "--out", "-"])
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let text = String::from_utf8(out).unwrap();
+    let text = common::stdout_of(&["analyze", "plot", name, "--out", "-"]);
     let doc = roxmltree::Document::parse(&text)
         .unwrap_or_else(|e| panic!("{name}: not well-formed XML: {e}"));
     assert_eq!(doc.root_element().tag_name().name(), "svg", "{name}");

@@ -10,8 +10,8 @@ pub fn servod() -> Command {
     Command::cargo_bin("servod").expect("servod binary is built by cargo test")
 }
 
-/// Runs `servod ARGS`, expects success, parses stdout as JSON.
-pub fn json(args: &[&str]) -> Value {
+/// Runs `servod ARGS`, expects success, returns stdout.
+pub fn stdout_of(args: &[&str]) -> String {
     let out = servod()
         .args(args)
         .assert()
@@ -19,7 +19,12 @@ pub fn json(args: &[&str]) -> Value {
         .get_output()
         .stdout
         .clone();
-    serde_json::from_slice(&out).expect("valid JSON")
+    String::from_utf8(out).expect("UTF-8 on stdout")
+}
+
+/// Runs `servod ARGS`, expects success, parses stdout as JSON.
+pub fn json(args: &[&str]) -> Value {
+    serde_json::from_str(&stdout_of(args)).expect("valid JSON")
 }
 
 /// Runs `servod ARGS`, expects failure with `needle` on stderr and no panic or NaN.
