@@ -239,7 +239,7 @@ pub struct RunArgs {
 )]
 pub struct FaultArgs {
     /// Seed of the drop, corruption and noise draws.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = whole_in::<u64>(0, u64::MAX))]
     pub fault_seed: Option<u64>,
     /// When drop, delay, noise and corruption start, s.
     #[arg(long, value_name = "S", value_parser = non_negative)]

@@ -114,6 +114,17 @@ fn run_nodes(args: &RunArgs) -> Result<()> {
         signal_hook::flag::register(signal, Arc::clone(&stop))
             .context("installing the signal handlers")?;
     }
+    if let (Some(record), Some(rig)) = (&args.record, &args.rig) {
+        // The rig exists (it was read); a record that does not exist yet
+        // cannot be it.
+        if record.canonicalize().ok() == Some(rig.canonicalize()?) {
+            bail!(
+                "--record {} is the same file as --rig {}: hil-sim would overwrite it",
+                record.display(),
+                rig.display()
+            );
+        }
+    }
     // The value parser bounds it (MAX_DURATION_S).
     let duration = args.duration_s.map(Duration::from_secs_f64);
     can::Shell {

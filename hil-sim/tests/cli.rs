@@ -212,10 +212,38 @@ fn flag_errors_name_the_flag_and_the_value_as_typed() {
         &["'0' for '--measure-periods", "1..=100000"],
     );
     fails_with(
+        &["--iface", "vcan0", "--fault-seed", "-1"],
+        2,
+        &["'-1' for '--fault-seed <N>'", "a whole number in 0..="],
+    );
+    fails_with(
         &["bench", "--sim-seconds", "-1"],
         2,
         &["'-1' for '--sim-seconds <S>'", "must be > 0"],
     );
+}
+
+/// `--record` never overwrites the rig file it was given.
+#[test]
+fn the_record_is_never_the_rig_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = dir.path().join("rig.toml");
+    std::fs::write(&rig, firmware_model::rig_file::FIG11_TOML).unwrap();
+    let before = std::fs::read(&rig).unwrap();
+    let same = dir.path().join(".").join("rig.toml");
+    fails_with(
+        &[
+            "--iface",
+            "lo",
+            "--rig",
+            rig.to_str().unwrap(),
+            "--record",
+            same.to_str().unwrap(),
+        ],
+        1,
+        &["is the same file as --rig"],
+    );
+    assert_eq!(std::fs::read(&rig).unwrap(), before);
 }
 
 /// Runs that would take years stop at once and say the limit; progress
