@@ -128,48 +128,64 @@ fn straight_slopes(sign: f64) -> (f64, f64) {
     (FIG12_NU * plus, FIG12_NU * minus)
 }
 
-fn fig1(root: &Area) -> Result<()> {
+/// What differs between Fig. 1 (opening, Eqs. 4-5) and Fig. 2 (closing,
+/// Eqs. 10-11).
+struct Orifice {
+    caption: &'static str,
+    x_desc: &'static str,
+    y: Axis,
+    /// The straight solutions' labels: valid, not valid.
+    straight: [&'static str; 2],
+    /// Eq. 5 or Eq. 11, q_A or q_C, τ₁ or τ₂.
+    solution: (&'static str, &'static str, &'static str),
+    /// The starting points (τ, q) of the curves.
+    starts: [(f64, f64); 6],
+    /// +1 closing (η falls; τ₂ runs to the left), −1 opening.
+    sign: f64,
+}
+
+fn orifice(root: &Area, o: &Orifice) -> Result<()> {
     let tau_max = 3.0;
-    let (plus, minus) = straight_slopes(-1.0);
+    let (plus, minus) = straight_slopes(o.sign);
     let mut curves = vec![
         Curve::new(
-            "Eq. 4: q = ντ₁(mν/4)(−1 + φ)",
+            o.straight[0],
             vec![(0.0, 0.0), (tau_max, plus * tau_max)],
             BLACK,
             Stroke::Dashed,
         ),
         Curve::new(
-            "Eq. 4: q = ντ₁(mν/4)(−1 − φ), q < 0: not valid",
+            o.straight[1],
             vec![(0.0, 0.0), (tau_max, minus * tau_max)],
             RGBColor(130, 130, 130),
             Stroke::Dotted,
         ),
     ];
-    let starts = [
-        (0.5, 0.0),
-        (0.5, 0.6),
-        (0.5, 1.2),
-        (0.5, 1.8),
-        (1.5, 0.0),
-        (1.5, 1.8),
-    ];
-    for (i, &(tau1_a, q_a)) in starts.iter().enumerate() {
+    let (equation, q_name, tau_name) = o.solution;
+    for (i, &(tau_start, q_start)) in o.starts.iter().enumerate() {
+        // Opening runs from τ₁ = τ_A to τ_max, closing from τ₂ = τ_C down
+        // to 0.
+        let duration = if o.sign > 0.0 {
+            tau_start
+        } else {
+            tau_max - tau_start
+        };
         let seg = Segment::solve(
             FIG12_M,
             0.0,
             Line {
-                eta0: FIG12_NU * tau1_a,
-                nu: FIG12_NU,
-                duration: tau_max - tau1_a,
+                eta0: FIG12_NU * tau_start,
+                nu: -o.sign * FIG12_NU,
+                duration,
             },
-            q_a,
+            q_start,
         )?;
-        let points = samples(0.0, tau_max - tau1_a, 400)
+        let points = samples(0.0, duration, 400)
             .into_iter()
-            .map(|t| (tau1_a + t, seg.q(t)))
+            .map(|t| (tau_start - o.sign * t, seg.q(t)))
             .collect();
         curves.push(Curve::new(
-            format!("Eq. 5 from q_A = {q_a} at τ₁ = {tau1_a}"),
+            format!("{equation} from {q_name} = {q_start} at {tau_name} = {tau_start}"),
             points,
             figure::palette(i),
             Stroke::Solid,
@@ -178,74 +194,63 @@ fn fig1(root: &Area) -> Result<()> {
     chart(
         root,
         &Panel {
-            caption: "Fig. 1  Opening the orifice: q against τ₁ (mν = 1)",
-            x_desc: "τ₁ = τ + η₀/ν",
+            caption: o.caption,
+            x_desc: o.x_desc,
             y_desc: "q",
             x: Axis::Linear(0.0, tau_max),
-            y: Axis::Linear(-1.5, 2.0),
+            y: o.y,
             curves: &curves,
             notes: &[],
         },
     )
 }
 
-fn fig2(root: &Area) -> Result<()> {
-    let tau_max = 3.0;
-    let (plus, minus) = straight_slopes(1.0);
-    let mut curves = vec![
-        Curve::new(
-            "Eq. 10: q = ντ₂(mν/4)(1 + φ)",
-            vec![(0.0, 0.0), (tau_max, plus * tau_max)],
-            BLACK,
-            Stroke::Dashed,
-        ),
-        Curve::new(
-            "Eq. 10: q = ντ₂(mν/4)(1 − φ), q < 0: not valid",
-            vec![(0.0, 0.0), (tau_max, minus * tau_max)],
-            RGBColor(130, 130, 130),
-            Stroke::Dotted,
-        ),
-    ];
-    let starts = [
-        (3.0, 0.0),
-        (3.0, 1.0),
-        (3.0, 2.0),
-        (3.0, 4.0),
-        (1.5, 0.0),
-        (1.5, 3.0),
-    ];
-    for (i, &(tau2_c, q_c)) in starts.iter().enumerate() {
-        let seg = Segment::solve(
-            FIG12_M,
-            0.0,
-            Line {
-                eta0: FIG12_NU * tau2_c,
-                nu: -FIG12_NU,
-                duration: tau2_c,
-            },
-            q_c,
-        )?;
-        let points = samples(0.0, tau2_c, 400)
-            .into_iter()
-            .map(|t| (tau2_c - t, seg.q(t)))
-            .collect();
-        curves.push(Curve::new(
-            format!("Eq. 11 from q_C = {q_c} at τ₂ = {tau2_c}"),
-            points,
-            figure::palette(i),
-            Stroke::Solid,
-        ));
-    }
-    chart(
+fn fig1(root: &Area) -> Result<()> {
+    orifice(
         root,
-        &Panel {
+        &Orifice {
+            caption: "Fig. 1  Opening the orifice: q against τ₁ (mν = 1)",
+            x_desc: "τ₁ = τ + η₀/ν",
+            y: Axis::Linear(-1.5, 2.0),
+            straight: [
+                "Eq. 4: q = ντ₁(mν/4)(−1 + φ)",
+                "Eq. 4: q = ντ₁(mν/4)(−1 − φ), q < 0: not valid",
+            ],
+            solution: ("Eq. 5", "q_A", "τ₁"),
+            starts: [
+                (0.5, 0.0),
+                (0.5, 0.6),
+                (0.5, 1.2),
+                (0.5, 1.8),
+                (1.5, 0.0),
+                (1.5, 1.8),
+            ],
+            sign: -1.0,
+        },
+    )
+}
+
+fn fig2(root: &Area) -> Result<()> {
+    orifice(
+        root,
+        &Orifice {
             caption: "Fig. 2  Closing the orifice: q against τ₂ (mν = 1; time runs to the left)",
             x_desc: "τ₂ = η₀/ν − τ",
-            y_desc: "q",
-            x: Axis::Linear(0.0, tau_max),
             y: Axis::Linear(-1.5, 4.5),
-            curves: &curves,
-            notes: &[],
+            straight: [
+                "Eq. 10: q = ντ₂(mν/4)(1 + φ)",
+                "Eq. 10: q = ντ₂(mν/4)(1 − φ), q < 0: not valid",
+            ],
+            solution: ("Eq. 11", "q_C", "τ₂"),
+            starts: [
+                (3.0, 0.0),
+                (3.0, 1.0),
+                (3.0, 2.0),
+                (3.0, 4.0),
+                (1.5, 0.0),
+                (1.5, 3.0),
+            ],
+            sign: 1.0,
         },
     )
 }
