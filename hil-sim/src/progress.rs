@@ -11,7 +11,7 @@ pub fn bar(quiet: bool, unit: &str) -> ProgressBar {
     } else {
         ProgressDrawTarget::stderr()
     };
-    let bar = ProgressBar::with_draw_target(Some(0), target);
+    let bar = ProgressBar::with_draw_target(None, target);
     // The template is a constant; a bad one is a programming error that
     // the bench and experiment tests would show.
     let style = ProgressStyle::with_template(&format!(

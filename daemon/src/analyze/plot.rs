@@ -520,7 +520,11 @@ fn fig10(root: &Area) -> Result<()> {
             y_desc: "β = −∂q_T/∂λ",
             x: M_OMEGA_AXIS,
             y: Axis::Linear(0.0, 0.26),
-            curves: &[Curve::new("β", points, figure::palette(1), Stroke::Solid)],
+            // One curve, named by the axis: no legend.
+            curves: &[Curve {
+                label: None,
+                ..Curve::new("β", points, figure::palette(1), Stroke::Solid)
+            }],
             notes: &[],
         },
     )
