@@ -372,3 +372,39 @@ proptest! {
         check(m, lambda, line, q0);
     }
 }
+
+#[test]
+fn extreme_slopes_meet_the_limits_of_eq_4() {
+    // Opening from a closed valve, q = ν τ (mν/4)(φ − 1): for mν → 0 the
+    // massless valve q = η/√2, for mν → ∞ all of the pressure accelerates
+    // the mass, q = τ/m. Neither 8/(mν)² nor φ − 1 may overflow, underflow
+    // or cancel on the way.
+    for (m, nu) in [(1e-200, 1.0), (1.0, 1e-200), (1e-160, 1e-160)] {
+        let line = Line {
+            eta0: 0.0,
+            nu,
+            duration: 2.0,
+        };
+        let seg = Segment::solve(m, 0.0, line, 0.0).unwrap();
+        let q = seg.q(2.0);
+        let expected = seg.eta(2.0) / std::f64::consts::SQRT_2;
+        assert!(
+            (q / expected - 1.0).abs() < 1e-15,
+            "m {m} nu {nu}: {q} vs {expected}"
+        );
+        let xi = seg.displacement(2.0);
+        assert!((xi / (expected * 1.0) - 1.0).abs() < 1e-15, "{xi}");
+    }
+    for (m, nu) in [(1e200, 1.0), (1e100, 1e100), (1e8, 1.0)] {
+        let line = Line {
+            eta0: 0.0,
+            nu,
+            duration: 2.0,
+        };
+        let seg = Segment::solve(m, 0.0, line, 0.0).unwrap();
+        let q = seg.q(2.0);
+        assert!((q * m / 2.0 - 1.0).abs() < 1e-14, "m {m} nu {nu}: {q}");
+        let xi = seg.displacement(2.0);
+        assert!((xi * m / 2.0 - 1.0).abs() < 1e-14, "{xi}");
+    }
+}

@@ -47,7 +47,7 @@
 //! p_s, outside Eq. 1. So an initial q of the opposite sign is rejected, and
 //! at η = 0 the closed valve holds the piston, q = 0.
 
-use core::f64::consts::SQRT_2;
+use core::f64::consts::{FRAC_1_SQRT_2, SQRT_2};
 
 use thiserror::Error;
 
@@ -124,8 +124,9 @@ pub fn phi(m_nu: f64) -> f64 {
 /// tends to 1/(mν) (all of the pressure accelerates the mass).
 fn opening_slope(m_nu: f64) -> f64 {
     if m_nu < 1e-100 {
-        // φ > 1e100: no cancellation, and 8/(mν)² may overflow.
-        return m_nu / 4.0 * (phi(m_nu) - 1.0);
+        // (mν/4)φ = √(1 + (mν)²/8)/√2 without φ, which overflows for a
+        // subnormal mν; no cancellation.
+        return FRAC_1_SQRT_2 * libm::sqrt(1.0 + m_nu * m_nu / 8.0) - m_nu / 4.0;
     }
     if m_nu > 1e100 {
         // 8/(mν)² would underflow: 2/(mν(φ + 1)), the same algebraically.
@@ -154,7 +155,11 @@ pub struct StraightSolutions {
 /// The straight solutions of Eqs. 4 and 10 at mν (> 0), for |ν| as the
 /// slope of η (φ − 1 without cancellation).
 pub fn straight_solutions(m_nu: f64) -> StraightSolutions {
-    let plus = m_nu / 4.0 * (phi(m_nu) + 1.0);
+    let plus = if m_nu < 1e-100 {
+        FRAC_1_SQRT_2 * libm::sqrt(1.0 + m_nu * m_nu / 8.0) + m_nu / 4.0
+    } else {
+        m_nu / 4.0 * (phi(m_nu) + 1.0)
+    };
     let minus = opening_slope(m_nu);
     StraightSolutions {
         opening: minus,
