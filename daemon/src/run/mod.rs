@@ -1,7 +1,7 @@
 //! `servod run`: the fixed-rate position loop over SocketCAN.
 //!
 //! Threads: the real-time loop ([`rt`]) owns the socket and the
-//! controller; the supervisor ([`supervise`], on a current-thread tokio
+//! controller; the supervisor ([`supervise()`], on a current-thread tokio
 //! runtime) owns everything else: signals, configuration reloads, gain
 //! re-scheduling, the record file, logs and systemd. They share atomics and
 //! two lock-free rings only. This module parses the arguments, checks

@@ -32,7 +32,7 @@ fn timespec(ns: Nanos) -> libc::timespec {
 /// after a signal (EINTR). Returns nothing: `clock_nanosleep` reports
 /// errors as its return value, not in errno, and the only other ones
 /// (EINVAL for a bad timespec or clock) cannot happen with a
-/// [`timespec`] built here and CLOCK_MONOTONIC; on one the caller simply
+/// timespec built here by `timespec` and CLOCK_MONOTONIC; on one the caller simply
 /// wakes early.
 pub fn sleep_until(deadline_ns: Nanos) {
     let ts = timespec(deadline_ns);
