@@ -139,12 +139,7 @@ pub fn prepare(
     let loaded = config::load(config, rig)?;
     check_bus_load(&loaded)?;
     let schedule = schedule_for(&loaded.rig, &loaded.config.control, None)?;
-    let control = &loaded.config.control;
-    let limits = Limits {
-        loop_hz: control.loop_hz,
-        position_limit_m: control.position_limit_m,
-        max_speed_m_s: loaded.rig.hydraulics.max_piston_speed_m_s(),
-    };
+    let limits = Limits::of(&loaded.config.control, &loaded.rig);
     let reference = reference_arg::parse(reference, &limits)?;
     Ok(Prepared {
         loaded,

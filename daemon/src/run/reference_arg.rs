@@ -22,7 +22,9 @@
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
+use firmware_model::control::config::ControlConfig;
 use firmware_model::control::reference::{Basic, Reference};
+use firmware_model::rig_file::RigFile;
 
 use crate::run::shown;
 use crate::run::trajectory::Trajectory;
@@ -50,8 +52,78 @@ pub struct Limits {
 }
 
 impl Limits {
+    /// The limits of a configuration on a rig.
+    pub fn of(control: &ControlConfig, rig: &RigFile) -> Limits {
+        Limits {
+            loop_hz: control.loop_hz,
+            position_limit_m: control.position_limit_m,
+            max_speed_m_s: rig.hydraulics.max_piston_speed_m_s(),
+        }
+    }
+
     fn nyquist_hz(&self) -> f64 {
         0.5 * self.loop_hz
+    }
+}
+
+/// How far and how fast a reference goes: what the limits of a reloaded
+/// configuration must still allow (the loop rate cannot change).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reach {
+    /// The farthest offset from the position at activation, m (ramps
+    /// aside; see [`peak_offset_m`]).
+    pub peak_offset_m: f64,
+    /// The fastest ramp, m/s (0: none).
+    pub fastest_ramp_m_s: f64,
+}
+
+impl Reach {
+    /// Refuses a reference that goes beyond `limits`.
+    pub fn check(&self, limits: &Limits) -> Result<()> {
+        if self.peak_offset_m > limits.position_limit_m {
+            bail!(
+                "it reaches {} m from the position at activation, beyond \
+                 control.position_limit_m = {} m (a position fault)",
+                shown(self.peak_offset_m),
+                limits.position_limit_m
+            );
+        }
+        if self.fastest_ramp_m_s > limits.max_speed_m_s {
+            bail!(
+                "it ramps at {} m/s, faster than the rig can move, {:.4} m/s (Eq. 50)",
+                shown(self.fastest_ramp_m_s),
+                limits.max_speed_m_s
+            );
+        }
+        Ok(())
+    }
+}
+
+impl ReferenceSpec {
+    /// How far and how fast this reference goes (`bus`: nowhere; the
+    /// setpoints are checked as they arrive).
+    pub fn reach(&self) -> Reach {
+        match self {
+            ReferenceSpec::Program(r) => Reach {
+                peak_offset_m: peak_offset_m(r.parts()),
+                fastest_ramp_m_s: r
+                    .parts()
+                    .iter()
+                    .map(|p| match *p {
+                        Basic::Ramp { speed_m_s, .. } => speed_m_s.abs(),
+                        _ => 0.0,
+                    })
+                    .fold(0.0, f64::max),
+            },
+            ReferenceSpec::Bus => Reach {
+                peak_offset_m: 0.0,
+                fastest_ramp_m_s: 0.0,
+            },
+            ReferenceSpec::Trajectory(t) => Reach {
+                peak_offset_m: t.points().iter().map(|p| p.1.abs()).fold(0.0, f64::max),
+                fastest_ramp_m_s: 0.0,
+            },
+        }
     }
 }
 
@@ -235,16 +307,11 @@ pub fn parse(text: &str, limits: &Limits) -> Result<ReferenceSpec> {
             );
         }
     }
-    let peak = peak_offset_m(reference.parts());
-    if peak > limits.position_limit_m {
-        bail!(
-            "reference '{text}' reaches {} m from the position at activation, \
-             beyond control.position_limit_m = {} m (a position fault)",
-            shown(peak),
-            limits.position_limit_m
-        );
-    }
-    Ok(ReferenceSpec::Program(reference))
+    let spec = ReferenceSpec::Program(reference);
+    spec.reach()
+        .check(limits)
+        .with_context(|| format!("reference '{text}'"))?;
+    Ok(spec)
 }
 
 #[cfg(test)]

@@ -21,7 +21,7 @@ use tracing::{error, info, warn};
 
 use crate::run::bus::Bus;
 use crate::run::config::{self, Loaded};
-use crate::run::reference_arg::ReferenceSpec;
+use crate::run::reference_arg::{Limits, Reach, ReferenceSpec};
 use crate::run::rt::{self, Reconfigure, RtSettings, Shared, TimedRecord};
 use crate::run::summary::Summary;
 use crate::run::telemetry::Telemetry;
@@ -55,6 +55,7 @@ pub fn supervise<B: Bus + Send + 'static>(
         schedule,
         reference,
     } = prepared;
+    let reach = reference.reach();
     let rt = spawn_loop(
         bus,
         controller_for(&loaded, schedule, &reference),
@@ -71,6 +72,7 @@ pub fn supervise<B: Bus + Send + 'static>(
             rig: loaded.rig.clone(),
         },
         loaded,
+        reach,
         shared,
         settings,
         telemetry,
@@ -191,6 +193,8 @@ struct Running {
 
 struct Supervisor {
     loaded: Loaded,
+    /// How far the running reference goes, for reloads to check.
+    reach: Reach,
     running: Running,
     shared: Arc<Shared>,
     settings: RtSettings,
@@ -275,7 +279,7 @@ impl Supervisor {
     }
 
     fn reload(&mut self) {
-        match reload(&self.loaded, &self.running.control) {
+        match reload(&self.loaded, &self.running.control, &self.reach) {
             Ok((control, schedule, rig)) => {
                 log_schedule("reload (SIGHUP)", &schedule);
                 if self.install(control, schedule) {
@@ -417,7 +421,11 @@ fn report_realtime(shared: &Shared, settings: &RtSettings) {
 /// Re-reads the config (and its rig, or the `--rig` given at start):
 /// the new control settings, their schedule and the rig that later
 /// re-schedules (supply drift) must use.
-fn reload(loaded: &Loaded, running: &ControlConfig) -> Result<(ControlConfig, Schedule, RigFile)> {
+fn reload(
+    loaded: &Loaded,
+    running: &ControlConfig,
+    reach: &Reach,
+) -> Result<(ControlConfig, Schedule, RigFile)> {
     let Some(path) = loaded.path.as_deref() else {
         anyhow::bail!("servod was started without --config: nothing to reload");
     };
@@ -429,6 +437,34 @@ fn reload(loaded: &Loaded, running: &ControlConfig) -> Result<(ControlConfig, Sc
             fresh.config.control.loop_hz
         );
     }
+    reach
+        .check(&Limits::of(&fresh.config.control, &fresh.rig))
+        .context("the running --reference does not fit the new configuration")?;
     let schedule = schedule_for(&fresh.rig, &fresh.config.control, None)?;
     Ok((fresh.config.control, schedule, fresh.rig))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_reload_that_the_running_reference_leaves_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("servod.toml");
+        std::fs::write(&path, "").unwrap();
+        let loaded = config::load(Some(&path), None).unwrap();
+        let running = loaded.config.control;
+        let reach = Reach {
+            peak_offset_m: 0.04,
+            fastest_ramp_m_s: 0.0,
+        };
+        reload(&loaded, &running, &reach).unwrap();
+        std::fs::write(&path, "[control]\nposition_limit_m = 0.03\n").unwrap();
+        let e = format!("{:#}", reload(&loaded, &running, &reach).unwrap_err());
+        assert!(
+            e.contains("does not fit") && e.contains("0.04 m") && e.contains("= 0.03 m"),
+            "{e}"
+        );
+    }
 }

@@ -42,6 +42,9 @@ impl Trajectory {
     /// (velocity 0 outside). `t_s` must not decrease between calls with
     /// the same cursor. Allocation-free, O(1) amortized.
     pub fn sample(&self, cursor: &mut Cursor, t_s: f64) -> (f64, f64) {
+        // No index below can fail: `read` keeps at least two rows with
+        // increasing times, and the loop stops at the segment that holds
+        // `t_s` (< the last time), so `segment + 1` stays a row.
         let p = &self.points;
         let (first, last) = (p[0], p[p.len() - 1]);
         if t_s <= first.0 {
