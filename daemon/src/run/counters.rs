@@ -44,8 +44,12 @@ macro_rules! counters {
             /// Publishes the controller's and the bus's counters (real-time
             /// thread: stores only).
             pub fn publish(&self, controller: &Counters, bus: &BusCounters) {
-                $(self.$c.store(controller.$c, Ordering::Relaxed);)*
-                $(self.$b.store(bus.$b, Ordering::Relaxed);)*
+                // Exhaustive: a counter the controller gains and this table
+                // lacks is a compile error here, not a counter never shown.
+                let Counters { $($c,)* } = *controller;
+                let BusCounters { $($b,)* } = *bus;
+                $(self.$c.store($c, Ordering::Relaxed);)*
+                $(self.$b.store($b, Ordering::Relaxed);)*
             }
 
             /// Reads every counter.
@@ -99,6 +103,8 @@ counters! {
         overruns,
         /// Gain schedules installed.
         schedules,
+        /// Frames that could not be encoded (a non-finite value).
+        encode_errors,
     }
     bus {
         /// Error frames received.
@@ -142,22 +148,24 @@ mod tests {
             emcy_received: 12,
             overruns: 13,
             schedules: 14,
-            encode_errors: 17,
+            encode_errors: 15,
         };
         let bus = BusCounters {
-            bus_errors: 15,
-            tx_dropped: 16,
+            bus_errors: 16,
+            tx_dropped: 17,
         };
         let shared = LoopCounters::default();
         shared.publish(&controller, &bus);
         let s = shared.snapshot();
         assert_eq!((s.stale, s.unknown_id, s.overruns), (4, 7, 13));
-        assert_eq!((s.bus_errors, s.tx_dropped), (15, 16));
+        assert_eq!(s.encode_errors, 15);
+        assert_eq!((s.bus_errors, s.tx_dropped), (16, 17));
         let named = s.named();
-        assert_eq!(named.len(), 16);
+        assert_eq!(named.len(), 17);
         assert_eq!(named[0], ("cycles", 1));
         assert_eq!(named[10], ("missing_feedback", 11));
-        assert_eq!(named[15], ("tx_dropped", 16));
+        assert_eq!(named[14], ("encode_errors", 15));
+        assert_eq!(named[16], ("tx_dropped", 17));
         assert!(s.log_line().contains("wrong_length=8 malformed=9"));
         let json = serde_json::to_value(s).unwrap();
         assert_eq!(json["future"], 6);
