@@ -49,202 +49,101 @@ impl Rng {
         self.0 ^= self.0 >> 27;
         self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
     }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn phys(&mut self, s: &SignalLayout) -> f64 {
-        match self.next() % 8 {
-            0 => s.min(),
-            1 => s.max(),
-            _ => s.min() + (s.max() - s.min()) * self.unit(),
+    /// A raw count of `s` in its range: an end, a small count (where the
+    /// control-word bits and enumerated states are) or anything.
+    fn raw(&mut self, s: &SignalLayout) -> i64 {
+        let (lo, hi) = (s.raw_min, s.raw_max);
+        match self.next() % 4 {
+            0 => lo,
+            1 => hi,
+            2 => ((self.next() % 64) as i64).clamp(lo, hi),
+            _ => lo + (self.next() % ((hi - lo) as u64 + 1)) as i64,
         }
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
-    fn counter(&mut self) -> SyncCounter {
-        SyncCounter::new(1 + self.below(240) as u8).expect("1..=240")
-    }
-    fn role(&mut self) -> NodeRole {
-        NodeRole::ALL[self.below(3) as usize]
     }
 }
 
-/// One message of each kind, with the DBC message name and the expected
-/// signal values in DBC (SI) units.
-/// A message, its DBC name and its expected (signal, SI value) pairs.
-type Sample = (Message, String, Vec<(&'static str, f64)>);
+/// A frame emitted by the codec, its DBC message name and the SI value of
+/// each signal that the raw counts put in the payload say.
+type Sample = (Frame, String, Vec<(&'static str, f64)>);
 
-fn sample(r: &mut Rng) -> Vec<Sample> {
-    use layout::*;
-    let mut v = Vec::new();
-    let c = r.counter();
-    v.push((
-        Message::Sync(SyncObject { counter: c }),
-        "sync".into(),
-        vec![("sync_counter", f64::from(c.get()))],
-    ));
-    let (w, i, c) = (
-        r.below(16) as u16,
-        r.phys(&valve_command::CURRENT_SETPOINT),
-        r.counter(),
-    );
-    v.push((
-        Message::ValveCommand(ValveCommand {
-            control_word: ControlWord(w),
-            current_setpoint_a: i,
-            sync_counter: c,
-        }),
-        "valve_command".into(),
-        vec![
-            ("control_word", f64::from(w)),
-            ("current_setpoint", i),
-            ("sync_counter", f64::from(c.get())),
-        ],
-    ));
-    let (w, y, c) = (
-        r.below(64) as u16,
-        r.phys(&valve_status::SPOOL_POSITION),
-        r.counter(),
-    );
-    v.push((
-        Message::ValveStatus(ValveStatus {
-            status_word: StatusWord(w),
-            spool_position_m: y,
-            sync_counter: c,
-        }),
-        "valve_status".into(),
-        vec![
-            ("status_word", f64::from(w)),
-            ("spool_position", y),
-            ("sync_counter", f64::from(c.get())),
-        ],
-    ));
-    let (x, c) = (r.phys(&actuator_position::POSITION), r.counter());
-    v.push((
-        Message::ActuatorPosition(ActuatorPosition {
-            position_m: x,
-            sync_counter: c,
-        }),
-        "actuator_position".into(),
-        vec![("position", x), ("sync_counter", f64::from(c.get()))],
-    ));
-    let (ps, pa, pb) = (
-        r.phys(&valve_pressures::SUPPLY_PRESSURE),
-        r.phys(&valve_pressures::PRESSURE_A),
-        r.phys(&valve_pressures::PRESSURE_B),
-    );
-    v.push((
-        Message::ValvePressures(ValvePressures {
-            supply_pressure_pa: ps,
-            pressure_a_pa: pa,
-            pressure_b_pa: pb,
-        }),
-        "valve_pressures".into(),
-        vec![
-            ("supply_pressure", ps),
-            ("pressure_a", pa),
-            ("pressure_b", pb),
-        ],
-    ));
-    let x = r.phys(&position_setpoint::POSITION);
-    v.push((
-        Message::PositionSetpoint(PositionSetpoint { position_m: x }),
-        "position_setpoint".into(),
-        vec![("position", x)],
-    ));
-    let state = ControllerState::ALL[r.below(5) as usize].0;
-    let fault = if r.below(2) == 0 {
-        EmcyCode::KNOWN[r.below(11) as usize].0
-    } else {
-        EmcyCode(r.below(0x1_0000) as u16)
-    };
-    let (g, m, o) = (
-        r.phys(&controller_status::SCHEDULED_GAIN),
-        r.phys(&controller_status::DITHER_M_OMEGA),
-        r.below(256) as u8,
-    );
-    v.push((
-        Message::ControllerStatus(ControllerStatus {
-            state,
-            fault_code: fault,
-            scheduled_gain_a_per_m: g,
-            dither_m_omega: m,
-            loop_overruns: o,
-        }),
-        "controller_status".into(),
-        vec![
-            ("state", f64::from(state.raw())),
-            ("fault_code", f64::from(fault.0)),
-            ("scheduled_gain", g),
-            ("dither_m_omega", m),
-            ("loop_overruns", f64::from(o)),
-        ],
-    ));
-    let (node, state) = (r.role(), NmtState::ALL[r.below(4) as usize].0);
-    v.push((
-        Message::Heartbeat(Heartbeat { node, state }),
-        format!("heartbeat_{}", node.dbc_name()),
-        vec![("nmt_state", f64::from(state.raw()))],
-    ));
-    let node = r.role();
-    let code = EmcyCode::KNOWN[r.below(11) as usize].0;
-    let reg = ErrorRegister(r.below(256) as u8 & !ErrorRegister::RESERVED_MASK);
-    let vendor = [
-        r.below(256) as u8,
-        r.below(256) as u8,
-        r.below(256) as u8,
-        r.below(256) as u8,
-        r.below(256) as u8,
-    ];
-    let vendor_raw = u64::from_le_bytes([
-        vendor[0], vendor[1], vendor[2], vendor[3], vendor[4], 0, 0, 0,
-    ]);
-    v.push((
-        Message::Emcy(Emcy {
-            node,
-            error_code: code,
-            error_register: reg,
-            vendor_data: vendor,
-        }),
-        format!("emcy_{}", node.dbc_name()),
-        vec![
-            ("error_code", f64::from(code.0)),
-            ("error_register", f64::from(reg.0)),
-            ("vendor_data", vendor_raw as f64),
-        ],
-    ));
-    v
+/// For every message (`visit_messages`): payloads of random in-range raw
+/// counts that the codec accepts, decoded into the typed message and emitted
+/// again by the codec; cantools must find `physical(raw)` in each signal.
+struct Samples {
+    rng: Rng,
+    rounds: usize,
+    out: Vec<Sample>,
+}
+
+impl MessageVisitor for Samples {
+    fn visit<M: MessageRepr>(&mut self) {
+        let layout = M::LAYOUT;
+        let codec = Codec::new(NodeIds::DEFAULT);
+        let mut accepted = 0;
+        for _ in 0..self.rounds {
+            let raws: Vec<i64> = layout.signals.iter().map(|s| self.rng.raw(s)).collect();
+            let mut data = [0u8; 8];
+            for (s, r) in layout.signals.iter().zip(&raws) {
+                s.insert_raw(*r, &mut data);
+            }
+            let node = layout
+                .addressed_node()
+                .unwrap_or_else(|| NodeRole::ALL[(self.rng.next() % 3) as usize]);
+            let Ok(m) = M::decode(node, &data) else {
+                continue;
+            };
+            accepted += 1;
+            let frame = codec
+                .emit_repr(&m)
+                .unwrap_or_else(|e| panic!("emit {m:?}: {e:?}"));
+            let name = match layout.cob_id {
+                layout::CobId::EveryNode { .. } => format!("{}_{}", layout.name, node.dbc_name()),
+                _ => layout.name.to_string(),
+            };
+            let signals = layout
+                .signals
+                .iter()
+                .zip(&raws)
+                .map(|(s, r)| (s.name, s.physical(*r)))
+                .collect();
+            self.out.push((frame, name, signals));
+        }
+        assert!(
+            accepted >= self.rounds / 10,
+            "{}: only {accepted} of {} payloads decoded",
+            layout.name,
+            self.rounds
+        );
+    }
 }
 
 fn write_frames(path: &Path, rounds: usize) -> usize {
-    let codec = Codec::new(NodeIds::DEFAULT);
-    let mut rng = Rng(0x5EED_CAFE_F00D_0001);
+    let mut samples = Samples {
+        rng: Rng(0x5EED_CAFE_F00D_0001),
+        rounds,
+        out: Vec::new(),
+    };
+    visit_messages(&mut samples);
     let mut json = String::from("[\n");
     let mut n = 0;
-    for _ in 0..rounds {
-        for (msg, name, signals) in sample(&mut rng) {
-            let frame = codec
-                .emit(&msg)
-                .unwrap_or_else(|e| panic!("emit {msg:?}: {e}"));
-            let hex: String = frame.data().iter().map(|b| format!("{b:02x}")).collect();
-            if n > 0 {
-                json.push_str(",\n");
-            }
-            let _ = write!(
-                json,
-                "  {{\"message\": \"{name}\", \"id\": {}, \"data\": \"{hex}\", \"signals\": {{",
-                frame.id()
-            );
-            for (k, (s, v)) in signals.iter().enumerate() {
-                assert!(v.is_finite());
-                let sep = if k > 0 { ", " } else { "" };
-                // `{:?}` prints an f64 that round-trips, in JSON syntax.
-                let _ = write!(json, "{sep}\"{s}\": {v:?}");
-            }
-            json.push_str("}}");
-            n += 1;
+    for (frame, name, signals) in samples.out {
+        let hex: String = frame.data().iter().map(|b| format!("{b:02x}")).collect();
+        if n > 0 {
+            json.push_str(",\n");
         }
+        let _ = write!(
+            json,
+            "  {{\"message\": \"{name}\", \"id\": {}, \"data\": \"{hex}\", \"signals\": {{",
+            frame.id()
+        );
+        for (k, (s, v)) in signals.iter().enumerate() {
+            assert!(v.is_finite());
+            let sep = if k > 0 { ", " } else { "" };
+            // `{:?}` prints an f64 that round-trips, in JSON syntax.
+            let _ = write!(json, "{sep}\"{s}\": {v:?}");
+        }
+        json.push_str("}}");
+        n += 1;
     }
     json.push_str("\n]\n");
     std::fs::write(path, json).expect("write frames json");

@@ -1,33 +1,15 @@
-//! Round trips through the codec and the error variant of every kind of bad
-//! input.
+//! Round trips through the codec, one generic test over every message (the
+//! list is `protocol::visit_messages`), and the error variant of every kind
+//! of bad input.
 
-use firmware_model::protocol::layout::{self, SignalLayout};
+use firmware_model::protocol::layout::SignalLayout;
 use firmware_model::protocol::*;
 use proptest::prelude::*;
+use proptest::test_runner::{Config, TestRunner};
+use std::cell::Cell;
 
 // ---------------------------------------------------------------------------
-// strategies
-
-fn phys(s: &'static SignalLayout) -> impl Strategy<Value = f64> {
-    prop_oneof![
-        8 => s.min()..=s.max(),
-        1 => Just(s.min()),
-        1 => Just(s.max()),
-        1 => Just(0.0f64.clamp(s.min(), s.max())),
-    ]
-}
-
-fn counter() -> impl Strategy<Value = SyncCounter> {
-    (1u8..=240).prop_map(|v| SyncCounter::new(v).expect("1..=240"))
-}
-
-fn role() -> impl Strategy<Value = NodeRole> {
-    prop_oneof![
-        Just(NodeRole::Controller),
-        Just(NodeRole::Valve),
-        Just(NodeRole::Sensor)
-    ]
-}
+// the generic round trip
 
 /// Three distinct node ids from indices into the shrinking set of free ids
 /// (no rejection, so a million cases never hit proptest's reject limit).
@@ -46,177 +28,116 @@ fn node_ids() -> impl Strategy<Value = NodeIds> {
     ]
 }
 
-fn nmt() -> impl Strategy<Value = NmtState> {
-    proptest::sample::select(NmtState::ALL.map(|(s, _)| s).to_vec())
-}
-
-fn controller_state() -> impl Strategy<Value = ControllerState> {
-    proptest::sample::select(ControllerState::ALL.map(|(s, _)| s).to_vec())
-}
-
-fn message() -> impl Strategy<Value = Message> {
-    use layout::*;
+/// A raw count of `s` inside its range: the ends, small counts (where the
+/// bits of control words and the enumerated states are), anything.
+fn raw(s: &SignalLayout) -> BoxedStrategy<i64> {
+    let (lo, hi) = (s.raw_min, s.raw_max);
     prop_oneof![
-        counter().prop_map(|counter| Message::Sync(SyncObject { counter })),
-        (
-            0u16..=0xF,
-            phys(&valve_command::CURRENT_SETPOINT),
-            counter()
-        )
-            .prop_map(|(w, i, c)| {
-                Message::ValveCommand(ValveCommand {
-                    control_word: ControlWord(w),
-                    current_setpoint_a: i,
-                    sync_counter: c,
-                })
-            }),
-        (0u16..=0x3F, phys(&valve_status::SPOOL_POSITION), counter()).prop_map(|(w, y, c)| {
-            Message::ValveStatus(ValveStatus {
-                status_word: StatusWord(w),
-                spool_position_m: y,
-                sync_counter: c,
-            })
-        }),
-        (phys(&actuator_position::POSITION), counter()).prop_map(|(x, c)| {
-            Message::ActuatorPosition(ActuatorPosition {
-                position_m: x,
-                sync_counter: c,
-            })
-        }),
-        (
-            phys(&valve_pressures::SUPPLY_PRESSURE),
-            phys(&valve_pressures::PRESSURE_A),
-            phys(&valve_pressures::PRESSURE_B)
-        )
-            .prop_map(|(s, a, b)| Message::ValvePressures(ValvePressures {
-                supply_pressure_pa: s,
-                pressure_a_pa: a,
-                pressure_b_pa: b,
-            })),
-        phys(&position_setpoint::POSITION)
-            .prop_map(|x| Message::PositionSetpoint(PositionSetpoint { position_m: x })),
-        (
-            controller_state(),
-            any::<u16>(),
-            phys(&controller_status::SCHEDULED_GAIN),
-            phys(&controller_status::DITHER_M_OMEGA),
-            any::<u8>()
-        )
-            .prop_map(
-                |(state, f, g, m, o)| Message::ControllerStatus(ControllerStatus {
-                    state,
-                    fault_code: EmcyCode(f),
-                    scheduled_gain_a_per_m: g,
-                    dither_m_omega: m,
-                    loop_overruns: o,
-                })
-            ),
-        (role(), nmt()).prop_map(|(node, state)| Message::Heartbeat(Heartbeat { node, state })),
-        (role(), any::<u16>(), any::<u8>(), any::<[u8; 5]>()).prop_map(|(node, c, r, v)| {
-            Message::Emcy(Emcy {
-                node,
-                error_code: EmcyCode(c),
-                error_register: ErrorRegister(r & !ErrorRegister::RESERVED_MASK),
-                vendor_data: v,
-            })
-        }),
+        1 => Just(lo),
+        1 => Just(hi),
+        4 => (0i64..=0x3F).prop_map(move |v| v.clamp(lo, hi)),
+        4 => lo..=hi,
     ]
+    .boxed()
 }
 
-// ---------------------------------------------------------------------------
-// comparison within one LSB
-
-fn lsb_close(what: &str, s: &SignalLayout, sent: f64, got: f64) -> Result<(), TestCaseError> {
-    let tol = s.factor * 0.5 + 1e-12 * sent.abs().max(1.0);
-    prop_assert!(
-        (sent - got).abs() <= tol,
-        "{what}: sent {sent}, got {got}, off by {} > {tol}",
-        (sent - got).abs()
-    );
-    Ok(())
-}
-
-fn same(sent: &Message, got: &Message) -> Result<(), TestCaseError> {
-    use layout::*;
-    match (sent, got) {
-        (Message::ValveCommand(a), Message::ValveCommand(b)) => {
-            prop_assert_eq!(a.control_word, b.control_word);
-            prop_assert_eq!(a.sync_counter, b.sync_counter);
-            lsb_close(
-                "current",
-                &valve_command::CURRENT_SETPOINT,
-                a.current_setpoint_a,
-                b.current_setpoint_a,
-            )
-        }
-        (Message::ValveStatus(a), Message::ValveStatus(b)) => {
-            prop_assert_eq!(a.status_word, b.status_word);
-            prop_assert_eq!(a.sync_counter, b.sync_counter);
-            lsb_close(
-                "spool",
-                &valve_status::SPOOL_POSITION,
-                a.spool_position_m,
-                b.spool_position_m,
-            )
-        }
-        (Message::ActuatorPosition(a), Message::ActuatorPosition(b)) => {
-            prop_assert_eq!(a.sync_counter, b.sync_counter);
-            lsb_close(
-                "position",
-                &actuator_position::POSITION,
-                a.position_m,
-                b.position_m,
-            )
-        }
-        (Message::ValvePressures(a), Message::ValvePressures(b)) => {
-            lsb_close(
-                "p_s",
-                &valve_pressures::SUPPLY_PRESSURE,
-                a.supply_pressure_pa,
-                b.supply_pressure_pa,
-            )?;
-            lsb_close(
-                "p_a",
-                &valve_pressures::PRESSURE_A,
-                a.pressure_a_pa,
-                b.pressure_a_pa,
-            )?;
-            lsb_close(
-                "p_b",
-                &valve_pressures::PRESSURE_B,
-                a.pressure_b_pa,
-                b.pressure_b_pa,
-            )
-        }
-        (Message::PositionSetpoint(a), Message::PositionSetpoint(b)) => lsb_close(
-            "setpoint",
-            &position_setpoint::POSITION,
-            a.position_m,
-            b.position_m,
-        ),
-        (Message::ControllerStatus(a), Message::ControllerStatus(b)) => {
-            prop_assert_eq!(a.state, b.state);
-            prop_assert_eq!(a.fault_code, b.fault_code);
-            prop_assert_eq!(a.loop_overruns, b.loop_overruns);
-            lsb_close(
-                "gain",
-                &controller_status::SCHEDULED_GAIN,
-                a.scheduled_gain_a_per_m,
-                b.scheduled_gain_a_per_m,
-            )?;
-            lsb_close(
-                "mΩ",
-                &controller_status::DITHER_M_OMEGA,
-                a.dither_m_omega,
-                b.dither_m_omega,
-            )
-        }
-        // Integer-only messages come back exactly.
-        (a, b) => {
-            prop_assert_eq!(a, b);
-            Ok(())
-        }
+/// The payload with each signal of `layout` set to its raw count.
+fn payload(layout: &MessageLayout, raws: &[i64]) -> [u8; 8] {
+    let mut d = [0u8; 8];
+    for (s, r) in layout.signals.iter().zip(raws) {
+        s.insert_raw(*r, &mut d);
     }
+    d
+}
+
+/// The node on whose id `M` is received: the layout's, or any for the
+/// messages every node sends.
+fn role<M: MessageRepr>(any: NodeRole) -> NodeRole {
+    match M::LAYOUT.cob_id {
+        layout::CobId::EveryNode { .. } => any,
+        _ => M::LAYOUT.addressed_node().unwrap_or(NodeRole::Controller),
+    }
+}
+
+/// For every message: any in-range payload either decodes, re-encodes to
+/// the same bytes, emits on the id the layout gives and parses back to the
+/// same message (through `Codec::parse`, `parse_frame` of our and of a
+/// foreign frame type, and the `Message` enum), or is refused naming this
+/// message and one of its signals.
+struct RoundTrip {
+    messages: Vec<&'static str>,
+}
+
+impl MessageVisitor for RoundTrip {
+    fn visit<M: MessageRepr>(&mut self) {
+        let layout = M::LAYOUT;
+        self.messages.push(layout.name);
+        let raws: Vec<BoxedStrategy<i64>> = layout.signals.iter().map(raw).collect();
+        let roles = proptest::sample::select(NodeRole::ALL.to_vec());
+        let accepted = Cell::new(0u32);
+        let cases = 2000;
+        let mut runner = TestRunner::new(Config::with_cases(cases));
+        runner
+            .run(&(node_ids(), roles, raws), |(nodes, any, raws)| {
+                let node = role::<M>(any);
+                let data = payload(layout, &raws);
+                let m = match M::decode(node, &data) {
+                    Ok(m) => m,
+                    Err(ParseError::OutOfRange {
+                        message, signal, ..
+                    })
+                    | Err(ParseError::ReservedBits {
+                        message, signal, ..
+                    }) => {
+                        prop_assert_eq!(message, layout.name);
+                        prop_assert!(layout.signal(signal).is_some(), "{}", signal);
+                        return Ok(());
+                    }
+                    Err(e) => return Err(TestCaseError::fail(format!("{e}"))),
+                };
+                accepted.set(accepted.get() + 1);
+                let mut again = [0u8; 8];
+                prop_assert!(m.encode(&mut again).is_ok());
+                prop_assert_eq!(again, data, "re-encoded payload");
+                let codec = Codec::new(nodes);
+                let frame = codec
+                    .emit_repr(&m)
+                    .map_err(|e| TestCaseError::fail(format!("emit {m:?}: {:?}", e)))?;
+                prop_assert_eq!(frame.id(), layout.id(&nodes, node));
+                prop_assert_eq!(codec.lookup(frame.id()), Some((layout, node)));
+                prop_assert_eq!(frame.len(), layout.len);
+                prop_assert_eq!(frame.data(), &data[..usize::from(layout.len)]);
+                let message: Message = m.into();
+                prop_assert_eq!(codec.emit(&message), Ok(frame));
+                prop_assert_eq!(codec.parse(frame.id(), frame.data()), Ok(message));
+                prop_assert_eq!(codec.parse_frame(&frame), Ok(message));
+                let foreign: ForeignFrame = embedded_can::Frame::new(
+                    embedded_can::StandardId::new(frame.id()).expect("11-bit"),
+                    frame.data(),
+                )
+                .expect("foreign frame");
+                prop_assert_eq!(codec.parse_frame(&foreign), Ok(message));
+                Ok(())
+            })
+            .unwrap_or_else(|e| panic!("{}: {e}", layout.name));
+        // Not vacuous: a good share of the payloads are valid messages.
+        assert!(
+            accepted.get() >= cases / 10,
+            "{}: only {} of {cases} payloads decoded",
+            layout.name,
+            accepted.get()
+        );
+    }
+}
+
+#[test]
+fn every_message_round_trips() {
+    let mut v = RoundTrip {
+        messages: Vec::new(),
+    };
+    visit_messages(&mut v);
+    let table: Vec<&str> = layout::MESSAGES.iter().map(|m| m.name).collect();
+    assert_eq!(v.messages, table, "visit_messages covers the layout table");
 }
 
 /// A frame type from "another HAL", to show `parse_frame` takes any
@@ -265,28 +186,6 @@ impl embedded_can::Frame for ForeignFrame {
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(2000))]
-
-    /// emit → parse gives back the same values, within one LSB.
-    #[test]
-    fn emit_then_parse_round_trips(nodes in node_ids(), msg in message()) {
-        let codec = Codec::new(nodes);
-        let frame = codec.emit(&msg).expect("in-range message emits");
-        let (layout, _) = codec.lookup(frame.id()).expect("emitted id is known");
-        prop_assert_eq!(usize::from(frame.len()), frame.data().len());
-        prop_assert_eq!(frame.len(), layout.len);
-        let back = codec.parse(frame.id(), frame.data()).expect("emitted frame parses");
-        same(&msg, &back)?;
-        // And once more: the parsed message re-emits the identical frame.
-        prop_assert_eq!(codec.emit(&back).expect("re-emit"), frame);
-        // Through a foreign embedded-can frame type.
-        let foreign: ForeignFrame = embedded_can::Frame::new(
-            embedded_can::StandardId::new(frame.id()).expect("11-bit"),
-            frame.data(),
-        ).expect("foreign frame");
-        prop_assert_eq!(codec.parse_frame(&foreign).expect("parse foreign"), back);
-        // Through our own Frame via the trait.
-        prop_assert_eq!(codec.parse_frame(&frame).expect("parse own"), back);
-    }
 
     /// Out-of-range physical values are refused, naming the signal.
     #[test]
@@ -579,6 +478,18 @@ fn known_frames_byte_for_byte() {
         .expect("emit");
     assert_eq!(f.id(), 0x1A0);
     assert_eq!(f.data(), &[0xC0, 0xB4, 0xB3, 0xFF, 240]);
+    let f = c
+        .emit(&Message::ControllerStatus(ControllerStatus {
+            state: ControllerState::Active,
+            fault_code: EmcyCode::POSITION_LIMIT,
+            scheduled_gain_a_per_m: 123.45,
+            dither_m_omega: 2.5,
+            loop_overruns: 7,
+        }))
+        .expect("emit");
+    assert_eq!(f.id(), 0x181);
+    // state 3; 0xFF02; 12 345 = 0x3039 (0.01 A/m); 2 500 = 0x09C4 (0.001); 7.
+    assert_eq!(f.data(), &[3, 0x02, 0xFF, 0x39, 0x30, 0xC4, 0x09, 7]);
     // Another valve node id moves valve frames only.
     let c = Codec::new(NodeIds::new(0x05, 0x11, 0x22).expect("valid"));
     let f = c

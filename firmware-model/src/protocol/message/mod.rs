@@ -38,7 +38,7 @@ use super::{EmitError, NodeRole, ParseError, SyncCounter};
 ///
 /// The COB-ID is formed from the layout and [`MessageRepr::node`]; the
 /// [`Codec`](super::Codec) adds it ([`Codec::emit_repr`](super::Codec::emit_repr)).
-pub trait MessageRepr: Copy + Into<Message> {
+pub trait MessageRepr: Copy + core::fmt::Debug + PartialEq + Into<Message> {
     /// The layout entry: id rule, sender, length and signals.
     const LAYOUT: &'static MessageLayout;
 
