@@ -50,6 +50,10 @@ pub fn supervise<B: Bus + Send + 'static>(
     let (records_tx, records_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 16);
     let (reconfigure_tx, reconfigure_rx) = rtrb::RingBuffer::<Reconfigure>::new(8);
     let telemetry = Telemetry::new(records_rx, record)?;
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the supervisor runtime")?;
     let Prepared {
         loaded,
         schedule,
@@ -83,13 +87,15 @@ pub fn supervise<B: Bus + Send + 'static>(
         started: Instant::now(),
         duration_s,
     };
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the supervisor runtime")?
-        .block_on(supervisor.run())?;
+    let supervised = runtime.block_on(supervisor.run());
+    if supervised.is_err() {
+        // The supervisor cannot go on (e.g. the record file's disk is
+        // full): the loop still ramps the current down before servod ends.
+        supervisor.stop();
+    }
     rt.join()
         .map_err(|_| anyhow::anyhow!("the real-time thread panicked"))?;
+    supervised?;
     supervisor.finish()
 }
 
