@@ -77,7 +77,9 @@ pub fn run(args: Args) -> Result<()> {
         .t63_s(),
         spool_limit_m: s.spool_limit_m,
         bus_load_fraction: load.load_fraction,
-        bus_max_loop_hz: load.max_loop_hz,
+        // Floored, as the refusal of servod run says it: the rate shown is
+        // one that is accepted.
+        bus_max_loop_hz: load.max_loop_hz.floor(),
     };
     if args.json {
         return print_json(&d);

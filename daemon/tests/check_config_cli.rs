@@ -108,3 +108,21 @@ fn settings_that_can_never_work_are_rejected_naming_the_key_and_value() {
         assert!(ok, "{text:?}: {err}");
     }
 }
+
+#[test]
+fn the_highest_loop_rate_shown_is_accepted_and_one_more_is_refused() {
+    let (ok, stdout, err) = check("");
+    assert!(ok, "{err}");
+    let shown: f64 = stdout
+        .lines()
+        .find(|l| l.contains("highest loop rate under the load limit"))
+        .and_then(|l| l.split_whitespace().last())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no highest loop rate in {stdout}"));
+    // Without dither: any loop rate divides it.
+    let at = |hz: f64| format!("[control]\nloop_hz = {hz}\n[control.dither]\namplitude_a = 0.0\n");
+    let (ok, _, err) = check(&at(shown));
+    assert!(ok, "loop_hz = {shown}, the rate shown, refused: {err}");
+    let (ok, _, err) = check(&at(shown + 1.0));
+    assert!(!ok && err.contains("control.loop_hz"), "{err}");
+}
