@@ -30,7 +30,7 @@ fn rig_error(args: &[&str], text: &str) -> String {
 fn an_invalid_hydraulics_field_is_reported_once() {
     let text = FIG11_TOML.replace("discharge_coefficient = 0.61", "discharge_coefficient = 2");
     let stderr = rig_error(&["analyze", "step"], &text);
-    let message = "[hydraulics] rig field `discharge_coefficient` must be in (0, 1], got 2";
+    let message = "rig file key `hydraulics.discharge_coefficient` must be in (0, 1], got 2";
     assert_eq!(stderr.matches(message).count(), 1, "{stderr}");
     assert_eq!(stderr.matches("must be").count(), 1, "{stderr}");
 }

@@ -9,6 +9,10 @@
 
 use thiserror::Error;
 
+mod key_error;
+
+pub use key_error::KeyError;
+
 /// Standard gravity, used to convert the paper's kgf figures (m/s²).
 pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
 
@@ -45,35 +49,15 @@ pub struct Rig {
     pub static_load_n: f64,
 }
 
-/// Why a [`Rig`] was rejected. Each variant names the offending field.
+/// Why a [`Rig`] was rejected. Each variant names the offending field as
+/// the rig file writes it, `hydraulics.<field>`.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum RigError {
-    /// A field is NaN or infinite.
-    #[error("rig field `{field}` must be a finite number, got {value}")]
-    NotFinite {
-        /// The field's name as in the rig file.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
-    /// A field that must be strictly positive is not.
-    #[error("rig field `{field}` must be > 0, got {value}")]
-    NotPositive {
-        /// The field's name as in the rig file.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
-    /// A field that must be ≥ 0 is negative.
-    #[error("rig field `{field}` must be >= 0, got {value}")]
-    Negative {
-        /// The field's name as in the rig file.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
+    /// A field is not finite, or out of its sign range.
+    #[error(transparent)]
+    Key(#[from] KeyError),
     /// The discharge coefficient of a real orifice lies in (0, 1].
-    #[error("rig field `discharge_coefficient` must be in (0, 1], got {value}")]
+    #[error("rig file key `hydraulics.discharge_coefficient` must be in (0, 1], got {value}")]
     DischargeCoefficientAboveOne {
         /// The rejected value.
         value: f64,
@@ -81,8 +65,9 @@ pub enum RigError {
     /// p_s ≤ F_l/A_a: the supply cannot overcome friction, and Eq. 2's
     /// √(p_s − F_l/A_a) does not exist.
     #[error(
-        "supply_pressure_pa = {supply_pressure_pa} Pa does not exceed the friction pressure \
-         friction_n / piston_area_m2 = {friction_pressure_pa} Pa: the piston can never move"
+        "rig file key `hydraulics.supply_pressure_pa` = {supply_pressure_pa} Pa does not exceed \
+         the friction pressure `hydraulics.friction_n` / `hydraulics.piston_area_m2` = \
+         {friction_pressure_pa} Pa: the piston can never move"
     )]
     SupplyBelowFriction {
         /// p_s, Pa.
@@ -92,8 +77,8 @@ pub enum RigError {
     },
     /// λ ≥ 1 (Eq. 45): the static load stalls the piston for y > 0.
     #[error(
-        "static_load_n = {static_load_n} N gives load ratio lambda = {load_ratio} >= 1 (Eq. 45): \
-         the supply cannot push the load"
+        "rig file key `hydraulics.static_load_n` = {static_load_n} N gives load ratio \
+         lambda = {load_ratio} >= 1 (Eq. 45): the supply cannot push the load"
     )]
     StaticLoadStalls {
         /// P_l, N.
@@ -142,35 +127,30 @@ impl Rig {
     /// Checks every invariant the analysis relies on.
     pub fn validate(&self) -> Result<(), RigError> {
         let positive = [
-            ("orifice_width_m", self.orifice_width_m),
-            ("discharge_coefficient", self.discharge_coefficient),
-            ("oil_density_kg_m3", self.oil_density_kg_m3),
-            ("piston_area_m2", self.piston_area_m2),
-            ("supply_pressure_pa", self.supply_pressure_pa),
-            ("load_mass_kg", self.load_mass_kg),
-            ("spool_stroke_m", self.spool_stroke_m),
+            ("hydraulics.orifice_width_m", self.orifice_width_m),
+            (
+                "hydraulics.discharge_coefficient",
+                self.discharge_coefficient,
+            ),
+            ("hydraulics.oil_density_kg_m3", self.oil_density_kg_m3),
+            ("hydraulics.piston_area_m2", self.piston_area_m2),
+            ("hydraulics.supply_pressure_pa", self.supply_pressure_pa),
+            ("hydraulics.load_mass_kg", self.load_mass_kg),
+            ("hydraulics.spool_stroke_m", self.spool_stroke_m),
         ];
         let non_negative = [
-            ("friction_n", self.friction_n),
-            ("static_load_n", self.static_load_n),
+            ("hydraulics.friction_n", self.friction_n),
+            ("hydraulics.static_load_n", self.static_load_n),
         ];
-        for (field, value) in positive.iter().chain(non_negative.iter()) {
-            if !value.is_finite() {
-                return Err(RigError::NotFinite {
-                    field,
-                    value: *value,
-                });
-            }
+        // Every field's finiteness first, then the signs.
+        for (key, value) in positive.iter().chain(non_negative.iter()) {
+            KeyError::finite(key, *value)?;
         }
-        for (field, value) in positive {
-            if value <= 0.0 {
-                return Err(RigError::NotPositive { field, value });
-            }
+        for (key, value) in positive {
+            KeyError::positive(key, value)?;
         }
-        for (field, value) in non_negative {
-            if value < 0.0 {
-                return Err(RigError::Negative { field, value });
-            }
+        for (key, value) in non_negative {
+            KeyError::non_negative(key, value)?;
         }
         if self.discharge_coefficient > 1.0 {
             return Err(RigError::DischargeCoefficientAboveOne {
@@ -246,19 +226,19 @@ mod tests {
         rig.piston_area_m2 = 0.0;
         assert_eq!(
             rig.validate(),
-            Err(RigError::NotPositive {
-                field: "piston_area_m2",
+            Err(RigError::Key(KeyError::NotPositive {
+                key: "hydraulics.piston_area_m2",
                 value: 0.0
-            })
+            }))
         );
         let mut rig = Rig::FIG11;
         rig.friction_n = f64::NAN;
         assert!(matches!(
             rig.validate(),
-            Err(RigError::NotFinite {
-                field: "friction_n",
+            Err(RigError::Key(KeyError::NotFinite {
+                key: "hydraulics.friction_n",
                 ..
-            })
+            }))
         ));
         let mut rig = Rig::FIG11;
         rig.friction_n = 300.0;

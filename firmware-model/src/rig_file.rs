@@ -37,28 +37,21 @@ use thiserror::Error;
 use crate::plant::{PilotConfig, Plant, PlantConfig, PlantConfigError, SensorConfig};
 use crate::rig::{Rig, RigError};
 
-/// A rig-file value out of its range (every section's range checks, the
-/// plant's and hil-sim's `[faults]`).
-pub use crate::plant::KeyError;
+/// A rig-file value out of its range (every section's range checks,
+/// hil-sim's `[faults]` included).
+pub use crate::rig::KeyError;
 
 /// Why a [`RigFile`] was rejected: the section and the key.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum RigFileError {
-    /// The `[hydraulics]` section (a [`Rig`]) is invalid. (Not a
-    /// `#[source]`: the message already says it all, and a report that
-    /// walks the error chain would print it twice.)
-    #[error("[hydraulics] {0}")]
-    Hydraulics(RigError),
+    /// The `[hydraulics]` section (a [`Rig`]) is invalid; the error names
+    /// the key as `hydraulics.key`.
+    #[error(transparent)]
+    Hydraulics(#[from] RigError),
     /// A plant section (`[pilot]`, `[plant]`, `[sensors]`) is invalid; the
     /// error names the key as `section.key`.
     #[error(transparent)]
     Plant(#[from] PlantConfigError),
-}
-
-impl From<RigError> for RigFileError {
-    fn from(e: RigError) -> Self {
-        RigFileError::Hydraulics(e)
-    }
 }
 
 /// A section of the rig file that another tool reads (`[faults]`, read by
@@ -172,10 +165,10 @@ mod tests {
         let err = file.validate().unwrap_err();
         assert_eq!(
             err,
-            RigFileError::Hydraulics(RigError::NotPositive {
-                field: "load_mass_kg",
+            RigFileError::Hydraulics(RigError::Key(KeyError::NotPositive {
+                key: "hydraulics.load_mass_kg",
                 value: -1.0
-            })
+            }))
         );
         assert_eq!(Plant::try_from(&file).unwrap_err(), err);
         #[cfg(feature = "std")]
@@ -183,7 +176,7 @@ mod tests {
             use std::error::Error as _;
             assert_eq!(
                 err.to_string(),
-                "[hydraulics] rig field `load_mass_kg` must be > 0, got -1"
+                "rig file key `hydraulics.load_mass_kg` must be > 0, got -1"
             );
             assert!(err.source().is_none(), "the message is not repeated");
         }

@@ -35,7 +35,7 @@ fn an_invalid_hydraulics_field_is_reported_once() {
     let text = FIG11_TOML.replace("discharge_coefficient = 0.61", "discharge_coefficient = 2");
     let (code, stderr) = run(&[], Some(&text));
     assert_eq!(code, Some(1));
-    let message = "[hydraulics] rig field `discharge_coefficient` must be in (0, 1], got 2";
+    let message = "rig file key `hydraulics.discharge_coefficient` must be in (0, 1], got 2";
     assert_eq!(stderr.matches(message).count(), 1, "{stderr}");
     assert_eq!(stderr.matches("must be").count(), 1, "{stderr}");
     assert!(stderr.contains("rig.toml"), "{stderr}");

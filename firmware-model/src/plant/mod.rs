@@ -27,8 +27,8 @@ mod pilot;
 mod sensors;
 
 pub use config::{
-    CompressibleConfig, Fidelity, KeyError, PilotConfig, PlantConfig, PlantConfigError,
-    PositionSensorConfig, PressureSensorConfig, SensorConfig, RK4_STABILITY_LIMIT,
+    CompressibleConfig, Fidelity, PilotConfig, PlantConfig, PlantConfigError, PositionSensorConfig,
+    PressureSensorConfig, SensorConfig, RK4_STABILITY_LIMIT,
 };
 pub use hydraulics::{
     CompressibleHydraulics, HydraulicState, Hydraulics, PaperHydraulics, MAX_HALVINGS,

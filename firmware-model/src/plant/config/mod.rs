@@ -37,18 +37,18 @@
 //! pressure_b = { resolution_pa = 1.0e3, noise_std_pa = 2.0e3, offset_pa = 0.0 }
 //! ```
 
-mod key_error;
 mod pilot;
 mod plant;
 mod sensors;
 
-pub use key_error::KeyError;
 pub use pilot::PilotConfig;
 pub use plant::{CompressibleConfig, Fidelity, PlantConfig, RK4_STABILITY_LIMIT};
 pub(crate) use sensors::Channel;
 pub use sensors::{PositionSensorConfig, PressureSensorConfig, SensorConfig};
 
 use thiserror::Error;
+
+use crate::rig::KeyError;
 
 /// Why a plant section of the rig file was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
@@ -95,7 +95,7 @@ pub(super) fn finite(key: &'static str, value: f64) -> Result<(), PlantConfigErr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rig::Rig;
+    use crate::rig::{KeyError, Rig};
 
     #[test]
     fn defaults_are_valid_and_stable() {

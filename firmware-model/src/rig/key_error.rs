@@ -1,6 +1,7 @@
 //! A rig-file value outside its range, naming the key as the file writes
 //! it (`section.key`): the one error shape of every rig-file section's
-//! range checks (the plant's here, hil-sim's `[faults]` too).
+//! range checks (`[hydraulics]`, the plant's sections, hil-sim's
+//! `[faults]`).
 
 use thiserror::Error;
 
