@@ -53,20 +53,11 @@ struct Point {
 }
 
 #[derive(Serialize)]
-struct Constant {
-    what: &'static str,
-    printed: f64,
-    computed: f64,
-    from_printed_eq23: f64,
-    relative_difference: f64,
-}
-
-#[derive(Serialize)]
 struct Report {
     theta_s_deg: f64,
     y_m_over_y0: f64,
     points: Vec<Point>,
-    constants: Vec<Constant>,
+    constants: Vec<super::Constant>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -102,11 +93,11 @@ pub fn run(args: Args) -> Result<()> {
         constants: d
             .printed_constants()
             .iter()
-            .map(|c| Constant {
+            .map(|c| super::Constant {
                 what: c.what,
                 printed: c.printed,
                 computed: c.computed,
-                from_printed_eq23: c.from_printed_eq23,
+                from_printed_eq23: Some(c.from_printed_eq23),
                 relative_difference: c.relative_difference(),
             })
             .collect(),
@@ -151,22 +142,6 @@ pub fn run(args: Args) -> Result<()> {
          (symmetric differences, one Richardson step)."
     );
     println!("\nConstants of Eqs. 35-40 from theta_s and y_m/y0\n");
-    let mut table = Table::new(&[
-        "constant",
-        "printed",
-        "computed",
-        "relative difference",
-        "from printed Eq. 23",
-    ]);
-    for c in &report.constants {
-        table.row(vec![
-            c.what.into(),
-            format!("{}", c.printed),
-            format!("{:.6}", c.computed),
-            format!("{:+.2e}", c.relative_difference),
-            format!("{:.6}", c.from_printed_eq23),
-        ]);
-    }
-    table.print();
+    super::print_constants(&report.constants);
     Ok(())
 }

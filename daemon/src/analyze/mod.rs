@@ -18,6 +18,9 @@ mod trapezoid;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use firmware_model::analysis::pulse::{m_omega_in_range, MAX_M_OMEGA, MIN_M_OMEGA};
+use serde::Serialize;
+
+use crate::output::Table;
 
 /// Arguments of `servod analyze`.
 #[derive(Debug, Args)]
@@ -71,6 +74,43 @@ pub fn run(args: AnalyzeArgs) -> Result<()> {
         AnalyzeCommand::TransferFunction(a) => transfer_function::run(a),
         AnalyzeCommand::Plot(a) => plot::run(a),
     }
+}
+
+/// A printed constant of the paper beside its recomputed value (the
+/// tables of `trapezoid` and `dither`).
+#[derive(Serialize)]
+struct Constant {
+    what: &'static str,
+    printed: f64,
+    computed: f64,
+    /// From the paper's own Eq. 23 (the dither's constants only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    from_printed_eq23: Option<f64>,
+    relative_difference: f64,
+}
+
+/// Prints the constants as a table (with a column "from printed Eq. 23"
+/// when they carry it).
+fn print_constants(constants: &[Constant]) {
+    let eq23 = constants.iter().any(|c| c.from_printed_eq23.is_some());
+    let mut header = vec!["constant", "printed", "computed", "relative difference"];
+    if eq23 {
+        header.push("from printed Eq. 23");
+    }
+    let mut table = Table::new(&header);
+    for c in constants {
+        let mut row = vec![
+            c.what.into(),
+            format!("{}", c.printed),
+            format!("{:.6}", c.computed),
+            format!("{:+.2e}", c.relative_difference),
+        ];
+        if let Some(v) = c.from_printed_eq23.filter(|_| eq23) {
+            row.push(format!("{v:.6}"));
+        }
+        table.row(row);
+    }
+    table.print();
 }
 
 /// A number as a person reads it: the shortest text that reads back as the

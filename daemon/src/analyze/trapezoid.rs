@@ -17,14 +17,6 @@ pub struct Args {
 }
 
 #[derive(Serialize)]
-struct Constant {
-    what: &'static str,
-    printed: f64,
-    computed: f64,
-    relative_difference: f64,
-}
-
-#[derive(Serialize)]
 struct Report {
     theta_s_deg: f64,
     theta_s_rad: f64,
@@ -32,7 +24,7 @@ struct Report {
     printed_theta_s_deg: f64,
     printed_y_m_over_y0: f64,
     squared_error_ratio: f64,
-    constants: Vec<Constant>,
+    constants: Vec<super::Constant>,
 }
 
 /// Degrees as d°m′s″ with tenths of a second.
@@ -58,10 +50,11 @@ pub fn run(args: Args) -> Result<()> {
         constants: t
             .printed_constants()
             .iter()
-            .map(|c| Constant {
+            .map(|c| super::Constant {
                 what: c.what,
                 printed: c.printed,
                 computed: c.computed,
+                from_printed_eq23: None,
                 relative_difference: c.relative_difference(),
             })
             .collect(),
@@ -96,15 +89,6 @@ pub fn run(args: Args) -> Result<()> {
     ]);
     table.print();
     println!("\nConstants of Eqs. 25-40 recomputed from theta_s and y_m/y0\n");
-    let mut table = Table::new(&["constant", "printed", "computed", "relative difference"]);
-    for c in &report.constants {
-        table.row(vec![
-            c.what.into(),
-            format!("{}", c.printed),
-            format!("{:.6}", c.computed),
-            format!("{:+.2e}", c.relative_difference),
-        ]);
-    }
-    table.print();
+    super::print_constants(&report.constants);
     Ok(())
 }

@@ -213,6 +213,18 @@ fn check_m_omega(m_omega: f64) -> Result<(), DitherError> {
     }
 }
 
+/// Checks a dither's amplitude y₀ (m) and angular frequency ω (rad/s):
+/// both finite and > 0.
+pub(crate) fn check_dither(amplitude_m: f64, frequency_rad_s: f64) -> Result<(), DitherError> {
+    if !(amplitude_m.is_finite() && amplitude_m > 0.0) {
+        return Err(DitherError::InvalidAmplitude { amplitude_m });
+    }
+    if !(frequency_rad_s.is_finite() && frequency_rad_s > 0.0) {
+        return Err(DitherError::InvalidFrequency { frequency_rad_s });
+    }
+    Ok(())
+}
+
 fn check_offset_ratio(offset_ratio: f64) -> Result<(), DitherError> {
     if offset_ratio.is_finite() && libm::fabs(offset_ratio) <= 1.0 {
         Ok(())
@@ -381,12 +393,7 @@ impl Dither {
         frequency_rad_s: f64,
         offset_m: f64,
     ) -> Result<f64, DitherError> {
-        if !(amplitude_m.is_finite() && amplitude_m > 0.0) {
-            return Err(DitherError::InvalidAmplitude { amplitude_m });
-        }
-        if !(frequency_rad_s.is_finite() && frequency_rad_s > 0.0) {
-            return Err(DitherError::InvalidFrequency { frequency_rad_s });
-        }
+        check_dither(amplitude_m, frequency_rad_s)?;
         let n = Normalization::new(rig, amplitude_m);
         let m_omega = n.m_omega_from_rad_s(frequency_rad_s);
         let offset_ratio = offset_m / (amplitude_m * self.trapezoid.height_ratio);

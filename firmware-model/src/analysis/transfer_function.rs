@@ -22,7 +22,7 @@ use core::f64::consts::SQRT_2;
 
 use thiserror::Error;
 
-use crate::analysis::dither::{Dither, DitherError};
+use crate::analysis::dither::{check_dither, Dither, DitherError};
 use crate::analysis::normalize::Normalization;
 use crate::analysis::static_load;
 use crate::analysis::step_ramp::{ramp_q_over_nu_tau, step_t63_over_m};
@@ -123,21 +123,8 @@ pub enum TransferFunctionError {
         /// The rejected mΩ.
         m_omega: f64,
     },
-    /// The dither amplitude y₀ must be finite and > 0, m.
-    #[error("dither amplitude y0 = {amplitude_m} m must be a finite number > 0")]
-    InvalidAmplitude {
-        /// The rejected y₀, m.
-        amplitude_m: f64,
-    },
-    /// The dither angular frequency must be finite and > 0, rad/s.
-    #[error(
-        "dither angular frequency omega = {frequency_rad_s} rad/s must be a finite number > 0"
-    )]
-    InvalidFrequency {
-        /// The rejected ω, rad/s.
-        frequency_rad_s: f64,
-    },
-    /// α or β could not be computed.
+    /// α or β could not be computed, or the dither's amplitude or
+    /// frequency is not a finite number > 0.
     #[error(transparent)]
     Dither(#[from] DitherError),
 }
@@ -264,12 +251,7 @@ pub fn dither_scheduled(
     y0_m: f64,
     frequency_rad_s: f64,
 ) -> Result<ScheduledDither, TransferFunctionError> {
-    if !(y0_m.is_finite() && y0_m > 0.0) {
-        return Err(TransferFunctionError::InvalidAmplitude { amplitude_m: y0_m });
-    }
-    if !(frequency_rad_s.is_finite() && frequency_rad_s > 0.0) {
-        return Err(TransferFunctionError::InvalidFrequency { frequency_rad_s });
-    }
+    check_dither(y0_m, frequency_rad_s)?;
     let m_omega = Normalization::new(rig, y0_m).m_omega_from_rad_s(frequency_rad_s);
     let coefficients = dither_coefficients(m_omega)?;
     Ok(ScheduledDither {
@@ -503,7 +485,9 @@ mod tests {
         assert!((s.m_omega - 5.0).abs() < 1e-12);
         assert!(matches!(
             dither_scheduled(&rig, 0.0, omega),
-            Err(TransferFunctionError::InvalidAmplitude { .. })
+            Err(TransferFunctionError::Dither(
+                DitherError::InvalidAmplitude { .. }
+            ))
         ));
     }
 
