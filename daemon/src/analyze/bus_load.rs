@@ -79,7 +79,8 @@ pub fn run(args: Args) -> Result<()> {
     }
     println!(
         "Worst-case CAN bus load of one control cycle at {} Hz, {} bit/s (11-bit ids, worst-case bit stuffing)\n",
-        args.loop_hz, args.bitrate
+        number(args.loop_hz, 0),
+        number(args.bitrate, 0)
     );
     let mut t = Table::new(&["frame", "bytes", "bits", "per cycle"]);
     for f in &report.frames {
@@ -92,13 +93,30 @@ pub fn run(args: Args) -> Result<()> {
     }
     t.print();
     println!(
-        "\nworst cycle {} bits = {:.1} % of the bus (mean {:.1} %); limit {:.0} % -> at most {:.0} Hz{}",
+        "\nworst cycle {} bits = {} % of the bus (mean {} %); limit {} % -> at most {} Hz{}",
         report.bits_per_cycle,
-        report.load_fraction * 100.0,
-        report.mean_load_fraction * 100.0,
-        args.limit * 100.0,
-        report.max_loop_hz,
-        if report.within_limit { "" } else { "  (OVER THE LIMIT)" }
+        number(report.load_fraction * 100.0, 1),
+        number(report.mean_load_fraction * 100.0, 1),
+        number(args.limit * 100.0, 0),
+        number(report.max_loop_hz, 0),
+        if report.within_limit {
+            ""
+        } else {
+            "  (OVER THE LIMIT)"
+        }
     );
     Ok(())
+}
+
+/// `value` as typed for people: as given (or with `decimals` decimals when
+/// that is > 0) up to 1e9, in shortest scientific notation above (`1e300`,
+/// not 301 digits).
+fn number(value: f64, decimals: usize) -> String {
+    if value.abs() >= 1e9 {
+        format!("{value:e}")
+    } else if decimals > 0 {
+        format!("{value:.decimals$}")
+    } else {
+        format!("{value}")
+    }
 }

@@ -9,8 +9,9 @@
 //! The figure that matters for a fixed-rate loop is the *worst cycle*: the
 //! one in which `controller_status` is sent too. Its bits, divided by the
 //! bits the bus can carry in one cycle period, are [`BusLoad::load_fraction`];
-//! [`BusLoad::max_loop_hz`] is the highest loop rate at which that stays at
-//! or below the load limit (70 % by default, leaving room for EMCY,
+//! [`BusLoad::max_loop_hz`] is the highest whole-Hz loop rate at which that
+//! stays at or below the load limit (floored, never rounded up: it is the
+//! rate the configuration check accepts) (70 % by default, leaving room for EMCY,
 //! heartbeats, `position_setpoint` and retransmissions, which are not
 //! counted). The mean over cycles is reported as well.
 
@@ -100,8 +101,10 @@ pub struct BusLoad {
     pub load_fraction: f64,
     /// Mean load over cycles.
     pub mean_load_fraction: f64,
-    /// Highest loop rate whose worst-cycle load stays at or below
-    /// `params.load_limit`, Hz.
+    /// Highest whole-Hz loop rate whose worst-cycle load stays at or below
+    /// `params.load_limit`, Hz: ⌊limit · bitrate / bits_per_cycle⌋, decided
+    /// by the same comparison as `within_limit` (0 when not even 1 Hz
+    /// fits).
     pub max_loop_hz: f64,
     /// `load_fraction <= params.load_limit`.
     pub within_limit: bool,
@@ -111,14 +114,30 @@ pub struct BusLoad {
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum BusLoadError {
     /// `loop_hz` is not a finite number > 0.
-    #[error("loop rate must be a finite number > 0 Hz, got {0}")]
+    #[error("loop rate must be a finite number > 0 Hz, got {}", Readable(.0))]
     LoopHz(f64),
     /// `bitrate_bps` is not a finite number > 0.
-    #[error("bit rate must be a finite number > 0 bit/s, got {0}")]
+    #[error("bit rate must be a finite number > 0 bit/s, got {}", Readable(.0))]
     Bitrate(f64),
     /// `load_limit` is not in (0, 1].
-    #[error("load limit must be in (0, 1], got {0}")]
+    #[error("load limit must be in (0, 1], got {}", Readable(.0))]
     LoadLimit(f64),
+}
+
+/// A number as a person reads it: as typed up to 1e9, in shortest
+/// scientific notation beyond (`1e300`, not 301 digits) and below 1e-4.
+struct Readable<'a>(&'a f64);
+
+impl core::fmt::Display for Readable<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let v = *self.0;
+        let a = v.abs();
+        if a.is_finite() && (a >= 1e9 || (a != 0.0 && a < 1e-4)) {
+            write!(f, "{v:e}")
+        } else {
+            write!(f, "{v}")
+        }
+    }
 }
 
 fn frame(m: &MessageLayout, per_cycle: f64) -> FrameLoad {
@@ -163,7 +182,7 @@ pub fn bus_load(params: &BusLoadParams) -> Result<BusLoad, BusLoadError> {
         .sum();
     let mean_bits_per_cycle: f64 = frames.iter().map(|f| f64::from(f.bits) * f.per_cycle).sum();
     let cycle_capacity_bits = p.bitrate_bps / p.loop_hz;
-    let load_fraction = f64::from(bits_per_cycle) / cycle_capacity_bits;
+    let load_fraction = worst_load(bits_per_cycle, p.bitrate_bps, p.loop_hz);
     Ok(BusLoad {
         params: p,
         frames,
@@ -172,9 +191,28 @@ pub fn bus_load(params: &BusLoadParams) -> Result<BusLoad, BusLoadError> {
         cycle_capacity_bits,
         load_fraction,
         mean_load_fraction: mean_bits_per_cycle / cycle_capacity_bits,
-        max_loop_hz: p.load_limit * p.bitrate_bps / f64::from(bits_per_cycle),
+        max_loop_hz: max_whole_loop_hz(bits_per_cycle, &p),
         within_limit: load_fraction <= p.load_limit,
     })
+}
+
+/// The worst-cycle load at `loop_hz`: bits of the cycle over the bits the
+/// bus carries in one period.
+fn worst_load(bits_per_cycle: u32, bitrate_bps: f64, loop_hz: f64) -> f64 {
+    f64::from(bits_per_cycle) / (bitrate_bps / loop_hz)
+}
+
+/// ⌊limit · bitrate / bits⌋, moved by one where rounding of the quotient
+/// would disagree with [`worst_load`]'s comparison against the limit.
+fn max_whole_loop_hz(bits_per_cycle: u32, p: &BusLoadParams) -> f64 {
+    let fits = |hz: f64| worst_load(bits_per_cycle, p.bitrate_bps, hz) <= p.load_limit;
+    let mut hz = libm::floor(p.load_limit * p.bitrate_bps / f64::from(bits_per_cycle));
+    if fits(hz + 1.0) {
+        hz += 1.0;
+    } else if hz >= 1.0 && !fits(hz) {
+        hz -= 1.0;
+    }
+    hz
 }
 
 #[cfg(test)]
@@ -204,7 +242,8 @@ mod tests {
         assert!((b.mean_bits_per_cycle - 548.5).abs() < 1e-9);
         assert!((b.load_fraction - 0.670).abs() < 1e-12);
         assert!((b.mean_load_fraction - 0.5485).abs() < 1e-12);
-        assert!((b.max_loop_hz - 700_000.0 / 670.0).abs() < 1e-9);
+        // 700 000 / 670 = 1044.78: 1044 Hz fits, 1045 Hz does not.
+        assert_eq!(b.max_loop_hz, 1044.0);
         assert!(b.within_limit);
     }
 
@@ -213,7 +252,43 @@ mod tests {
         let b = bus_load(&BusLoadParams::new(1000.0, 500_000.0)).expect("valid");
         assert!((b.load_fraction - 1.34).abs() < 1e-12);
         assert!(!b.within_limit);
-        assert!((b.max_loop_hz - 350_000.0 / 670.0).abs() < 1e-9);
+        // 350 000 / 670 = 522.39.
+        assert_eq!(b.max_loop_hz, 522.0);
+    }
+
+    #[test]
+    fn the_highest_rate_is_floored_and_is_the_one_the_check_accepts() {
+        for (bitrate, limit) in [
+            (1_000_000.0, 0.7),
+            (125_000.5, 0.7),
+            (500_000.0, 0.7),
+            // 670 bits at 670 kbit/s and a full bus: exactly 1000 Hz.
+            (670_000.0, 1.0),
+            (250_000.0, 0.335),
+            (100.0, 0.7),
+        ] {
+            let p = BusLoadParams {
+                load_limit: limit,
+                ..BusLoadParams::new(1000.0, bitrate)
+            };
+            let top = bus_load(&p).expect("valid").max_loop_hz;
+            assert_eq!(top, libm::floor(top), "{bitrate}");
+            let at = |hz: f64| bus_load(&BusLoadParams { loop_hz: hz, ..p });
+            if top >= 1.0 {
+                assert!(at(top).expect("valid").within_limit, "{bitrate}: {top}");
+            }
+            assert!(
+                !at(top + 1.0).expect("valid").within_limit,
+                "{bitrate}: {top}"
+            );
+        }
+        let p = BusLoadParams::new(1000.0, 125_000.5);
+        assert_eq!(bus_load(&p).expect("valid").max_loop_hz, 130.0);
+        let p = BusLoadParams {
+            load_limit: 1.0,
+            ..BusLoadParams::new(1000.0, 670_000.0)
+        };
+        assert_eq!(bus_load(&p).expect("valid").max_loop_hz, 1000.0);
     }
 
     #[test]
@@ -232,6 +307,22 @@ mod tests {
         let b = bus_load(&p).expect("valid");
         assert_eq!(b.bits_per_cycle, 670);
         assert_eq!(b.mean_bits_per_cycle, 670.0);
+    }
+
+    #[test]
+    fn huge_values_in_errors_are_in_scientific_notation() {
+        let p = BusLoadParams {
+            load_limit: 1e300,
+            ..BusLoadParams::default()
+        };
+        let e = bus_load(&p).expect_err("limit above 1");
+        assert_eq!(e.to_string(), "load limit must be in (0, 1], got 1e300");
+        let p = BusLoadParams {
+            load_limit: 1.5,
+            ..BusLoadParams::default()
+        };
+        let e = bus_load(&p).expect_err("limit above 1");
+        assert_eq!(e.to_string(), "load limit must be in (0, 1], got 1.5");
     }
 
     #[test]

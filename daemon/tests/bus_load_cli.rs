@@ -1,0 +1,93 @@
+//! `servod analyze bus-load` and the bus-load row of `servod check-config`,
+//! as a user runs them: one floored highest loop rate everywhere, and huge
+//! values in scientific notation.
+
+mod common;
+
+use common::{json, servod, stdout_of};
+
+/// The number after "at most " in the summary line.
+fn at_most_hz(stdout: &str) -> String {
+    let tail = stdout
+        .split("at most ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no 'at most' in {stdout}"));
+    tail.split(' ').next().unwrap_or_default().to_string()
+}
+
+/// The longest run of digits in `text`.
+fn longest_digit_run(text: &str) -> usize {
+    text.split(|c: char| !c.is_ascii_digit())
+        .map(str::len)
+        .max()
+        .unwrap_or(0)
+}
+
+#[test]
+fn the_highest_loop_rate_is_floored() {
+    // 0.7 · 1 Mbit/s / 670 bits = 1044.78 Hz: 1045 Hz would be refused.
+    let out = stdout_of(&["analyze", "bus-load"]);
+    assert_eq!(at_most_hz(&out), "1044", "{out}");
+    // 0.7 · 125 000.5 / 670 = 130.6.
+    let out = stdout_of(&["analyze", "bus-load", "--bitrate", "125000.5"]);
+    assert_eq!(at_most_hz(&out), "130", "{out}");
+    let v = json(&["analyze", "bus-load", "--json"]);
+    assert_eq!(v["max_loop_hz"], 1044.0);
+}
+
+#[test]
+fn the_advertised_rate_is_accepted_and_one_more_is_refused() {
+    let check = |loop_hz: &str| {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("servod.toml");
+        let example = include_str!("../../servod.example.toml");
+        let line = "loop_hz = 1000.0";
+        assert!(example.contains(line), "the example sets {line}");
+        // Without dither: its frequency must divide the loop rate.
+        let text = example
+            .replace(line, &format!("loop_hz = {loop_hz}"))
+            .replace("amplitude_a = ", "amplitude_a = 0.0 #");
+        std::fs::write(&path, text).expect("write config");
+        servod()
+            .args(["check-config", "--config", path.to_str().expect("UTF-8")])
+            .output()
+            .expect("servod runs")
+    };
+    let ok = check("1044.0");
+    let stdout = String::from_utf8_lossy(&ok.stdout);
+    assert!(
+        ok.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let row = stdout
+        .lines()
+        .find(|l| l.contains("highest loop rate under the load limit"))
+        .unwrap_or_else(|| panic!("no bus-load row in {stdout}"));
+    assert!(row.trim_end().ends_with(" 1044"), "{row}");
+    let refused = check("1045.0");
+    assert!(!refused.status.success());
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("at most 1044 Hz fits"), "{stderr}");
+}
+
+#[test]
+fn huge_values_print_in_scientific_notation() {
+    let out = stdout_of(&["analyze", "bus-load", "--loop-hz", "1e300"]);
+    assert!(out.contains("at 1e300 Hz"), "{out}");
+    assert!(out.contains("OVER THE LIMIT"), "{out}");
+    assert!(longest_digit_run(&out) < 20, "{out}");
+    let out = stdout_of(&["analyze", "bus-load", "--bitrate", "1e300"]);
+    assert!(out.contains("1e300 bit/s"), "{out}");
+    assert!(longest_digit_run(&out) < 20, "{out}");
+    let err = servod()
+        .args(["analyze", "bus-load", "--limit", "1e300"])
+        .assert()
+        .failure()
+        .get_output()
+        .stderr
+        .clone();
+    let err = String::from_utf8_lossy(&err);
+    assert!(err.contains("got 1e300"), "{err}");
+    assert!(longest_digit_run(&err) < 20, "{err}");
+}
