@@ -4,7 +4,8 @@
 #   hil-sim/tests/vcan-smoke.sh [--keep] [--mode auto|native|vm]
 #
 # Builds hil-sim (release), then through tests/vm/run-on-vcan (a QEMU guest
-# where the host kernel has no CAN) runs `hil-sim --iface vcan0 --clock sync`
+# on this machine's root where the host kernel has no CAN) runs
+# `hil-sim --iface vcan0 --clock sync`
 # with a record file and an error frame scheduled, and plays the controller
 # with cansend: 10 SYNCs each followed by a valve_command (ACTIVE, 10 mA),
 # malformed frames (wrong length on 0x080 and 0x210, an unknown id),
@@ -51,23 +52,27 @@ cleanup() {
 }
 trap cleanup EXIT
 
+# The guest sees this machine's root: hil-sim and the replayed controller
+# log are read in place ($1, $2).
 cat >"$WORK/guest.sh" <<'EOF'
 set -u
+BIN=$1
+CONTROLLER_LOG=$2
 # Record everything, error frames too (error mask all ones).
-candump -L 'vcan0,0:0,#FFFFFFFF' >/out/bus.log 2>/out/candump.err &
+candump -L 'vcan0,0:0,#FFFFFFFF' >$OUT/bus.log 2>$OUT/candump.err &
 DUMP=$!
 until grep -Eq '^ +vcan0 +[0-9A-Fa-f]+ +[0-9A-Fa-f]+ .* raw$' /proc/net/can/rcvlist_all; do sleep 0.05; done
-RUST_LOG=info hil-sim --iface vcan0 --clock sync --record /out/record.csv \
-    --error-frame-at-s 0.0055 >/out/hil-sim.log 2>&1 &
+RUST_LOG=info "$BIN" --iface vcan0 --clock sync --record $OUT/record.csv \
+    --error-frame-at-s 0.0055 >$OUT/hil-sim.log 2>&1 &
 SIM=$!
 # hil-sim is listening once its filter for the valve command is installed.
 n=0
 until grep -Eqs '^ +vcan0 +210 ' /proc/net/can/rcvlist_sff; do
     sleep 0.05
     n=$((n + 1))
-    [ $n -lt 200 ] || { echo "hil-sim did not start" >&2; cat /out/hil-sim.log >&2; exit 3; }
+    [ $n -lt 200 ] || { echo "hil-sim did not start" >&2; cat $OUT/hil-sim.log >&2; exit 3; }
 done
-cat /proc/net/can/rcvlist_sff >/out/rcvlist_sff.txt
+cat /proc/net/can/rcvlist_sff >$OUT/rcvlist_sff.txt
 hex() { printf '%02X' "$1"; }
 pause() { sleep 0.02; }
 k=1
@@ -90,34 +95,36 @@ cansend vcan0 "080#$(hex 34)"; pause
 sleep 0.3
 kill -TERM $SIM
 wait $SIM
-echo "hil-sim exit $?" >/out/hil-sim.exit
+echo "hil-sim exit $?" >$OUT/hil-sim.exit
 sleep 0.2
 kill -TERM $DUMP
 wait $DUMP 2>/dev/null
 
 # Phase 2: --clock wall, a 100 Hz controller replayed by canplayer (3 s),
 # the sensor falls silent at 1.5 s.
-candump -L vcan0 >/out/wall-bus.log 2>>/out/candump.err &
+candump -L vcan0 >$OUT/wall-bus.log 2>>$OUT/candump.err &
 DUMP=$!
 until grep -Eq '^ +vcan0 +[0-9A-Fa-f]+ +[0-9A-Fa-f]+ .* raw$' /proc/net/can/rcvlist_all; do sleep 0.05; done
-RUST_LOG=info hil-sim --iface vcan0 --clock wall --record /out/wall.csv --duration-s 4.5 \
+RUST_LOG=info "$BIN" --iface vcan0 --clock wall --record $OUT/wall.csv --duration-s 4.5 \
     --command-timeout-ms 200 --silent-after-s 1.5 --silent-nodes sensor \
-    >/out/hil-sim-wall.log 2>&1 &
+    >$OUT/hil-sim-wall.log 2>&1 &
 SIM=$!
 until grep -Eqs '^ +vcan0 +210 ' /proc/net/can/rcvlist_sff; do sleep 0.05; done
-canplayer -I /data/controller-100hz.log
+canplayer -I "$CONTROLLER_LOG"
 wait $SIM
-echo "hil-sim exit $?" >/out/hil-sim-wall.exit
+echo "hil-sim exit $?" >$OUT/hil-sim-wall.exit
 sleep 0.2
 kill -TERM $DUMP
 wait $DUMP 2>/dev/null
 exit 0
 EOF
 
-# A 100 Hz controller for phase 2: SYNC, then the command 0.2 ms later,
+# A 100 Hz controller for phase 2 (in the repository's target dir: the
+# guest's /tmp is its own): SYNC, then the command 0.2 ms later,
 # ACTIVE at +1 mA (a tenth of the rated current) for 1 s, -1 mA for 1 s,
 # +1 mA: the piston goes out about 20 mm, back, out.
-python3 - >"$WORK/controller-100hz.log" <<'PY'
+CONTROLLER_LOG=$TARGET/vcan-smoke-controller-100hz.log
+python3 - >"$CONTROLLER_LOG" <<'PY'
 for k in range(300):
     t = 0.010 * k
     c = k % 240 + 1
@@ -128,8 +135,9 @@ for k in range(300):
 PY
 
 echo "vcan-smoke: running the guest"
-"$RUN" --mode "$MODE" --out "$WORK/out" --bin "$BIN" --timeout-s 180 \
-    --file "$WORK/controller-100hz.log:/data/controller-100hz.log" -- "$WORK/guest.sh"
+# nice -n -10: the guest emulates real time (hil-sim --clock wall, heartbeats);
+# on a busy machine it should not wait behind compilers (ignored unless root).
+nice -n -10 "$RUN" --mode "$MODE" --out "$WORK/out" --timeout-s 180 -- "$WORK/guest.sh" "$BIN" "$CONTROLLER_LOG"
 OUT=$WORK/out
 
 PASSED=0

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Judges the end-to-end scenarios on the host (tests/e2e/run, docs/e2e.md).
 
-Reads what tests/e2e/guest.sh left in /out: the candump -L log of each
+Reads what tests/e2e/guest.py left in $OUT: the candump -L log of each
 scenario (decoded with cantools against firmware-model/protocol/servo.dbc),
 servod's --record CSV and --summary-json, hil-sim's --record CSV and log, and
 `servod check-config --json` of the same configuration (the prediction).
@@ -413,7 +413,7 @@ class Ctx:
         self.dither_a = float(c["dither"]["amplitude_a"])
         self.dither_hz = float(c["dither"]["frequency_hz"])
         self.dither_cycles = int(round(self.loop_hz / self.dither_hz)) if self.dither_a > 0 else 1
-        self.sim_timeout_s = sim_timeout_ms(os.path.join(args.repo, "tests/e2e/guest.sh")) / 1000.0
+        self.sim_timeout_s = sim_timeout_ms(os.path.join(args.repo, "tests/e2e/guest.py")) / 1000.0
 
     def path(self, name, ext):
         return os.path.join(self.out, f"{name}.{ext}")
@@ -453,9 +453,29 @@ class Ctx:
         return int(t) if t else None
 
 
-def sim_timeout_ms(guest_sh):
-    m = re.search(r"^SIM_TIMEOUT_MS=(\d+)", read_text(guest_sh), re.M)
-    return float(m.group(1)) if m else 20.0
+def sim_timeout_ms(guest_py):
+    m = re.search(r"^SIM_TIMEOUT_MS = (\d+)", read_text(guest_py), re.M)
+    if not m:
+        raise Fail(f"no SIM_TIMEOUT_MS in {guest_py}")
+    return float(m.group(1))
+
+
+def verdict(text, errs, *figures):
+    """A scenario's line: its text and figures, or Fail with what went wrong."""
+    if errs:
+        raise Fail(text + ": " + "; ".join(errs))
+    return "; ".join((text, *figures))
+
+
+def judged_run(ctx, name, figs, may_fault=False):
+    """The common part of a scenario with servod: its exit status, summary
+    and record, no fault (unless may_fault), and the bus matched against
+    the record. Returns (frames, summary, rows, row_sync)."""
+    frames = ctx.log(name)
+    s, rows = common(ctx, name, figs)
+    if not may_fault:
+        no_fault(s, rows)
+    return frames, s, rows, check_interop(name, rows, frames, ctx.dec, figs)
 
 
 def no_fault(s, rows):
@@ -557,10 +577,7 @@ def step_metrics(raw, x0, step, n_avg, hold_s=0.1, tail_s=0.5, judge_s=None):
 
 
 def sc_step(ctx, name, figs):
-    frames = ctx.log(name)
-    s, rows = common(ctx, name, figs)
-    no_fault(s, rows)
-    check_interop(name, rows, frames, ctx.dec, figs)
+    frames, s, rows, _ = judged_run(ctx, name, figs)
     act = active_rows(rows)
     if len(act) < 50:
         raise Fail(f"only {len(act)} active cycles")
@@ -609,16 +626,11 @@ def sc_step(ctx, name, figs):
         errs.append("less than 60 % of the time in the 2 % band from then on")
     if not m["tail_rms_error_m"] <= m["band_m"]:
         errs.append("rms error over the last 0.5 s beyond the 2 % band")
-    if errs:
-        raise Fail(text + ": " + "; ".join(errs))
-    return text + "; " + interop_text(figs) + "; " + timing_text(figs)
+    return verdict(text, errs, interop_text(figs), timing_text(figs))
 
 
 def sc_sine(ctx, name, figs):
-    frames = ctx.log(name)
-    s, rows = common(ctx, name, figs)
-    no_fault(s, rows)
-    check_interop(name, rows, frames, ctx.dec, figs)
+    frames, s, rows, _ = judged_run(ctx, name, figs)
     act = active_rows(rows)
     m = re.search(r"sine:([0-9.e-]+):([0-9.e-]+)@([0-9.e-]+)", read_text(ctx.path(name, "events")))
     amp, freq, at = (float(g) for g in m.groups()) if m else (0.002, 2.0, 0.5)
@@ -668,15 +680,11 @@ def sc_sine(ctx, name, figs):
         errs.append("phase more than 8 deg from the model")
     if flips < 0.9 * expect_flips:
         errs.append(f"dither: {flips} sign changes, expected about {expect_flips:.0f}")
-    if errs:
-        raise Fail(text + ": " + "; ".join(errs))
-    return text + "; " + interop_text(figs) + "; " + timing_text(figs)
+    return verdict(text, errs, interop_text(figs), timing_text(figs))
 
 
 def sc_sensor_loss(ctx, name, figs):
-    frames = ctx.log(name)
-    s, rows = common(ctx, name, figs)
-    check_interop(name, rows, frames, ctx.dec, figs)
+    frames, s, rows, _ = judged_run(ctx, name, figs, may_fault=True)
     n = ctx.timeout_cycles
     pos = [i for i, f in enumerate(frames) if f.id == POSITION and len(f.data) == 5]
     if not pos:
@@ -737,16 +745,11 @@ def sc_sensor_loss(ctx, name, figs):
     act_before = [r for r in rows if r["state"] == STATE_ACTIVE]
     if len(act_before) < 50:
         errs.append(f"only {len(act_before)} active cycles before the loss")
-    if errs:
-        raise Fail(text + ": " + "; ".join(errs))
-    return text + f", {len(later_cmds)} disabled commands after; " + interop_text(figs)
+    return verdict(text + f", {len(later_cmds)} disabled commands after", errs, interop_text(figs))
 
 
 def sc_foreign(ctx, name, figs):
-    frames = ctx.log(name)
-    s, rows = common(ctx, name, figs)
-    no_fault(s, rows)
-    check_interop(name, rows, frames, ctx.dec, figs)
+    frames, s, rows, _ = judged_run(ctx, name, figs)
     injected = read_log(ctx.path(name, "inject.log"))
     # What servod should do with each (docs/e2e.md): its kernel filter passes
     # 0x190, 0x290, 0x090, 0x710, 0x1A0, 0x2A0, 0x0A0, 0x720, 0x301, 0x080
@@ -807,16 +810,11 @@ def sc_foreign(ctx, name, figs):
         errs.append(f"loop rate {rate:.1f} Hz")
     if sim.get("wrong_length", 0) or sim.get("unknown_id", 0) or sim.get("malformed", 0):
         errs.append(f"hil-sim counted foreign frames its filter should drop: {sim}")
-    if errs:
-        raise Fail(text + ": " + "; ".join(errs))
-    return text + "; " + interop_text(figs) + "; " + timing_text(figs)
+    return verdict(text, errs, interop_text(figs), timing_text(figs))
 
 
 def sc_bus_setpoint(ctx, name, figs):
-    frames = ctx.log(name)
-    s, rows = common(ctx, name, figs)
-    no_fault(s, rows)
-    row_sync = check_interop(name, rows, frames, ctx.dec, figs)
+    frames, s, rows, row_sync = judged_run(ctx, name, figs)
     sp = [(i, ctx.dec.decode(f)["position"]) for i, f in enumerate(frames) if f.id == SETPOINT and len(f.data) == 4]
     if len(sp) < 2:
         raise Fail(f"{len(sp)} position_setpoint frames on the bus")
@@ -863,16 +861,11 @@ def sc_bus_setpoint(ctx, name, figs):
         f"{r['setpoint_m'] * 1e3:+.1f} mm (t63 {r['t63_s'] * 1e3:.0f} ms, final error {r['final_error_m'] * 1e6:+.1f} um)"
         for r in results if r["t63_s"] is not None
     ) + f"; held the activation position {origin * 1e3:+.3f} mm until the first"
-    if errs:
-        raise Fail(text + ": " + "; ".join(errs))
-    return text + "; " + interop_text(figs) + "; " + timing_text(figs)
+    return verdict(text, errs, interop_text(figs), timing_text(figs))
 
 
 def sc_shutdown(ctx, name, figs):
-    frames = ctx.log(name)
-    s, rows = common(ctx, name, figs, expect_rc=0)
-    no_fault(s, rows)
-    check_interop(name, rows, frames, ctx.dec, figs)
+    frames, s, rows, _ = judged_run(ctx, name, figs)
     events = read_text(ctx.path(name, "events"))
     if "SIGTERM" not in events:
         raise Fail("SIGTERM was not sent")
@@ -917,9 +910,7 @@ def sc_shutdown(ctx, name, figs):
         f"last command control word {last_cmd['control_word']:#06x} at {last_cmd['current_setpoint']:.6f} A, "
         f"valve {valve_end}, no valve EMCY"
     )
-    if errs:
-        raise Fail(text + ": " + "; ".join(errs))
-    return text + "; " + interop_text(figs)
+    return verdict(text, errs, interop_text(figs))
 
 
 def sc_restart(ctx, name, figs):
@@ -983,9 +974,7 @@ def sc_restart(ctx, name, figs):
         check_interop(name, rows, frames[first_sync_after:], ctx.dec, figs)
     except Fail as e:
         errs.append(str(e))
-    if errs:
-        raise Fail(text + ": " + "; ".join(errs))
-    return text + "; " + interop_text(figs)
+    return verdict(text, errs, interop_text(figs))
 
 
 def sc_replay(ctx, name, figs):
@@ -1012,9 +1001,7 @@ def sc_replay(ctx, name, figs):
         errs.append(f"replay differs from the file at frame {k}")
     if dur_src > 0 and not (0.8 * dur_src <= dur_got <= 1.5 * dur_src):
         errs.append("replay timing off")
-    if errs:
-        raise Fail(text + ": " + "; ".join(errs))
-    return text + ", same frames in the same order"
+    return verdict(text + ", same frames in the same order", errs)
 
 
 SCENARIOS = {
@@ -1031,7 +1018,7 @@ SCENARIOS = {
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--out", required=True, help="the guest's /out, copied back")
+    ap.add_argument("--out", required=True, help="the guest's $OUT")
     ap.add_argument("--repo", required=True)
     ap.add_argument("--predict", required=True, help="servod check-config --json of the scenario config")
     ap.add_argument("--config", help="servod config of the scenarios (default tests/e2e/servod-vm.toml)")
