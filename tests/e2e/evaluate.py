@@ -18,11 +18,7 @@ import math
 import os
 import re
 import sys
-
-try:
-    import tomllib
-except ImportError:  # Python < 3.11
-    tomllib = None
+import tomllib
 
 import cantools
 
@@ -44,30 +40,8 @@ class Fail(Exception):
 
 
 def parse_toml(path):
-    """servod's TOML config (tomllib, or a minimal reader for flat tables)."""
     with open(path, "rb") as f:
-        data = f.read()
-    if tomllib is not None:
-        return tomllib.loads(data.decode())
-    out = {}
-    table = out
-    for raw in data.decode().splitlines():
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        if line.startswith("["):
-            table = out
-            for part in line.strip("[]").split("."):
-                table = table.setdefault(part.strip(), {})
-            continue
-        key, value = (s.strip() for s in line.split("=", 1))
-        value = value.strip('"')
-        try:
-            value = float(value) if any(c in value for c in ".eE") else int(value)
-        except ValueError:
-            value = {"true": True, "false": False}.get(value, value)
-        table[key] = value
-    return out
+        return tomllib.load(f)
 
 
 def merged_config(repo, config_path):

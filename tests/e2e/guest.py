@@ -19,6 +19,7 @@ write costs less than over 9p, and copied when it ends):
   NAME.events       what the script did when (guest uptime, s)
 """
 
+import contextlib
 import os
 import shutil
 import signal
@@ -104,6 +105,15 @@ class Scenario:
         self.sim.terminate()
         write(self.path("sim.rc"), exit_status(self.sim.wait()))
 
+    @contextlib.contextmanager
+    def bus(self, *sim_opts):
+        """candump recording and hil-sim (with sim_opts) running."""
+        self.start_dump()
+        self.start_sim(*sim_opts)
+        yield
+        self.stop_sim()
+        self.stop_dump()
+
     def start_servod(self, *opts):
         self.servod = subprocess.Popen(
             [SERVOD, "run", "--iface", "vcan0", "--config", CFG, "--record", self.path("csv"),
@@ -178,141 +188,122 @@ def frame_text(m):
 
 
 def sc_step(s):
-    s.start_dump()
-    s.start_sim()
-    s.start_servod("--reference", "step:0.005@0.5", "--duration-s", "2")
-    s.wait_servod()
-    s.stop_sim()
-    s.stop_dump()
+    with s.bus():
+        s.start_servod("--reference", "step:0.005@0.5", "--duration-s", "2")
+        s.wait_servod()
 
 
 def sc_sine(s):
-    s.start_dump()
-    s.start_sim()
-    s.start_servod("--reference", "sine:0.002:2@0.5", "--duration-s", "3.5")
-    s.wait_servod()
-    s.stop_sim()
-    s.stop_dump()
+    with s.bus():
+        s.start_servod("--reference", "sine:0.002:2@0.5", "--duration-s", "3.5")
+        s.wait_servod()
 
 
 def sc_sensor_loss(s):
-    s.start_dump()
     # The sensor goes silent 2 s after hil-sim starts (plant time is wall
     # time with --clock wall): servod is active by then.
-    s.start_sim("--silent-after-s", "2.0", "--silent-nodes", "sensor")
-    s.start_servod("--reference", "hold", "--duration-s", "3.8")
-    s.wait_servod()
-    s.stop_sim()
-    s.stop_dump()
+    with s.bus("--silent-after-s", "2.0", "--silent-nodes", "sensor"):
+        s.start_servod("--reference", "hold", "--duration-s", "3.8")
+        s.wait_servod()
+
+
+def std(can_id, data):
+    return can.Message(arbitration_id=can_id, data=bytes(data), is_extended_id=False)
+
+
+def position(counts, counter):
+    """actuator_position (0x1A0): int32 LE x 1e-7 m, sync counter."""
+    return std(0x1A0, struct.pack("<iB", counts, counter))
 
 
 def sc_foreign(s):
-    s.start_dump()
-    s.start_sim()
-    s.start_servod("--reference", "hold", "--duration-s", "4")
-    s.wait_active()
-    # Stale feedback needs a counter a few cycles old: the latest SYNC's
-    # minus 5 (older still when the frames go out, well within the 119
-    # cycles that count as stale).
-    c = latest_sync_counter()
-    old = (c + 240 - 1 - 5) % 240 + 1
-
-    def std(i, data):
-        return can.Message(arbitration_id=i, data=bytes(data), is_extended_id=False)
-
-    def pos(um10, counter):  # actuator_position: int32 LE x 0.1 um, counter
-        return std(0x1A0, struct.pack("<iB", um10, counter))
-
-    status_old = std(0x190, [0x0F, 0, 0, 0, 0, 0, old])
-    # What each frame is and what servod must count it as (docs/e2e.md).
-    frames = [
-        # 0x2A0 = 0x280 + sensor: a TPDO2 the protocol does not define,
-        # inside servod's kernel filter (unknown_id).
-        std(0x2A0, [1, 2, 3, 4, 5]), std(0x2A0, []), std(0x2A0, [0xFF] * 8),
-        # Outside the filter: the kernel drops them before servod.
-        std(0x123, [0]), std(0x555, [0xDE, 0xAD, 0xBE, 0xEF]), std(0x7FF, [1]),
-        # Wrong lengths.
-        std(0x1A0, [1, 2]), std(0x190, [1, 2, 3, 4, 5, 6, 7, 8]), std(0x290, [1]),
-        # Malformed: reserved status bit 6; sync_counter 0.
-        std(0x190, [0x40, 0, 0, 0, 0, 0, 1]), pos(0, 0),
-        # A 29-bit frame with a valve_status id and a remote frame.
-        can.Message(arbitration_id=0x190, is_extended_id=True, data=[0x0F, 0, 0, 0, 0, 0, 1]),
-        can.Message(arbitration_id=0x1A0, is_extended_id=False, is_remote_frame=True),
-        # Stale counters.
-        pos(12345, old), pos(-12345, old), status_old, pos(0, old), status_old,
-    ]
-    s.ev(f"injecting (latest SYNC counter {c}, stale counter {old})")
-    with can.Bus(channel="vcan0", interface="socketcan", can_filters=SEND_ONLY) as bus, \
-            open(s.path("inject.log"), "w") as log:
-        t0 = time.time()
-        for k, m in enumerate(frames):
-            time.sleep(max(0.0, t0 + 0.020 * k - time.time()))
-            bus.send(m)
-            log.write(f"({time.time():.6f}) vcan0 {frame_text(m)}\n")
-    s.ev(f"injected {len(frames)}")
-    s.wait_servod()
-    s.stop_sim()
-    s.stop_dump()
+    with s.bus():
+        s.start_servod("--reference", "hold", "--duration-s", "4")
+        s.wait_active()
+        # Stale feedback needs a counter a few cycles old: the latest SYNC's
+        # minus 5 (older still when the frames go out, well within the 119
+        # cycles that count as stale).
+        c = latest_sync_counter()
+        old = (c + 240 - 1 - 5) % 240 + 1
+        stale_status = std(0x190, [0x0F, 0, 0, 0, 0, 0, old])
+        # What each frame is and what servod must count it as (docs/e2e.md).
+        frames = [
+            # 0x2A0 = 0x280 + sensor: a TPDO2 the protocol does not define,
+            # inside servod's kernel filter (unknown_id).
+            std(0x2A0, [1, 2, 3, 4, 5]), std(0x2A0, []), std(0x2A0, [0xFF] * 8),
+            # Outside the filter: the kernel drops them before servod.
+            std(0x123, [0]), std(0x555, [0xDE, 0xAD, 0xBE, 0xEF]), std(0x7FF, [1]),
+            # Wrong lengths.
+            std(0x1A0, [1, 2]), std(0x190, [1, 2, 3, 4, 5, 6, 7, 8]), std(0x290, [1]),
+            # Malformed: reserved status bit 6; sync_counter 0.
+            std(0x190, [0x40, 0, 0, 0, 0, 0, 1]), position(0, 0),
+            # A 29-bit frame with a valve_status id; a remote frame.
+            can.Message(arbitration_id=0x190, is_extended_id=True, data=[0x0F, 0, 0, 0, 0, 0, 1]),
+            can.Message(arbitration_id=0x1A0, is_extended_id=False, is_remote_frame=True),
+            # Stale counters.
+            position(12345, old), position(-12345, old), stale_status, position(0, old), stale_status,
+        ]
+        s.ev(f"injecting (latest SYNC counter {c}, stale counter {old})")
+        with can.Bus(channel="vcan0", interface="socketcan", can_filters=SEND_ONLY) as bus, \
+                open(s.path("inject.log"), "w") as log:
+            t0 = time.time()
+            for k, m in enumerate(frames):
+                time.sleep(max(0.0, t0 + 0.020 * k - time.time()))
+                bus.send(m)
+                log.write(f"({time.time():.6f}) vcan0 {frame_text(m)}\n")
+        s.ev(f"injected {len(frames)}")
+        s.wait_servod()
 
 
 def sc_bus_setpoint(s):
-    s.start_dump()
-    s.start_sim()
-    # No --duration-s: stopped with SIGTERM after the last setpoint settled.
-    s.start_servod("--reference", "bus")
-    s.wait_active()
-    time.sleep(0.3)
-    with can.Bus(channel="vcan0", interface="socketcan", can_filters=SEND_ONLY) as bus:
-        # position_setpoint (0x301): int32 LE, 1e-7 m per count, absolute.
-        for counts, hold_s in ((30000, 1.0), (-20000, 1.0), (5000, 0.8)):
-            m = can.Message(arbitration_id=SETPOINT, data=struct.pack("<i", counts), is_extended_id=False)
-            bus.send(m)
-            s.ev(f"sent {frame_text(m)}")
-            time.sleep(hold_s)
-    s.servod.terminate()
-    s.wait_servod()
-    s.stop_sim()
-    s.stop_dump()
+    with s.bus():
+        # No --duration-s: stopped with SIGTERM after the last setpoint settled.
+        s.start_servod("--reference", "bus")
+        s.wait_active()
+        time.sleep(0.3)
+        with can.Bus(channel="vcan0", interface="socketcan", can_filters=SEND_ONLY) as bus:
+            # position_setpoint (0x301): int32 LE, 1e-7 m per count, absolute.
+            for counts, hold_s in ((30000, 1.0), (-20000, 1.0), (5000, 0.8)):
+                m = std(SETPOINT, struct.pack("<i", counts))
+                bus.send(m)
+                s.ev(f"sent {frame_text(m)}")
+                time.sleep(hold_s)
+        s.servod.terminate()
+        s.wait_servod()
 
 
 def sc_shutdown(s):
-    s.start_dump()
-    s.start_sim()
-    # A sine, so that the law commands a real current when SIGTERM arrives;
-    # no --duration-s: only the signal stops it.
-    s.start_servod("--reference", "sine:0.002:2@0.2")
-    s.wait_active()
-    time.sleep(0.8)
-    s.ev("SIGTERM")
-    s.servod.terminate()
-    s.wait_servod()
-    time.sleep(0.5)
-    s.stop_sim()
-    s.stop_dump()
+    with s.bus():
+        # A sine, so that the law commands a real current when SIGTERM
+        # arrives; no --duration-s: only the signal stops it.
+        s.start_servod("--reference", "sine:0.002:2@0.2")
+        s.wait_active()
+        time.sleep(0.8)
+        s.ev("SIGTERM")
+        s.servod.terminate()
+        s.wait_servod()
+        time.sleep(0.5)
 
 
 def sc_restart(s):
-    s.start_dump()
     # hil-sim's default --fault-reset command: the valve latches its timeout
     # fault until a rising edge of the control word's reset bit (CiA 408),
     # which the restarted servod must send.
-    s.start_sim("--record", s.path("sim.csv"))
-    s.start_servod("--reference", "hold")
-    s.wait_active()
-    time.sleep(0.5)
-    s.ev("SIGKILL")
-    s.servod.send_signal(signal.SIGKILL)
-    write(s.path("killed.rc"), exit_status(s.servod.wait()))
-    # Longer than hil-sim's receive timeout: the valve falls back to its
-    # fail-safe (EMCY 0x8130 on the bus).
-    time.sleep(0.8)
-    if os.path.exists(s.path("csv")):
-        os.rename(s.path("csv"), s.path("first.csv"))
-    s.ev("restart")
-    s.start_servod("--reference", "hold", "--duration-s", "2.5")
-    s.wait_servod()
-    s.stop_sim()
-    s.stop_dump()
+    with s.bus("--record", s.path("sim.csv")):
+        s.start_servod("--reference", "hold")
+        s.wait_active()
+        time.sleep(0.5)
+        s.ev("SIGKILL")
+        s.servod.send_signal(signal.SIGKILL)
+        write(s.path("killed.rc"), exit_status(s.servod.wait()))
+        # Longer than hil-sim's receive timeout: the valve falls back to its
+        # fail-safe (EMCY 0x8130 on the bus).
+        time.sleep(0.8)
+        if os.path.exists(s.path("csv")):
+            os.rename(s.path("csv"), s.path("first.csv"))
+        s.ev("restart")
+        s.start_servod("--reference", "hold", "--duration-s", "2.5")
+        s.wait_servod()
 
 
 def sc_replay(s):
