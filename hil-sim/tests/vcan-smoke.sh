@@ -135,9 +135,8 @@ for k in range(300):
 PY
 
 echo "vcan-smoke: running the guest"
-# nice -n -10: the guest emulates real time (hil-sim --clock wall, heartbeats);
-# on a busy machine it should not wait behind compilers (ignored unless root).
-nice -n -10 "$RUN" --mode "$MODE" --out "$WORK/out" --timeout-s 180 -- "$WORK/guest.sh" "$BIN" "$CONTROLLER_LOG"
+# --realtime: the guest emulates real time (hil-sim --clock wall, heartbeats).
+"$RUN" --realtime --mode "$MODE" --out "$WORK/out" --timeout-s 180 -- "$WORK/guest.sh" "$BIN" "$CONTROLLER_LOG"
 OUT=$WORK/out
 
 PASSED=0
