@@ -30,6 +30,7 @@ pub mod devices;
 pub mod eds;
 pub mod emcy;
 pub mod heartbeat;
+pub mod master;
 pub mod nmt;
 pub mod od;
 pub mod sdo;
