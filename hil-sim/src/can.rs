@@ -23,7 +23,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use firmware_model::protocol::layout::function_code;
 use firmware_model::protocol::{Codec, Frame};
 use hil_sim::faults::{FaultLayer, WireFrame};
 use hil_sim::node::{Node, Output};
@@ -143,10 +142,10 @@ impl Shell {
             .context("setting FD_CLOEXEC on the CAN socket")?;
         let nodes = node.config().nodes;
         let exact = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
-        let command_id = u32::from(function_code::RPDO1 + u16::from(nodes.valve()));
+        let [sync_id, command_id] = node.receive_ids().map(u32::from);
         socket
             .set_filters(&[
-                CanFilter::new(u32::from(function_code::SYNC_EMCY), exact),
+                CanFilter::new(sync_id, exact),
                 CanFilter::new(command_id, exact),
             ])
             .context("setting the receive filters")?;

@@ -56,17 +56,19 @@
 //! SYNCs come). A command received between two SYNCs then applies from the
 //! earlier SYNC on, i.e. to the whole cycle it belongs to.
 
+mod heartbeat;
+mod sync_answer;
+mod valve;
+
 use std::time::Duration;
 
-use firmware_model::plant::{Inputs, Outputs, Plant};
-use firmware_model::protocol::layout;
-use firmware_model::protocol::{
-    ActuatorPosition, Codec, ControlWord, Emcy, EmcyCode, ErrorRegister, Frame, Heartbeat, Message,
-    NmtState, NodeIds, NodeRole, ParseError, StatusWord, SyncCounter, ValveCommand, ValvePressures,
-    ValveStatus,
-};
+use firmware_model::plant::Plant;
+use firmware_model::plant::Outputs;
+use firmware_model::protocol::{Codec, Frame, Message, NodeIds, ParseError, SyncCounter};
 use firmware_model::rig_file::{RigFile, RigFileError};
 use thiserror::Error;
+
+pub use valve::{DeviceState, Valve};
 
 /// CiA 301 producer heartbeat time used unless configured, 100 ms.
 pub const DEFAULT_HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
@@ -147,60 +149,6 @@ pub enum NodeError {
         /// The rejected value.
         value: f64,
     },
-}
-
-/// The valve's device state (CiA 408-style).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum DeviceState {
-    /// Electronics off: no torque-motor current, spool at its fail-safe
-    /// centre. The state after start-up.
-    Disabled,
-    /// Enabled, zero current: the pilot holds the spool at centre.
-    Hold,
-    /// Following the current setpoint.
-    Active,
-    /// Receive timeout: like DISABLED until reset.
-    Fault,
-}
-
-/// The valve's command-side state.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Valve {
-    /// Device state.
-    pub state: DeviceState,
-    /// The last commanded current setpoint, A (used in ACTIVE only).
-    pub current_setpoint_a: f64,
-    /// The reset bit of the last command (for edge detection).
-    pub reset_bit: bool,
-    /// Plant time of the last applied command, s (wall clock).
-    pub last_command_s: Option<f64>,
-    /// SYNC index at the last applied command (SYNC clock).
-    pub last_command_sync: Option<u64>,
-}
-
-impl Valve {
-    fn new() -> Self {
-        Valve {
-            state: DeviceState::Disabled,
-            current_setpoint_a: 0.0,
-            reset_bit: false,
-            last_command_s: None,
-            last_command_sync: None,
-        }
-    }
-
-    /// What drives the plant in this state.
-    pub fn inputs(&self) -> Inputs {
-        match self.state {
-            DeviceState::Active => Inputs::current(self.current_setpoint_a),
-            DeviceState::Hold => Inputs::current(0.0),
-            DeviceState::Disabled | DeviceState::Fault => Inputs::DISABLED,
-        }
-    }
-
-    fn enabled(&self) -> bool {
-        matches!(self.state, DeviceState::Hold | DeviceState::Active)
-    }
 }
 
 /// Everything that makes up the nodes' behaviour, for comparison in tests:
@@ -400,6 +348,17 @@ impl Node {
         self.timeout_syncs
     }
 
+    /// The ids of the frames the nodes consume: the SYNC and the valve's
+    /// `valve_command` (its RPDO1). Every other frame is counted and
+    /// dropped; a shell sets its receive filters to exactly these.
+    pub fn receive_ids(&self) -> [u16; 2] {
+        use firmware_model::protocol::layout::function_code;
+        [
+            function_code::SYNC_EMCY,
+            function_code::RPDO1 + u16::from(self.config.nodes.valve()),
+        ]
+    }
+
     /// The next time [`Node::on_tick`] has something to do: a heartbeat,
     /// or (wall clock) the valve's receive-timeout deadline.
     #[must_use = "on_tick must be called by then"]
@@ -455,24 +414,7 @@ impl Node {
         if self.config.clock == Clock::Wall {
             self.advance_to(self.wall_time_s(now), &mut out);
         }
-        let period = self.config.heartbeat_period;
-        if now >= self.state.next_heartbeat {
-            for role in [NodeRole::Valve, NodeRole::Sensor] {
-                self.emit(
-                    &Message::Heartbeat(Heartbeat {
-                        node: role,
-                        state: NmtState::Operational,
-                    }),
-                    &mut out,
-                );
-            }
-            self.state.next_heartbeat += period;
-            if self.state.next_heartbeat <= now {
-                // Late by more than a period (a stalled process): skip the
-                // missed beats rather than send a burst.
-                self.state.next_heartbeat = now + period;
-            }
-        }
+        self.heartbeats(now, &mut out);
         out
     }
 
@@ -488,36 +430,8 @@ impl Node {
         tracing::debug!(error = %e, "frame ignored");
     }
 
-    fn boot(&mut self, now: Duration, out: &mut Output) {
-        if self.state.booted {
-            return;
-        }
-        self.state.booted = true;
-        self.state.next_heartbeat = now + self.config.heartbeat_period;
-        for role in [NodeRole::Valve, NodeRole::Sensor] {
-            self.emit(
-                &Message::Heartbeat(Heartbeat {
-                    node: role,
-                    state: NmtState::BootUp,
-                }),
-                out,
-            );
-        }
-    }
-
     fn wall_time_s(&self, now: Duration) -> f64 {
         now.saturating_sub(self.state.epoch).as_secs_f64()
-    }
-
-    /// Wall clock: the plant time at which the enabled valve trips.
-    fn wall_deadline_s(&self) -> Option<f64> {
-        let valve = &self.state.valve;
-        if !valve.enabled() {
-            return None;
-        }
-        valve
-            .last_command_s
-            .map(|t| t + self.config.command_timeout_s)
     }
 
     /// Steps the plant to `target_s` with the valve's inputs, tripping the
@@ -538,160 +452,6 @@ impl Node {
         self.state.plant.step(dt, &inputs);
     }
 
-    fn trip(&mut self, out: &mut Output) {
-        let valve = &mut self.state.valve;
-        let from = valve.state;
-        valve.state = DeviceState::Fault;
-        self.counters.timeouts += 1;
-        tracing::warn!(
-            time_s = self.state.plant.time_s(),
-            timeout_s = self.config.command_timeout_s,
-            from = ?from,
-            "valve: no valve_command within the receive timeout: FAULT, spool to centre"
-        );
-        self.emit(
-            &Message::Emcy(Emcy {
-                node: NodeRole::Valve,
-                error_code: EmcyCode::FEEDBACK_TIMEOUT,
-                error_register: ErrorRegister(
-                    ErrorRegister::GENERIC | ErrorRegister::COMMUNICATION,
-                ),
-                vendor_data: [0; 5],
-            }),
-            out,
-        );
-    }
-
-    fn on_sync(&mut self, now: Duration, counter: SyncCounter, out: &mut Output) {
-        self.state.sync_index += 1;
-        match self.config.clock {
-            Clock::Wall => self.advance_to(self.wall_time_s(now), out),
-            Clock::Sync { period_s } => {
-                self.advance_to(self.state.sync_index as f64 * period_s, out);
-                let valve = &self.state.valve;
-                if let (true, Some(last)) = (valve.enabled(), valve.last_command_sync) {
-                    if self.state.sync_index - last > self.timeout_syncs {
-                        self.trip(out);
-                    }
-                }
-            }
-        }
-        self.state.last_sync = Some(counter);
-        self.counters.syncs += 1;
-        let inputs = self.state.valve.inputs();
-        // A zero step reads the sensors without advancing.
-        let outputs = self.state.plant.step(0.0, &inputs);
-        let m = outputs.measured;
-        let status_word = self.status_word(&outputs, &inputs);
-        use layout::{actuator_position as ap, valve_pressures as vp, valve_status as vs};
-        self.emit(
-            &Message::ValveStatus(ValveStatus {
-                status_word,
-                spool_position_m: clamp(m.spool_m, &vs::SPOOL_POSITION),
-                sync_counter: counter,
-            }),
-            out,
-        );
-        self.emit(
-            &Message::ActuatorPosition(ActuatorPosition {
-                position_m: clamp(m.piston_position_m, &ap::POSITION),
-                sync_counter: counter,
-            }),
-            out,
-        );
-        self.emit(
-            &Message::ValvePressures(ValvePressures {
-                supply_pressure_pa: clamp(m.supply_pressure_pa, &vp::SUPPLY_PRESSURE),
-                pressure_a_pa: clamp(m.pressure_a_pa, &vp::PRESSURE_A),
-                pressure_b_pa: clamp(m.pressure_b_pa, &vp::PRESSURE_B),
-            }),
-            out,
-        );
-        out.sample = Some(SyncSample {
-            time_s: outputs.time_s,
-            sync_counter: counter,
-            current_a: if inputs.enabled {
-                inputs.current_a
-            } else {
-                0.0
-            },
-            enabled: inputs.enabled,
-            state: self.state.valve.state,
-            outputs,
-        });
-    }
-
-    fn status_word(&self, outputs: &Outputs, inputs: &Inputs) -> StatusWord {
-        let mut bits = match self.state.valve.state {
-            DeviceState::Disabled => StatusWord::READY,
-            DeviceState::Hold => StatusWord::ENABLED | StatusWord::HOLD_BIT | StatusWord::READY,
-            DeviceState::Active => {
-                StatusWord::ENABLED
-                    | StatusWord::HOLD_BIT
-                    | StatusWord::ACTIVE_BIT
-                    | StatusWord::READY
-            }
-            DeviceState::Fault => StatusWord::FAULT,
-        };
-        let commanded_m = self
-            .state
-            .plant
-            .pilot()
-            .commanded_spool_m(inputs.current_a, inputs.enabled);
-        let at_stopper = outputs.spool_m.abs() >= self.stroke_m * (1.0 - 1e-9);
-        if at_stopper || commanded_m.abs() > self.stroke_m {
-            bits |= StatusWord::LIMIT;
-        }
-        StatusWord(bits)
-    }
-
-    fn on_command(&mut self, now: Duration, command: ValveCommand, out: &mut Output) {
-        if self.config.clock == Clock::Wall {
-            // Zero-order hold: the old command up to the arrival.
-            self.advance_to(self.wall_time_s(now), out);
-        }
-        self.counters.commands += 1;
-        if self.state.last_sync != Some(command.sync_counter) {
-            self.counters.command_counter_mismatches += 1;
-        }
-        let word = command.control_word;
-        let reset = word.contains(ControlWord::RESET_FAULT);
-        let valve = &mut self.state.valve;
-        let rising = reset && !valve.reset_bit;
-        valve.reset_bit = reset;
-        if valve.state == DeviceState::Fault {
-            let cleared = rising || self.config.fault_reset == FaultReset::Auto;
-            if !cleared {
-                return;
-            }
-            tracing::info!("valve: fault reset");
-            self.emit(
-                &Message::Emcy(Emcy {
-                    node: NodeRole::Valve,
-                    error_code: EmcyCode::NO_ERROR,
-                    error_register: ErrorRegister(0),
-                    vendor_data: [0; 5],
-                }),
-                out,
-            );
-        }
-        let valve = &mut self.state.valve;
-        let previous = valve.state;
-        valve.state = if !word.contains(ControlWord::ENABLE) {
-            DeviceState::Disabled
-        } else if word.contains(ControlWord::ACTIVE.0) {
-            DeviceState::Active
-        } else {
-            DeviceState::Hold
-        };
-        valve.current_setpoint_a = command.current_setpoint_a;
-        valve.last_command_s = Some(self.state.plant.time_s());
-        valve.last_command_sync = Some(self.state.sync_index);
-        if valve.state != previous {
-            tracing::info!(from = ?previous, to = ?valve.state, "valve: device state");
-        }
-    }
-
     fn emit(&mut self, message: &Message, out: &mut Output) {
         match self.codec.emit(message) {
             Ok(frame) => out.push(frame),
@@ -703,8 +463,3 @@ impl Node {
     }
 }
 
-/// `value` limited to the signal's DBC range (NaN stays NaN and is then
-/// counted as an emit error).
-fn clamp(value: f64, signal: &layout::SignalLayout) -> f64 {
-    value.clamp(signal.min(), signal.max())
-}
