@@ -9,7 +9,7 @@ use firmware_model::plant::{Fidelity, Inputs, Plant};
 use firmware_model::protocol::ControlWord;
 use firmware_model::rig_file::RigFile;
 use hil_sim::fault_config::FaultConfig;
-use hil_sim::harness::Harness;
+use hil_sim::pair::Pair;
 use hil_sim::node::{Clock, NodeConfig};
 
 /// One fidelity's figures for one drive.
@@ -101,18 +101,18 @@ pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>
                 "{} fidelity, {scenario}",
                 hil_sim::experiment::fidelity_name(fidelity)
             ));
-            let mut h = Harness::with_faults(config, &f, FaultConfig::NONE)
+            let mut h = Pair::open_loop_rig(config, &f, FaultConfig::NONE)
                 .context("building the nodes")?;
             h.keep = false;
             let period = Duration::from_secs_f64(period_s);
             let start = Instant::now();
             for k in 0..cycles {
                 let t = k as f64 * period_s;
-                h.cycle(Some((ControlWord::ACTIVE, current_a(&f, t))), period);
+                h.open_loop_cycle(Some((ControlWord::ACTIVE, current_a(&f, t))), period);
                 tick(k);
             }
             let node_wall_s = start.elapsed().as_secs_f64();
-            let sim_done = h.node.sim_time_s();
+            let sim_done = h.nodes.sim_time_s();
 
             let mut plant = Plant::try_from(&f).context("building the plant")?;
             let start = Instant::now();

@@ -6,7 +6,9 @@
 //! machine takes the time and the received frames as arguments and returns
 //! the frames to send, with the plant (`firmware_model::plant`) stepped to
 //! that time; the [`faults`] layer sits between it and the socket; the
-//! [`harness`] wires a minimal controller to them in process. The binary
+//! [`pair`] runs servod's real controller against them in process, on
+//! simulated time (the closed-loop tests, the cycle-cost benchmark and
+//! `servod bench loop`'s loopback use it or its node). The binary
 //! (`src/main.rs`, `src/can.rs`) is the thin shell that reads the clock and
 //! the socket. The [`experiment`] reproduces the paper's Fig. 12 on the
 //! simulated rig without CAN.
@@ -16,6 +18,6 @@
 pub mod experiment;
 pub mod fault_config;
 pub mod faults;
-pub mod harness;
 pub mod node;
+pub mod pair;
 pub mod record;

@@ -9,12 +9,12 @@ use firmware_model::protocol::{ControlWord, Message, NodeRole, ParseError};
 use firmware_model::rig_file::RigFile;
 use hil_sim::fault_config::{ErrorFrameKind, FaultConfig, SilentNodes};
 use hil_sim::faults::{ErrorFrame, WireFrame, CAN_ERR_BUSOFF, CAN_ERR_CNT, CAN_ERR_CRTL};
-use hil_sim::harness::Harness;
 use hil_sim::node::{Clock, NodeConfig};
+use hil_sim::pair::Pair;
 
 const MS: Duration = Duration::from_millis(1);
 
-fn run(faults: FaultConfig, cycles: usize) -> Harness {
+fn run(faults: FaultConfig, cycles: usize) -> Pair {
     let mut file = RigFile::FIG11;
     file.sensors = SensorConfig::IDEAL;
     faults.validate().unwrap();
@@ -22,7 +22,7 @@ fn run(faults: FaultConfig, cycles: usize) -> Harness {
         clock: Clock::Sync { period_s: 1e-3 },
         ..NodeConfig::default()
     };
-    let mut h = Harness::with_faults(config, &file, faults).unwrap();
+    let mut h = Pair::open_loop_rig(config, &file, faults).unwrap();
     let rated = file.pilot.rated_current_a;
     for k in 0..cycles {
         let i = if (k / 50).is_multiple_of(2) {
@@ -30,14 +30,14 @@ fn run(faults: FaultConfig, cycles: usize) -> Harness {
         } else {
             -0.8
         } * rated;
-        h.cycle(Some((ControlWord::ACTIVE, i)), MS);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, i)), MS);
     }
     h
 }
 
 /// Counts of each frame id received.
-fn count(h: &Harness, id: u16) -> usize {
-    h.received
+fn count(h: &Pair, id: u16) -> usize {
+    h.received()
         .iter()
         .filter(|r| matches!(r.frame, WireFrame::Data(f) if f.id() == id))
         .count()
@@ -62,7 +62,7 @@ fn drop_fraction_is_seeded_and_about_right() {
     };
     let h = run(faults, 2000);
     // Nothing dropped during the first 100 SYNCs.
-    let first: Vec<_> = h.received.iter().take(2 + 300).collect();
+    let first: Vec<_> = h.received().into_iter().take(2 + 300).collect();
     assert_eq!(
         first
             .iter()
@@ -78,9 +78,9 @@ fn drop_fraction_is_seeded_and_about_right() {
     assert_eq!(count(&h, 0x710), 1 + 20);
     // The same seed, the same drops; another seed, others.
     let again = run(faults, 2000);
-    assert_eq!(again.received, h.received);
+    assert_eq!(again.received(), h.received());
     let other = run(FaultConfig { seed: 7, ..faults }, 2000);
-    assert_ne!(other.received, h.received);
+    assert_ne!(other.received(), h.received());
 }
 
 #[test]
@@ -94,7 +94,7 @@ fn delay_holds_feedback_back_by_wall_time() {
     // Every valve_status arrives 2.5 ms after the SYNC it answers (SYNC k
     // was sent at (k-1) ms), in order.
     let mut seen = 0;
-    for r in &h.received {
+    for r in &h.received() {
         if let Some(Ok(Message::ValveStatus(s))) = r.decode(&codec) {
             let sent = Duration::from_millis(u64::from(s.sync_counter.get()) - 1);
             assert_eq!(r.at, sent + Duration::from_micros(2500), "{s:?}");
@@ -119,7 +119,7 @@ fn frozen_position_sensor_repeats_the_last_reading() {
     let h = run(faults, 200);
     let codec = h.codec;
     let positions: Vec<(u8, f64)> = h
-        .received
+        .received()
         .iter()
         .filter_map(|r| match r.decode(&codec) {
             Some(Ok(Message::ActuatorPosition(p))) => Some((p.sync_counter.get(), p.position_m)),
@@ -158,7 +158,7 @@ fn noise_is_added_with_the_configured_spread() {
         .map(|s| s.outputs.piston_position_m)
         .collect();
     // In stream order (no drops), one per SYNC like the samples.
-    for r in &h.received {
+    for r in &h.received() {
         if let Some(Ok(Message::ActuatorPosition(p))) = r.decode(&codec) {
             residuals.push(p.position_m);
         }
@@ -186,7 +186,7 @@ fn silent_sensor_stops_everything_it_sends() {
     };
     let h = run(faults, 500);
     let last_at = |id: u16| {
-        h.received
+        h.received()
             .iter()
             .filter(|r| matches!(r.frame, WireFrame::Data(f) if f.id() == id))
             .map(|r| r.at)
@@ -209,7 +209,7 @@ fn silent_sensor_stops_everything_it_sends() {
         500,
     );
     assert!(all
-        .received
+        .received()
         .iter()
         .all(|r| r.at < Duration::from_millis(250)));
 }
@@ -223,7 +223,7 @@ fn corrupted_frames_are_rejected_by_the_codec() {
     let h = run(faults, 1000);
     let codec = h.codec;
     let (mut wrong_length, mut out_of_range, mut reserved, mut good) = (0, 0, 0, 0);
-    for r in &h.received {
+    for r in &h.received() {
         match r.decode(&codec) {
             Some(Ok(_)) => good += 1,
             Some(Err(ParseError::WrongLength { .. })) => wrong_length += 1,
@@ -250,7 +250,7 @@ fn one_error_frame_at_the_given_time() {
         };
         let h = run(faults, 100);
         let errors: Vec<_> = h
-            .received
+            .received()
             .iter()
             .filter_map(|r| match r.frame {
                 WireFrame::Error(e) => Some((r.at, e)),

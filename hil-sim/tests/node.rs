@@ -10,9 +10,10 @@ use firmware_model::protocol::{
     StatusWord, SyncCounter, SyncObject, ValveCommand,
 };
 use firmware_model::rig_file::RigFile;
+use hil_sim::fault_config::FaultConfig;
 use hil_sim::faults::WireFrame;
-use hil_sim::harness::Harness;
-use hil_sim::node::{Clock, DeviceState, FaultReset, Node, NodeConfig};
+use hil_sim::node::{Clock, Counters, DeviceState, FaultReset, Node, NodeConfig};
+use hil_sim::pair::{Pair, Sender};
 
 const MS: Duration = Duration::from_millis(1);
 
@@ -34,8 +35,8 @@ fn rated() -> f64 {
 }
 
 /// The frames sent since index `from`, as (id, data).
-fn frames_since(h: &Harness, from: usize) -> Vec<Frame> {
-    h.received[from..]
+fn frames_since(h: &Pair, from: usize) -> Vec<Frame> {
+    h.received()[from..]
         .iter()
         .filter_map(|r| match r.frame {
             WireFrame::Data(f) => Some(f),
@@ -46,8 +47,8 @@ fn frames_since(h: &Harness, from: usize) -> Vec<Frame> {
 
 #[test]
 fn boot_up_then_heartbeats_every_100_ms() {
-    let mut h = Harness::new(NodeConfig::default(), &ideal()).unwrap();
-    let boot: Vec<_> = h.messages();
+    let mut h = Pair::open_loop_rig(NodeConfig::default(), &ideal(), FaultConfig::NONE).unwrap();
+    let boot: Vec<_> = h.messages_from(Sender::Nodes);
     assert_eq!(
         boot,
         vec![
@@ -68,19 +69,19 @@ fn boot_up_then_heartbeats_every_100_ms() {
         ]
     );
     assert_eq!(
-        h.received[0].frame,
+        h.received()[0].frame,
         WireFrame::Data(Frame::new(0x710, &[0]).unwrap())
     );
     assert_eq!(
-        h.received[1].frame,
+        h.received()[1].frame,
         WireFrame::Data(Frame::new(0x720, &[0]).unwrap())
     );
     // One second, with SYNCs and commands at 1 kHz meanwhile.
     for _ in 0..1000 {
-        h.cycle(Some((ControlWord::ACTIVE, 0.0)), MS);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, 0.0)), MS);
     }
     let beats: Vec<(Duration, NodeRole)> = h
-        .messages()
+        .messages_from(Sender::Nodes)
         .into_iter()
         .filter_map(|(at, m)| match m {
             Message::Heartbeat(Heartbeat {
@@ -96,18 +97,18 @@ fn boot_up_then_heartbeats_every_100_ms() {
         assert_eq!(pair[0], (due, NodeRole::Valve));
         assert_eq!(pair[1], (due, NodeRole::Sensor));
     }
-    assert_eq!(h.node.state().next_heartbeat, Duration::from_millis(1100));
+    assert_eq!(h.nodes.state().next_heartbeat, Duration::from_millis(1100));
 }
 
 #[test]
 fn every_sync_is_answered_with_its_counter() {
     for config in [NodeConfig::default(), sync_config()] {
-        let mut h = Harness::new(config, &ideal()).unwrap();
+        let mut h = Pair::open_loop_rig(config, &ideal(), FaultConfig::NONE).unwrap();
         let codec = h.codec;
         // 300 cycles: across the counter's wrap from 240 to 1.
         for k in 0..300 {
-            let before = h.received.len();
-            let counter = h.sync();
+            let before = h.received().len();
+            let counter = h.inject_sync();
             let frames = frames_since(&h, before);
             let answers: Vec<_> = frames
                 .iter()
@@ -126,12 +127,12 @@ fn every_sync_is_answered_with_its_counter() {
                 }
                 other => panic!("cycle {k}: {other:?}"),
             }
-            h.command(counter, ControlWord::ACTIVE, 0.5 * rated());
-            h.advance(MS);
+            h.inject_command(counter, ControlWord::ACTIVE, 0.5 * rated());
+            h.drive_for(MS);
         }
-        assert_eq!(h.node.counters().syncs, 300);
-        assert_eq!(h.node.counters().commands, 300);
-        assert_eq!(h.node.counters().command_counter_mismatches, 0);
+        assert_eq!(h.nodes.counters().syncs, 300);
+        assert_eq!(h.nodes.counters().commands, 300);
+        assert_eq!(h.nodes.counters().command_counter_mismatches, 0);
         assert_eq!(h.samples.len(), 300);
         assert_eq!(h.samples[240].sync_counter, SyncCounter::FIRST);
     }
@@ -139,35 +140,35 @@ fn every_sync_is_answered_with_its_counter() {
 
 #[test]
 fn sync_clock_advances_one_period_per_sync() {
-    let mut h = Harness::new(sync_config(), &ideal()).unwrap();
+    let mut h = Pair::open_loop_rig(sync_config(), &ideal(), FaultConfig::NONE).unwrap();
     for k in 1..=50u32 {
         // Wall time between SYNCs does not matter with the SYNC clock.
-        h.cycle(Some((ControlWord::ACTIVE, rated())), MS * (k % 7));
-        assert!((h.node.sim_time_s() - f64::from(k) * 1e-3).abs() < 1e-12);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, rated())), MS * (k % 7));
+        assert!((h.nodes.sim_time_s() - f64::from(k) * 1e-3).abs() < 1e-12);
     }
     // Deterministic: the same inputs give the same frames, bit for bit.
     let run = || {
         let mut file = RigFile::FIG11; // with sensor noise
         file.sensors.seed = 42;
-        let mut h = Harness::new(sync_config(), &file).unwrap();
+        let mut h = Pair::open_loop_rig(sync_config(), &file, FaultConfig::NONE).unwrap();
         for k in 0..200u32 {
             let i = if (k / 20).is_multiple_of(2) {
                 2.0
             } else {
                 -2.0
             } * rated();
-            h.cycle(Some((ControlWord::ACTIVE, i)), MS);
+            h.open_loop_cycle(Some((ControlWord::ACTIVE, i)), MS);
         }
-        h.received
+        h.received()
     };
     assert_eq!(run(), run());
 }
 
 /// A warm node: ACTIVE, piston moving, heartbeats going.
-fn warm(config: NodeConfig) -> Harness {
-    let mut h = Harness::new(config, &RigFile::FIG11).unwrap();
+fn warm(config: NodeConfig) -> Pair {
+    let mut h = Pair::open_loop_rig(config, &RigFile::FIG11, FaultConfig::NONE).unwrap();
     for _ in 0..37 {
-        h.cycle(Some((ControlWord::ACTIVE, 0.7 * rated())), MS);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, 0.7 * rated())), MS);
     }
     h
 }
@@ -210,29 +211,10 @@ fn bad_frames_change_nothing() {
                 "malformed",
             ),
         ];
-        let state = *h.node.state();
-        let counters = *h.node.counters();
-        let sent = h.received.len();
-        for (frame, _) in &bad {
-            // Also later in wall time: nothing may advance on a bad frame.
-            h.now += MS;
-            assert_eq!(h.send(frame), 0, "{frame:?}");
-        }
         // Remote and extended frames (socketcan's frame types).
         use socketcan::{CanFrame, EmbeddedFrame, ExtendedId, StandardId};
         let remote = CanFrame::new_remote(StandardId::new(0x080).unwrap(), 1).unwrap();
         let extended = CanFrame::new(ExtendedId::new(0x080).unwrap(), &[1]).unwrap();
-        for frame in [remote, extended] {
-            let out = h.node.on_frame(h.now, &frame);
-            assert!(out.is_empty() && out.sample.is_none());
-        }
-        assert_eq!(*h.node.state(), state, "state changed by a bad frame");
-        assert_eq!(h.received.len(), sent);
-        let c = h.node.counters();
-        assert_eq!(c.wrong_length, counters.wrong_length + 4);
-        assert_eq!(c.unknown_id, counters.unknown_id + 3);
-        assert_eq!(c.malformed, counters.malformed + 4);
-        assert_eq!((c.syncs, c.commands), (counters.syncs, counters.commands));
         // Valid frames of the protocol that the nodes do not consume.
         let heartbeat = codec
             .emit(&Message::Heartbeat(Heartbeat {
@@ -240,24 +222,70 @@ fn bad_frames_change_nothing() {
                 state: NmtState::Operational,
             }))
             .unwrap();
-        assert_eq!(h.send(&heartbeat), 0);
-        assert_eq!(*h.node.state(), state);
-        assert_eq!(h.node.counters().ignored, counters.ignored + 1);
+        let state = *h.nodes.state();
+        let sent = h.received().len();
+        let mut now = h.now;
+        let check = |h: &mut Pair, out: hil_sim::node::Output, before: Counters, label, what| {
+            assert!(out.is_empty() && out.sample.is_none(), "{what}: answered");
+            assert_eq!(
+                *h.nodes.counters(),
+                counted(before, label),
+                "{what} must be counted as {label}, and nothing else"
+            );
+            assert_eq!(*h.nodes.state(), state, "{what} changed the state");
+        };
+        for (frame, label) in &bad {
+            // Also later in wall time: nothing may advance on a bad frame.
+            now += MS;
+            let before = *h.nodes.counters();
+            let out = h.nodes.on_frame(now, frame);
+            check(&mut h, out, before, label, format!("{frame:?}"));
+        }
+        for (frame, label) in [(remote, "malformed"), (extended, "malformed")] {
+            let before = *h.nodes.counters();
+            let out = h.nodes.on_frame(now, &frame);
+            check(&mut h, out, before, label, format!("{frame:?}"));
+        }
+        let before = *h.nodes.counters();
+        let out = h.nodes.on_frame(now, &heartbeat);
+        check(&mut h, out, before, "ignored", "a heartbeat".to_string());
+        // On the bus (through the nodes' receive filter, as on SocketCAN)
+        // the same frames change nothing either, and nothing is answered.
+        for (frame, _) in &bad {
+            h.inject(*frame);
+        }
+        h.inject(heartbeat);
+        assert_eq!(*h.nodes.state(), state, "state changed by a bad frame");
+        assert_eq!(h.received().len(), sent);
     }
+}
+
+/// `before` with the counter named `label` one higher.
+fn counted(before: Counters, label: &str) -> Counters {
+    let mut c = before;
+    let field = match label {
+        "wrong_length" => &mut c.wrong_length,
+        "unknown_id" => &mut c.unknown_id,
+        "malformed" => &mut c.malformed,
+        "ignored" => &mut c.ignored,
+        other => panic!("no counter {other}"),
+    };
+    *field += 1;
+    c
 }
 
 #[test]
 fn disabled_control_word_returns_the_spool_to_centre() {
-    let mut h = Harness::new(sync_config(), &ideal()).unwrap();
+    let mut h = Pair::open_loop_rig(sync_config(), &ideal(), FaultConfig::NONE).unwrap();
     let stroke = RigFile::FIG11.hydraulics.spool_stroke_m;
     for _ in 0..5 {
-        h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
     }
     let s = h.samples.last().unwrap();
     assert_eq!(s.outputs.spool_m, stroke, "at the stopper");
     assert_eq!(s.state, DeviceState::Active);
-    let status = |h: &Harness| -> StatusWord {
-        h.messages()
+    let status = |h: &Pair| -> StatusWord {
+        h.messages_from(Sender::Nodes)
             .iter()
             .rev()
             .find_map(|(_, m)| match m {
@@ -277,7 +305,7 @@ fn disabled_control_word_returns_the_spool_to_centre() {
     // DISABLED, with a current setpoint that must be ignored (it acts from
     // the SYNC before the first sample below).
     for _ in 0..4 {
-        h.cycle(Some((ControlWord::DISABLED, 2.0 * rated())), MS);
+        h.open_loop_cycle(Some((ControlWord::DISABLED, 2.0 * rated())), MS);
     }
     // First-order return after the slew: 0.3 mm e^(-2.75 ms / 0.25 ms).
     assert!(h.samples.len() == 9);
@@ -288,7 +316,7 @@ fn disabled_control_word_returns_the_spool_to_centre() {
     assert_eq!(status(&h).0, StatusWord::READY);
     // HOLD: enabled, zero current, the spool stays centred.
     for _ in 0..3 {
-        h.cycle(Some((ControlWord::HOLD, 2.0 * rated())), MS);
+        h.open_loop_cycle(Some((ControlWord::HOLD, 2.0 * rated())), MS);
     }
     let s = h.samples.last().unwrap();
     assert!(s.outputs.spool_m.abs() < 1e-12 && s.enabled, "{s:?}");
@@ -299,8 +327,8 @@ fn disabled_control_word_returns_the_spool_to_centre() {
     );
 }
 
-fn emcys(h: &Harness) -> Vec<(Duration, EmcyCode)> {
-    h.messages()
+fn emcys(h: &Pair) -> Vec<(Duration, EmcyCode)> {
+    h.messages_from(Sender::Nodes)
         .into_iter()
         .filter_map(|(at, m)| match m {
             Message::Emcy(e) => {
@@ -314,14 +342,14 @@ fn emcys(h: &Harness) -> Vec<(Duration, EmcyCode)> {
 
 #[test]
 fn receive_timeout_trips_to_fail_safe_with_the_sync_clock() {
-    let mut h = Harness::new(sync_config(), &ideal()).unwrap();
-    assert_eq!(h.node.timeout_syncs(), 20);
+    let mut h = Pair::open_loop_rig(sync_config(), &ideal(), FaultConfig::NONE).unwrap();
+    assert_eq!(h.nodes.timeout_syncs(), 20);
     for _ in 0..10 {
-        h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
     }
     // The commands stop; the SYNCs go on.
     for k in 1..=20 {
-        h.cycle(None, MS);
+        h.open_loop_cycle(None, MS);
         assert_eq!(
             h.samples.last().unwrap().state,
             DeviceState::Active,
@@ -329,7 +357,7 @@ fn receive_timeout_trips_to_fail_safe_with_the_sync_clock() {
         );
     }
     assert!(emcys(&h).is_empty());
-    h.cycle(None, MS);
+    h.open_loop_cycle(None, MS);
     let s = *h.samples.last().unwrap();
     assert_eq!(
         s.state,
@@ -337,35 +365,38 @@ fn receive_timeout_trips_to_fail_safe_with_the_sync_clock() {
         "the 21st SYNC without a command"
     );
     assert_eq!(emcys(&h), vec![(h.now - MS, EmcyCode::FEEDBACK_TIMEOUT)]);
-    assert_eq!(h.node.counters().timeouts, 1);
+    assert_eq!(h.nodes.counters().timeouts, 1);
     // Fail-safe: spool back to centre (slew, then the pilot's lag) and the
     // piston stops.
     for _ in 0..5 {
-        h.cycle(None, MS);
+        h.open_loop_cycle(None, MS);
     }
     let s = *h.samples.last().unwrap();
     assert!(s.outputs.spool_m.abs() < 1e-9, "{s:?}");
     assert!(s.outputs.piston_velocity_m_s.abs() < 1e-6, "{s:?}");
-    let faulted = |h: &Harness| {
-        h.messages().iter().rev().find_map(|(_, m)| match m {
-            Message::ValveStatus(s) => Some(s.status_word.0 == StatusWord::FAULT),
-            _ => None,
-        })
+    let faulted = |h: &Pair| {
+        h.messages_from(Sender::Nodes)
+            .iter()
+            .rev()
+            .find_map(|(_, m)| match m {
+                Message::ValveStatus(s) => Some(s.status_word.0 == StatusWord::FAULT),
+                _ => None,
+            })
     };
     assert_eq!(faulted(&h), Some(true));
     // Latched: commands without a rising edge of R change nothing.
     for _ in 0..5 {
-        h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
     }
     assert_eq!(h.samples.last().unwrap().state, DeviceState::Fault);
     assert!(h.samples.last().unwrap().outputs.spool_m.abs() < 1e-9);
     // Reset: EMCY 0, and the word's state is taken.
-    h.cycle(
+    h.open_loop_cycle(
         Some((ControlWord::ACTIVE.with_reset_fault(), 2.0 * rated())),
         MS,
     );
     assert_eq!(emcys(&h).last().map(|e| e.1), Some(EmcyCode::NO_ERROR));
-    h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+    h.open_loop_cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
     assert_eq!(h.samples.last().unwrap().state, DeviceState::Active);
     assert_eq!(faulted(&h), Some(false));
 }
@@ -376,13 +407,13 @@ fn receive_timeout_trips_on_wall_time_without_any_sync() {
         fault_reset: FaultReset::Auto,
         ..NodeConfig::default()
     };
-    let mut h = Harness::new(config, &ideal()).unwrap();
+    let mut h = Pair::open_loop_rig(config, &ideal(), FaultConfig::NONE).unwrap();
     for _ in 0..10 {
-        h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
     }
     let last_command = h.now - MS;
     // Everything stops: only the timer can trip it.
-    h.advance(Duration::from_millis(50));
+    h.drive_for(Duration::from_millis(50));
     let trips = emcys(&h);
     assert_eq!(trips.len(), 1, "{trips:?}");
     assert_eq!(trips[0].1, EmcyCode::FEEDBACK_TIMEOUT);
@@ -393,49 +424,49 @@ fn receive_timeout_trips_on_wall_time_without_any_sync() {
         "tripped at {:?}",
         trips[0].0
     );
-    assert_eq!(h.node.state().valve.state, DeviceState::Fault);
+    assert_eq!(h.nodes.state().valve.state, DeviceState::Fault);
     // The plant was stepped to the deadline and then with the valve off.
-    assert!((h.node.sim_time_s() - trips[0].0.as_secs_f64()).abs() < 1e-9);
+    assert!((h.nodes.sim_time_s() - trips[0].0.as_secs_f64()).abs() < 1e-9);
     // Auto reset: the next command clears it.
-    h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
-    assert_eq!(h.node.state().valve.state, DeviceState::Active);
+    h.open_loop_cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
+    assert_eq!(h.nodes.state().valve.state, DeviceState::Active);
     assert_eq!(emcys(&h).last().map(|e| e.1), Some(EmcyCode::NO_ERROR));
 }
 
 #[test]
 fn a_disabled_valve_does_not_time_out() {
-    let mut h = Harness::new(sync_config(), &ideal()).unwrap();
+    let mut h = Pair::open_loop_rig(sync_config(), &ideal(), FaultConfig::NONE).unwrap();
     for _ in 0..5 {
-        h.cycle(Some((ControlWord::DISABLED, 0.0)), MS);
+        h.open_loop_cycle(Some((ControlWord::DISABLED, 0.0)), MS);
     }
     for _ in 0..100 {
-        h.cycle(None, MS);
+        h.open_loop_cycle(None, MS);
     }
     assert!(emcys(&h).is_empty());
-    assert_eq!(h.node.state().valve.state, DeviceState::Disabled);
+    assert_eq!(h.nodes.state().valve.state, DeviceState::Disabled);
 }
 
 #[test]
 fn wall_clock_applies_each_command_when_it_arrives() {
     // Zero-order hold: a command 0.3 ms after the SYNC acts from then on.
-    let mut a = Harness::new(NodeConfig::default(), &ideal()).unwrap();
-    let c = a.sync();
-    a.advance(Duration::from_micros(300));
-    a.command(c, ControlWord::ACTIVE, 2.0 * rated());
-    a.advance(Duration::from_micros(700));
-    a.sync();
+    let mut a = Pair::open_loop_rig(NodeConfig::default(), &ideal(), FaultConfig::NONE).unwrap();
+    let c = a.inject_sync();
+    a.drive_for(Duration::from_micros(300));
+    a.inject_command(c, ControlWord::ACTIVE, 2.0 * rated());
+    a.drive_for(Duration::from_micros(700));
+    a.inject_sync();
     let s = *a.samples.last().unwrap();
     assert!((s.time_s - 1e-3).abs() < 1e-12);
     // Slewing at 1.2 m/s from 0.3 ms: 0.6 mm at 0.8 ms, i.e. at the stop by
     // 1 ms; at 0.5 ms it would be 0.24 mm if applied at the SYNC.
     let stroke = RigFile::FIG11.hydraulics.spool_stroke_m;
     assert_eq!(s.outputs.spool_m, stroke);
-    let mut b = Harness::new(NodeConfig::default(), &ideal()).unwrap();
-    let c = b.sync();
-    b.advance(Duration::from_micros(300));
-    b.command(c, ControlWord::ACTIVE, 2.0 * rated());
-    b.advance(Duration::from_micros(200));
-    b.sync();
+    let mut b = Pair::open_loop_rig(NodeConfig::default(), &ideal(), FaultConfig::NONE).unwrap();
+    let c = b.inject_sync();
+    b.drive_for(Duration::from_micros(300));
+    b.inject_command(c, ControlWord::ACTIVE, 2.0 * rated());
+    b.drive_for(Duration::from_micros(200));
+    b.inject_sync();
     let s = *b.samples.last().unwrap();
     assert!((s.outputs.spool_m - 1.2 * 0.2e-3).abs() < 1e-12, "{s:?}");
 }
@@ -447,11 +478,11 @@ fn configured_node_ids_move_the_frames() {
         nodes,
         ..sync_config()
     };
-    let mut h = Harness::new(config, &ideal()).unwrap();
+    let mut h = Pair::open_loop_rig(config, &ideal(), FaultConfig::NONE).unwrap();
     let ids: Vec<u16> = frames_since(&h, 0).iter().map(Frame::id).collect();
     assert_eq!(ids, vec![0x711, 0x722]);
-    let before = h.received.len();
-    let counter = h.sync();
+    let before = h.received().len();
+    let counter = h.inject_sync();
     let ids: Vec<u16> = frames_since(&h, before).iter().map(Frame::id).collect();
     assert_eq!(ids, vec![0x191, 0x1A2, 0x291]);
     // A command to the default valve id is not for this valve.
@@ -463,11 +494,14 @@ fn configured_node_ids_move_the_frames() {
             sync_counter: counter,
         }))
         .unwrap();
-    let state = *h.node.state();
-    h.send(&foreign);
-    assert_eq!(*h.node.state(), state);
-    h.command(counter, ControlWord::ACTIVE, rated());
-    assert_eq!(h.node.state().valve.state, DeviceState::Active);
+    let state = *h.nodes.state();
+    // Past the receive filter (the node itself must not take it either).
+    let out = h.nodes.on_frame(h.now, &foreign);
+    assert!(out.is_empty());
+    assert_eq!(*h.nodes.state(), state);
+    assert_eq!(h.nodes.counters().unknown_id, 1);
+    h.inject_command(counter, ControlWord::ACTIVE, rated());
+    assert_eq!(h.nodes.state().valve.state, DeviceState::Active);
 }
 
 #[test]

@@ -15,8 +15,9 @@ use firmware_model::plant::SensorConfig;
 use firmware_model::protocol::{ControlWord, SyncCounter};
 use firmware_model::rig_file::RigFile;
 use hil_sim::experiment::{period_breakpoints_rad, pulse_train_trace};
-use hil_sim::harness::Harness;
+use hil_sim::fault_config::FaultConfig;
 use hil_sim::node::{Clock, NodeConfig};
+use hil_sim::pair::Pair;
 
 const PERIOD: Duration = Duration::from_millis(1);
 
@@ -28,12 +29,12 @@ fn file_with_slew(slew_m_s: f64) -> RigFile {
     f
 }
 
-fn harness(file: &RigFile) -> Harness {
+fn harness(file: &RigFile) -> Pair {
     let config = NodeConfig {
         clock: Clock::Sync { period_s: 1e-3 },
         ..NodeConfig::default()
     };
-    Harness::new(config, file).unwrap()
+    Pair::open_loop_rig(config, file, FaultConfig::NONE).unwrap()
 }
 
 /// Relative error, with samples where |η| < `eta_floor` left out (where the
@@ -67,11 +68,11 @@ fn step_through_the_node_matches_segment() {
     let rated = file.pilot.rated_current_a;
     // The command goes first (it applies from t = 0), then the spool is put
     // at the stopper: a true step, which the pilot then holds.
-    h.command(SyncCounter::FIRST, ControlWord::ACTIVE, 2.0 * rated);
-    h.node.plant_mut().set_spool_m(y_m);
+    h.inject_command(SyncCounter::FIRST, ControlWord::ACTIVE, 2.0 * rated);
+    h.nodes.plant_mut().set_spool_m(y_m);
     let cycles = 40;
     for _ in 0..cycles {
-        h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated)), PERIOD);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, 2.0 * rated)), PERIOD);
     }
     let tau_end = n.tau_from_time(cycles as f64 * 1e-3);
     let line = Line {
@@ -105,10 +106,10 @@ fn ramp_through_the_node_matches_propagator() {
     let n = Normalization::new(&rig, y_m);
     let mut h = harness(&file);
     let rated = file.pilot.rated_current_a;
-    h.command(SyncCounter::FIRST, ControlWord::ACTIVE, 2.0 * rated);
+    h.inject_command(SyncCounter::FIRST, ControlWord::ACTIVE, 2.0 * rated);
     let cycles = 60;
     for _ in 0..cycles {
-        h.cycle(Some((ControlWord::ACTIVE, 2.0 * rated)), PERIOD);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, 2.0 * rated)), PERIOD);
     }
     let breakpoints = [
         Breakpoint { tau: 0.0, eta: 0.0 },
@@ -156,11 +157,11 @@ fn trapezoid_through_the_node_matches_propagator() {
     let mut h = harness(&file);
     let rated = file.pilot.rated_current_a;
     let current = |k: usize| if (k / 15).is_multiple_of(2) { 2.0 } else { -2.0 } * rated;
-    h.command(SyncCounter::FIRST, ControlWord::ACTIVE, current(0));
+    h.inject_command(SyncCounter::FIRST, ControlWord::ACTIVE, current(0));
     let cycles = 75;
     for k in 0..cycles {
         // The command after SYNC k+1 holds over (k+1, k+2] ms.
-        h.cycle(Some((ControlWord::ACTIVE, current(k + 1))), PERIOD);
+        h.open_loop_cycle(Some((ControlWord::ACTIVE, current(k + 1))), PERIOD);
     }
     // Spool: 0 → y_m in 5 ms, held to 15 ms, → −y_m by 25 ms, held to 30,
     // → y_m by 40, held to 45, → −y_m by 55, held to 60, → y_m by 70, ….

@@ -62,8 +62,8 @@ mod valve;
 
 use std::time::Duration;
 
-use firmware_model::plant::Plant;
 use firmware_model::plant::Outputs;
+use firmware_model::plant::Plant;
 use firmware_model::protocol::{Codec, Frame, Message, NodeIds, ParseError, SyncCounter};
 use firmware_model::rig_file::{RigFile, RigFileError};
 use thiserror::Error;
@@ -220,6 +220,13 @@ pub struct Output {
     len: usize,
     /// The state sampled at the SYNC this call answered, if any.
     pub sample: Option<SyncSample>,
+}
+
+impl Default for Output {
+    /// Nothing to send, no sample.
+    fn default() -> Self {
+        Output::new()
+    }
 }
 
 impl Output {
@@ -462,4 +469,3 @@ impl Node {
         }
     }
 }
-

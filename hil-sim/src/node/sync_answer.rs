@@ -95,7 +95,6 @@ impl Node {
         }
         StatusWord(bits)
     }
-
 }
 
 /// `value` limited to the signal's DBC range (NaN stays NaN and is then

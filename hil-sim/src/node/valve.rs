@@ -146,5 +146,4 @@ impl Node {
             tracing::info!(from = ?previous, to = ?valve.state, "valve: device state");
         }
     }
-
 }

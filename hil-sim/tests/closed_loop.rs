@@ -1,9 +1,10 @@
-//! Closed-loop behaviour of the controller against the plant, in-process
-//! and deterministic: step responses against what the schedule predicts.
+//! Closed-loop behaviour of the controller against the real valve and
+//! sensor nodes (a `Pair`: in process, deterministic): step responses
+//! against what the schedule predicts.
 
 mod common_loop;
 
-use common_loop::{schedule_for, Loop};
+use common_loop::{closed_loop, schedule_for};
 use firmware_model::control::config::ControlConfig;
 use firmware_model::control::cycle::ReferenceSource;
 use firmware_model::control::model::{predict_step, StepMetrics};
@@ -85,14 +86,20 @@ fn step_response_with(
         amplitude_m: step_m,
         at_s,
     });
-    let mut lp = Loop::new(rig, config, schedule, ReferenceSource::Program(reference));
+    let mut pair = closed_loop(&rig, config, schedule, ReferenceSource::Program(reference));
+    pair.keep = false;
+    let period_s = config.period_s();
     let mut measured = None;
     let mut active_cycles = 0u64;
     let total = ((at_s + duration_s + 1.0) * config.loop_hz) as u64;
     for _ in 0..total {
-        let (out, truth) = lp.cycle();
+        let cycle = pair.run_cycle().expect("the controller cycles");
+        let (out, truth) = (
+            cycle.output,
+            cycle.sample.expect("the SYNC reached the nodes").outputs,
+        );
         if out.state == State::Active {
-            let t = active_cycles as f64 * lp.period_s;
+            let t = active_cycles as f64 * period_s;
             active_cycles += 1;
             if t >= at_s {
                 let m = measured
@@ -100,7 +107,7 @@ fn step_response_with(
                 m.add(t - at_s, truth.piston_position_m);
             }
         }
-        if active_cycles as f64 * lp.period_s > at_s + duration_s {
+        if active_cycles as f64 * period_s > at_s + duration_s {
             break;
         }
     }

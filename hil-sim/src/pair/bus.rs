@@ -1,0 +1,143 @@
+//! The bus between the two sides: instant, or classic CAN at a bit rate
+//! with arbitration by id (see the [module docs](super)).
+
+use std::time::Duration;
+
+use firmware_model::protocol::bus_load::frame_bits;
+use firmware_model::protocol::{Codec, Message, ParseError};
+
+use crate::faults::WireFrame;
+
+/// How long a frame occupies the bus.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BusTiming {
+    /// No time at all: a frame reaches the other side at the instant it is
+    /// sent (after those waiting with a lower id).
+    Instant,
+    /// Classic CAN at this bit rate, bit/s: worst-case stuffed frame length
+    /// and the interframe space, one frame at a time.
+    Bitrate {
+        /// Bit rate, bit/s (> 0).
+        bitrate_bps: f64,
+    },
+}
+
+impl BusTiming {
+    /// servod's default bus, 1 Mbit/s.
+    pub const DEFAULT: BusTiming = BusTiming::Bitrate { bitrate_bps: 1.0e6 };
+
+    /// The time `frame` occupies the bus.
+    pub fn frame_time(&self, frame: &WireFrame) -> Duration {
+        match (self, frame) {
+            (BusTiming::Instant, _) | (_, WireFrame::Error(_)) => Duration::ZERO,
+            (BusTiming::Bitrate { bitrate_bps }, WireFrame::Data(f)) => {
+                let bits = f64::from(frame_bits(f.len()));
+                Duration::from_nanos((bits * 1e9 / bitrate_bps).round() as u64)
+            }
+        }
+    }
+}
+
+/// Who put a frame on the bus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sender {
+    /// The controller.
+    Controller,
+    /// The valve and sensor nodes (through the fault layer).
+    Nodes,
+    /// A test, with [`Pair::inject`].
+    Tool,
+}
+
+/// One frame put on the bus.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transmission {
+    /// Simulated time it was sent (queued for the bus).
+    pub at: Duration,
+    /// Who sent it.
+    pub from: Sender,
+    /// The frame.
+    pub frame: WireFrame,
+}
+
+impl Transmission {
+    /// The frame decoded, if it is a data frame.
+    pub fn decode(&self, codec: &Codec) -> Option<Result<Message, ParseError>> {
+        match self.frame {
+            WireFrame::Data(f) => Some(codec.parse(f.id(), f.data())),
+            WireFrame::Error(_) => None,
+        }
+    }
+}
+
+/// A frame waiting for, or on, the bus.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Queued {
+    seq: u64,
+    sent: Transmission,
+}
+
+impl Queued {
+    /// Arbitration: the lower id wins (an error frame first), then the
+    /// earlier one.
+    fn priority(&self) -> (u16, u64) {
+        match self.sent.frame {
+            WireFrame::Data(f) => (f.id() + 1, self.seq),
+            WireFrame::Error(_) => (0, self.seq),
+        }
+    }
+}
+
+/// The frames waiting for the bus and the one on it.
+#[derive(Debug, Clone)]
+pub(super) struct Wire {
+    timing: BusTiming,
+    waiting: Vec<Queued>,
+    on_wire: Option<(Duration, Transmission)>,
+    seq: u64,
+}
+
+impl Wire {
+    pub(super) fn new(timing: BusTiming) -> Wire {
+        Wire {
+            timing,
+            waiting: Vec::with_capacity(16),
+            on_wire: None,
+            seq: 0,
+        }
+    }
+
+    /// `sent` waits for the bus.
+    pub(super) fn queue(&mut self, sent: Transmission) {
+        self.seq += 1;
+        self.waiting.push(Queued {
+            seq: self.seq,
+            sent,
+        });
+    }
+
+    /// If the bus is idle at `now`, the waiting frame that wins the
+    /// arbitration goes on the wire.
+    pub(super) fn start_next(&mut self, now: Duration) {
+        if self.on_wire.is_some() {
+            return;
+        }
+        let Some(winner) = (0..self.waiting.len()).min_by_key(|&i| self.waiting[i].priority())
+        else {
+            return;
+        };
+        let q = self.waiting.swap_remove(winner);
+        let done = now + self.timing.frame_time(&q.sent.frame);
+        self.on_wire = Some((done, q.sent));
+    }
+
+    /// When the frame on the wire is done.
+    pub(super) fn done_at(&self) -> Option<Duration> {
+        self.on_wire.map(|(t, _)| t)
+    }
+
+    /// The frame that was on the wire; the bus is idle.
+    pub(super) fn take_done(&mut self) -> Option<Transmission> {
+        self.on_wire.take().map(|(_, sent)| sent)
+    }
+}
