@@ -9,8 +9,8 @@ use firmware_model::plant::{Fidelity, Inputs, Plant};
 use firmware_model::protocol::ControlWord;
 use firmware_model::rig_file::RigFile;
 use hil_sim::fault_config::FaultConfig;
-use hil_sim::pair::Pair;
 use hil_sim::node::{Clock, NodeConfig};
+use hil_sim::pair::Pair;
 
 /// One fidelity's figures for one drive.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
@@ -101,8 +101,8 @@ pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>
                 "{} fidelity, {scenario}",
                 hil_sim::experiment::fidelity_name(fidelity)
             ));
-            let mut h = Pair::open_loop_rig(config, &f, FaultConfig::NONE)
-                .context("building the nodes")?;
+            let mut h =
+                Pair::open_loop_rig(config, &f, FaultConfig::NONE).context("building the nodes")?;
             h.keep = false;
             let period = Duration::from_secs_f64(period_s);
             let start = Instant::now();
