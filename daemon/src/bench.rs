@@ -1,12 +1,14 @@
 //! `servod bench loop`: the real-time cycle exactly as `servod run` runs
 //! it (same thread setup, same code path, same codec), with the bus
-//! replaced by an in-process loopback to firmware-model's plant on another
-//! thread, so that it runs on machines without CAN. Figures, not asserts.
+//! replaced by an in-process loopback to hil-sim's real valve and sensor
+//! node on another thread, so that it runs on machines without CAN.
+//! Figures, not asserts.
 //!
 //! The simulated rig's thread stands for the valve and sensor nodes, which
 //! on a real bus answer each SYNC in bounded time whatever the controller's
 //! machine is doing; so when the loop runs under SCHED_FIFO at priority p,
-//! the rig's thread is put at p − 1 (otherwise, on a loaded machine, the
+//! the rig's thread (which reports its own thread id) is put at p − 1
+//! (otherwise, on a loaded machine, the
 //! normal scheduler delays its answers past the receive window and the
 //! figures describe that, not the loop). `--vs-cyclictest` runs cyclictest
 //! with the same interval, policy, priority, affinity and memory locking,
@@ -22,9 +24,6 @@ use serde::Serialize;
 
 use crate::output::print_json;
 use crate::run::{self, loopback, rt::RtSettings, telemetry::Percentiles, LoopFigures};
-
-/// The name `loopback::pair` gives the simulated rig's thread.
-const RIG_THREAD_NAME: &str = "sim-rig";
 
 /// Arguments of `servod bench`.
 #[derive(Debug, clap::Args)]
@@ -141,33 +140,8 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn bench_loop(a: LoopArgs) -> Result<()> {
-    if !(a.hz.is_finite() && a.hz > 0.0 && a.seconds.is_finite() && a.seconds > 0.0) {
-        bail!(
-            "--hz and --seconds must be finite and > 0 (got {} and {})",
-            a.hz,
-            a.seconds
-        );
-    }
-    if !(0..=99).contains(&a.priority) {
-        bail!(
-            "--priority = {} is out of range: 1..=99 for SCHED_FIFO, 0 for the normal scheduler",
-            a.priority
-        );
-    }
-    let mut prepared = run::prepare(a.config.as_deref(), None, "sine:0.002:5@0.1")?;
-    let control = &mut prepared.loaded.config.control;
-    control.loop_hz = a.hz;
-    if a.keep_active {
-        control.feedback_timeout_cycles = u32::MAX;
-        control.overrun_fault_count = u32::MAX;
-    }
-    control.validate()?;
-    if let Err(e) = run::check_bus_load(&prepared.loaded) {
-        // The loopback bus has no bit rate; servod run would refuse.
-        tracing::warn!("{e:#} (servod run would refuse this rate; the bench runs it anyway)");
-    }
-    prepared.schedule =
-        run::schedule_for(&prepared.loaded.rig, &prepared.loaded.config.control, None)?;
+    check_args(&a)?;
+    let prepared = prepare(&a)?;
     let period_s = 1.0 / a.hz;
     let max_cycles = ((a.seconds * a.hz).round() as u64).max(1);
     let cyclictest_args = CyclictestArgs {
@@ -186,20 +160,7 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         prepared.loaded.config.nodes,
         period_s,
     )?;
-    let rig_sched_fifo = if a.priority > 0 {
-        match raise_thread(RIG_THREAD_NAME, (a.priority - 1).max(1)) {
-            Ok(()) => true,
-            Err(e) => {
-                tracing::warn!(
-                    "the simulated rig's thread stays under the normal scheduler ({e}); \
-                     on a loaded machine its answers may miss the receive window"
-                );
-                false
-            }
-        }
-    } else {
-        false
-    };
+    let rig_sched_fifo = a.priority > 0 && raise_rig_thread(&rig_thread, a.priority);
     let settings = RtSettings {
         priority: (a.priority > 0).then_some(a.priority),
         cpu: a.cpu,
@@ -212,45 +173,99 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
     if a.vs_cyclictest {
         cyclictest.push(run_cyclictest("after", &cyclictest_args)?);
     }
-    let missing_feedback = summary.counters.missing_feedback;
-    let l: LoopFigures = summary.loop_figures;
-    let ratio_to_cyclictest = (!cyclictest.is_empty()).then(|| {
-        let n = cyclictest.len() as f64;
-        let mean = |f: fn(&CyclictestFigures) -> f64| cyclictest.iter().map(f).sum::<f64>() / n;
-        let ratio = |ours: f64, theirs: f64| (theirs > 0.0).then(|| ours / theirs);
-        Ratios {
-            p50: ratio(l.wakeup_latency_us.p50, mean(|c| c.p50_us)),
-            p99: ratio(l.wakeup_latency_us.p99, mean(|c| c.p99_us)),
-            p999: ratio(l.wakeup_latency_us.p999, mean(|c| c.p999_us)),
-            max: ratio(l.wakeup_latency_us.max, mean(|c| c.max_us)),
-        }
-    });
     let report = Report {
         hz: a.hz,
         seconds: a.seconds,
-        cycles: l.cycles,
-        wakeup_latency_us: l.wakeup_latency_us,
-        compute_us: l.compute_us,
-        receive_latency_us: l.receive_latency_us,
-        overruns: l.overruns,
+        cycles: summary.loop_figures.cycles,
+        wakeup_latency_us: summary.loop_figures.wakeup_latency_us,
+        compute_us: summary.loop_figures.compute_us,
+        receive_latency_us: summary.loop_figures.receive_latency_us,
+        overruns: summary.loop_figures.overruns,
         // The loop ends at slot max_cycles (nothing here stops the
         // controller), so every slot without a cycle was skipped.
-        missed_deadlines: max_cycles.saturating_sub(l.cycles),
-        missing_feedback,
-        sched_fifo: l.sched_fifo,
-        mlockall: l.mlockall,
+        missed_deadlines: max_cycles.saturating_sub(summary.loop_figures.cycles),
+        missing_feedback: summary.counters.missing_feedback,
+        sched_fifo: summary.loop_figures.sched_fifo,
+        mlockall: summary.loop_figures.mlockall,
         rig_sched_fifo,
         keep_active: a.keep_active,
         final_state: summary.final_state,
         fault_code: summary.fault_code,
+        ratio_to_cyclictest: ratios(&summary.loop_figures, &cyclictest),
         cyclictest,
-        ratio_to_cyclictest,
     };
     if a.json {
         return print_json(&report);
     }
     print_report(&report);
     Ok(())
+}
+
+fn check_args(a: &LoopArgs) -> Result<()> {
+    if !(a.hz.is_finite() && a.hz > 0.0 && a.seconds.is_finite() && a.seconds > 0.0) {
+        bail!(
+            "--hz and --seconds must be finite and > 0 (got {} and {})",
+            a.hz,
+            a.seconds
+        );
+    }
+    if !(0..=99).contains(&a.priority) {
+        bail!(
+            "--priority = {} is out of range: 1..=99 for SCHED_FIFO, 0 for the normal scheduler",
+            a.priority
+        );
+    }
+    Ok(())
+}
+
+/// servod run's preparation, with the bench's rate and `--keep-active`.
+fn prepare(a: &LoopArgs) -> Result<run::Prepared> {
+    let mut prepared = run::prepare(a.config.as_deref(), None, "sine:0.002:5@0.1")?;
+    let control = &mut prepared.loaded.config.control;
+    control.loop_hz = a.hz;
+    if a.keep_active {
+        control.feedback_timeout_cycles = u32::MAX;
+        control.overrun_fault_count = u32::MAX;
+    }
+    control.validate()?;
+    if let Err(e) = run::check_bus_load(&prepared.loaded) {
+        // The loopback bus has no bit rate; servod run would refuse.
+        tracing::warn!("{e:#} (servod run would refuse this rate; the bench runs it anyway)");
+    }
+    prepared.schedule =
+        run::schedule_for(&prepared.loaded.rig, &prepared.loaded.config.control, None)?;
+    Ok(prepared)
+}
+
+/// Puts the simulated rig's thread under SCHED_FIFO one below the loop's
+/// `priority`; whether that worked (a warning when not).
+fn raise_rig_thread(rig: &loopback::SimulatedRig, priority: i32) -> bool {
+    match set_fifo(rig.thread_id(), (priority - 1).max(1)) {
+        Ok(()) => true,
+        Err(e) => {
+            tracing::warn!(
+                "the simulated rig's thread stays under the normal scheduler ({e}); \
+                 on a loaded machine its answers may miss the receive window"
+            );
+            false
+        }
+    }
+}
+
+/// Ours over the mean of cyclictest's runs, when there were any.
+fn ratios(l: &LoopFigures, cyclictest: &[CyclictestFigures]) -> Option<Ratios> {
+    if cyclictest.is_empty() {
+        return None;
+    }
+    let n = cyclictest.len() as f64;
+    let mean = |f: fn(&CyclictestFigures) -> f64| cyclictest.iter().map(f).sum::<f64>() / n;
+    let ratio = |ours: f64, theirs: f64| (theirs > 0.0).then(|| ours / theirs);
+    Some(Ratios {
+        p50: ratio(l.wakeup_latency_us.p50, mean(|c| c.p50_us)),
+        p99: ratio(l.wakeup_latency_us.p99, mean(|c| c.p99_us)),
+        p999: ratio(l.wakeup_latency_us.p999, mean(|c| c.p999_us)),
+        max: ratio(l.wakeup_latency_us.max, mean(|c| c.max_us)),
+    })
 }
 
 fn print_report(report: &Report) {
@@ -309,37 +324,17 @@ fn print_report(report: &Report) {
     }
 }
 
-/// Puts the thread of this process named `name` under SCHED_FIFO at
-/// `priority`. The thread names itself when it starts, so this waits up to
-/// 1 s for it to appear.
-fn raise_thread(name: &str, priority: i32) -> std::io::Result<()> {
-    for _ in 0..100 {
-        for entry in std::fs::read_dir("/proc/self/task")? {
-            let entry = entry?;
-            let comm = std::fs::read_to_string(entry.path().join("comm")).unwrap_or_default();
-            if comm.trim_end() != name {
-                continue;
-            }
-            let tid: libc::pid_t = entry
-                .file_name()
-                .to_string_lossy()
-                .parse()
-                .map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidData))?;
-            let param = libc::sched_param {
-                sched_priority: priority,
-            };
-            // SAFETY: `tid` is a thread of this process and `param` is valid.
-            if unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) } != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            return Ok(());
-        }
-        std::thread::sleep(std::time::Duration::from_millis(10));
+/// Puts thread `tid` of this process under SCHED_FIFO at `priority`.
+fn set_fifo(tid: libc::pid_t, priority: i32) -> std::io::Result<()> {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: `param` is a valid sched_param; a `tid` that is not ours is
+    // refused by the kernel (ESRCH/EPERM), which is reported.
+    if unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) } != 0 {
+        return Err(std::io::Error::last_os_error());
     }
-    Err(std::io::Error::new(
-        std::io::ErrorKind::NotFound,
-        format!("no thread named {name}"),
-    ))
+    Ok(())
 }
 
 /// What cyclictest is run with: the loop's own settings.

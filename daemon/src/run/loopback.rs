@@ -1,19 +1,20 @@
-//! An in-process [`Bus`] whose other end is firmware-model's plant on its
-//! own thread, answering each SYNC as the valve and sensor nodes would.
-//! Used by `servod bench loop` and by tests of the real-time cycle on
-//! machines without CAN. The simulated rig advances one nominal period per
-//! SYNC (deterministic, like `hil-sim --clock sync`).
+//! An in-process [`Bus`] whose other end is hil-sim's real valve and
+//! sensor node (`hil_sim::node::Node`: control word, receive timeout, LIMIT
+//! bit, latched-fault reset, range clamps) on its own thread, so that
+//! `servod bench loop` and the tests of the real-time cycle run on machines
+//! without CAN. The node runs on `--clock sync` (one nominal period per
+//! SYNC: deterministic physics); its heartbeats follow the thread's wall
+//! clock, as on a real bus.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
+use std::time::Duration;
 
-use firmware_model::plant::{Inputs, Plant};
-use firmware_model::protocol::{
-    ActuatorPosition, Codec, ControlWord, Frame, Message, NodeIds, StatusWord, ValvePressures,
-    ValveStatus,
-};
+use anyhow::Context;
+use firmware_model::protocol::{Frame, NodeIds};
 use firmware_model::rig_file::RigFile;
+use hil_sim::node::{Clock, Node, NodeConfig, Output};
 
 use crate::run::bus::{Bus, RxFrame, RxKind, SendOutcome};
 use crate::run::rt_sys::{self, Nanos};
@@ -78,6 +79,15 @@ pub struct LoopbackBus {
 pub struct SimulatedRig {
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
+    thread_id: libc::pid_t,
+}
+
+impl SimulatedRig {
+    /// The kernel's id of the rig's thread (its `gettid`), e.g. to give it
+    /// a real-time priority.
+    pub fn thread_id(&self) -> libc::pid_t {
+        self.thread_id
+    }
 }
 
 impl Drop for SimulatedRig {
@@ -89,73 +99,46 @@ impl Drop for SimulatedRig {
     }
 }
 
+/// Longest wait of the rig's thread, so that a stop is seen.
+const MAX_WAIT_NS: Nanos = 10_000_000;
+
 /// Builds the two ends; the rig thread starts at once.
 pub fn pair(
     rig: RigFile,
     nodes: NodeIds,
     period_s: f64,
 ) -> anyhow::Result<(LoopbackBus, SimulatedRig)> {
-    let (to_rig, mut rig_rx) = rtrb::RingBuffer::<Frame>::new(256);
-    let (mut rig_tx, from_rig) = rtrb::RingBuffer::<Frame>::new(256);
-    let mut plant = Plant::try_from(&rig).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (to_rig, rig_rx) = rtrb::RingBuffer::<Frame>::new(256);
+    let (rig_tx, from_rig) = rtrb::RingBuffer::<Frame>::new(256);
+    let config = NodeConfig {
+        nodes,
+        clock: Clock::Sync { period_s },
+        ..NodeConfig::default()
+    };
+    let node = Node::new(config, &rig, Duration::ZERO)
+        .context("building the simulated valve and sensor nodes")?;
     let stop = Arc::new(AtomicBool::new(false));
-    let stop_rig = stop.clone();
     let rig_bell = Arc::new(Doorbell::new()?);
     let own_bell = Arc::new(Doorbell::new()?);
-    let (rig_bell_rig, own_bell_rig) = (rig_bell.clone(), own_bell.clone());
-    let thread = std::thread::Builder::new()
+    let (tid_tx, tid_rx) = std::sync::mpsc::sync_channel(1);
+    let mut thread = RigThread {
+        node,
+        rx: rig_rx,
+        tx: rig_tx,
+        bell: rig_bell.clone(),
+        controller_bell: own_bell.clone(),
+        stop: stop.clone(),
+    };
+    let handle = std::thread::Builder::new()
         .name("sim-rig".into())
         .spawn(move || {
-            let codec = Codec::new(nodes);
-            let mut inputs = Inputs::DISABLED;
-            while !stop_rig.load(Ordering::Relaxed) {
-                let Ok(frame) = rig_rx.pop() else {
-                    rig_bell_rig.wait(rt_sys::now_ns() + 10_000_000);
-                    continue;
-                };
-                match codec.parse(frame.id(), frame.data()) {
-                    Ok(Message::Sync(s)) => {
-                        let out = plant.step(period_s, &inputs);
-                        let m = out.measured;
-                        let status = if inputs.enabled {
-                            StatusWord::ENABLED | StatusWord::READY
-                        } else {
-                            StatusWord::READY
-                        };
-                        let answers = [
-                            Message::ValveStatus(ValveStatus {
-                                status_word: StatusWord(status),
-                                spool_position_m: m.spool_m,
-                                sync_counter: s.counter,
-                            }),
-                            Message::ActuatorPosition(ActuatorPosition {
-                                position_m: m.piston_position_m,
-                                sync_counter: s.counter,
-                            }),
-                            Message::ValvePressures(ValvePressures {
-                                supply_pressure_pa: m.supply_pressure_pa.clamp(0.0, 65.0e6),
-                                pressure_a_pa: m.pressure_a_pa.clamp(0.0, 65.0e6),
-                                pressure_b_pa: m.pressure_b_pa.clamp(0.0, 65.0e6),
-                            }),
-                        ];
-                        for a in answers {
-                            if let Ok(f) = codec.emit(&a) {
-                                let _ = rig_tx.push(f);
-                            }
-                        }
-                        own_bell_rig.ring();
-                    }
-                    Ok(Message::ValveCommand(c)) => {
-                        inputs = Inputs {
-                            current_a: c.current_setpoint_a,
-                            enabled: c.control_word.contains(ControlWord::ENABLE),
-                            spool_override_m: None,
-                        };
-                    }
-                    _ => {}
-                }
-            }
+            // SAFETY: gettid has no preconditions and cannot fail.
+            let _ = tid_tx.send(unsafe { libc::gettid() });
+            thread.run();
         })?;
+    let thread_id = tid_rx
+        .recv()
+        .context("the simulated rig's thread ended before it started")?;
     Ok((
         LoopbackBus {
             to_rig,
@@ -165,9 +148,54 @@ pub fn pair(
         },
         SimulatedRig {
             stop,
-            thread: Some(thread),
+            thread: Some(handle),
+            thread_id,
         },
     ))
+}
+
+/// The rig's thread: the node, fed from one ring, answering into the other.
+struct RigThread {
+    node: Node,
+    rx: rtrb::Consumer<Frame>,
+    tx: rtrb::Producer<Frame>,
+    bell: Arc<Doorbell>,
+    controller_bell: Arc<Doorbell>,
+    stop: Arc<AtomicBool>,
+}
+
+impl RigThread {
+    fn run(&mut self) {
+        let start_ns = rt_sys::now_ns();
+        let elapsed = |now_ns: Nanos| Duration::from_nanos(now_ns.saturating_sub(start_ns));
+        while !self.stop.load(Ordering::Relaxed) {
+            let now = elapsed(rt_sys::now_ns());
+            if now >= self.node.poll_timeout() {
+                let out = self.node.on_tick(now);
+                self.send(&out);
+            }
+            while let Ok(frame) = self.rx.pop() {
+                let out = self.node.on_frame(elapsed(rt_sys::now_ns()), &frame);
+                self.send(&out);
+            }
+            let due = self.node.poll_timeout().saturating_sub(now);
+            let wait_ns =
+                Nanos::try_from(due.as_nanos()).map_or(MAX_WAIT_NS, |d| d.min(MAX_WAIT_NS));
+            self.bell.wait(rt_sys::now_ns() + wait_ns);
+        }
+    }
+
+    fn send(&mut self, out: &Output) {
+        if out.is_empty() {
+            return;
+        }
+        for frame in out.frames() {
+            // A full ring is a frame lost on the bus: the controller counts
+            // the missing feedback.
+            let _ = self.tx.push(frame);
+        }
+        self.controller_bell.ring();
+    }
 }
 
 impl Bus for LoopbackBus {
