@@ -202,8 +202,8 @@ pub fn run(args: Args) -> Result<()> {
             frequency_rad_s: dr.frequency_rad_s,
             frequency_hz: dr.frequency_hz(),
         }),
-        check_max_speed_m_s: g.gain_per_s * spec.max_spool_m,
-        check_bandwidth_rad_s: 1.0 / g.time_constant_s,
+        check_max_speed_m_s: g.steady_velocity_m_s(spec.max_spool_m),
+        check_bandwidth_rad_s: g.corner_rad_s(),
     };
     check_finite(
         &[

@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 use firmware_model::analysis::dither::Dither;
-use firmware_model::analysis::static_load;
+use firmware_model::analysis::static_load::{self, eq46_average_velocity};
 use serde::Serialize;
 
 use crate::output::{print_json, sig, Table};
@@ -82,7 +82,7 @@ pub fn run(args: Args) -> Result<()> {
             zeta: z.total(),
             zeta_negative_half: negative,
             q_t,
-            q_t_linear: alpha * offset_over_amplitude,
+            q_t_linear: eq46_average_velocity(alpha, 0.0, offset_over_amplitude, 0.0),
         });
     }
     let t = d.trapezoid();

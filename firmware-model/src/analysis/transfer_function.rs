@@ -49,6 +49,17 @@ impl FirstOrder {
     pub fn phase_rad(&self, omega_rad_s: f64) -> f64 {
         -libm::atan(omega_rad_s * self.time_constant_s)
     }
+
+    /// The corner 1/T_v, rad/s (ω_m of Eqs. 51 and 53 for Eq. 33).
+    pub fn corner_rad_s(&self) -> f64 {
+        1.0 / self.time_constant_s
+    }
+
+    /// The steady piston velocity K_v y for a held spool displacement
+    /// `spool_m` (v_m = K_v y_a of Eq. 50), m/s.
+    pub fn steady_velocity_m_s(&self, spool_m: f64) -> f64 {
+        self.gain_per_s * spool_m
+    }
 }
 
 /// K_v of Eqs. 15 and 33: K_q √(p_s − F_l/A_a) / (√2 A_a), 1/s.
