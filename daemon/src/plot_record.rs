@@ -63,6 +63,7 @@ fn read(path: &Path) -> Result<Rows> {
         current_ma: Vec::new(),
         dither_sign: Vec::new(),
     };
+    // Values in messages as `{:?}`: 1e300, not three hundred digits.
     for (i, record) in reader.records().enumerate() {
         let row = i + 2;
         let record = record.with_context(|| format!("{}: row {row}", path.display()))?;
@@ -88,7 +89,7 @@ fn read(path: &Path) -> Result<Rows> {
         if let Some(&before) = rows.t.last() {
             ensure!(
                 t > before,
-                "{}: row {row}: time_s {t} does not come after {before} of the row before \
+                "{}: row {row}: time_s {t:?} does not come after {before:?} of the row before \
                  (a record's time increases)",
                 path.display()
             );
@@ -96,7 +97,7 @@ fn read(path: &Path) -> Result<Rows> {
         let sign = finite(cd, "dither_sign")?;
         ensure!(
             [-1.0, 0.0, 1.0].contains(&sign),
-            "{}: row {row}: dither_sign {sign} is not -1, 0 or 1",
+            "{}: row {row}: dither_sign {sign:?} is not -1, 0 or 1",
             path.display()
         );
         rows.t.push(t);

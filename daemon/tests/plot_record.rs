@@ -152,9 +152,14 @@ fn a_broken_time_axis_is_refused_naming_the_row() {
         err.contains("row 4: time_s 0.0005 does not come after 0.001"),
         "{err}"
     );
-    let text = std::fs::read_to_string(&back)
-        .unwrap()
-        .replacen("\n0.001,", "\nabc,", 1);
+    let text = std::fs::read_to_string(&back).unwrap();
+    std::fs::write(&back, text.replacen("\n0.001,", "\n1e300,", 1)).unwrap();
+    let err = stderr_of(plot(&back, svg.to_str().unwrap()).failure());
+    assert!(
+        err.contains("row 4: time_s 0.0005 does not come after 1e300"),
+        "{err}"
+    );
+    let text = text.replacen("\n0.001,", "\nabc,", 1);
     std::fs::write(&back, text).unwrap();
     let err = stderr_of(plot(&back, svg.to_str().unwrap()).failure());
     assert!(err.contains("row 3: time_s `abc` is not a number"), "{err}");
