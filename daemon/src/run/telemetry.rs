@@ -86,6 +86,9 @@ impl Telemetry {
             }
             None => None,
         };
+        // Constant bounds (1 ns to 10 s, 3 significant digits): the
+        // constructor fails only for low < 1, high < 2 low or more than 5
+        // digits, none of which holds.
         let hist = || {
             Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).expect("valid histogram bounds")
         };
