@@ -277,11 +277,17 @@ impl Supervisor {
         }
     }
 
-    /// Hands a new configuration to the loop; `false` when its ring is full.
+    /// Hands a new configuration to the loop; `false` (with a warning) when
+    /// its ring is full, i.e. the loop has not taken the earlier ones.
     fn install(&mut self, config: ControlConfig, schedule: Schedule) -> bool {
-        self.reconfigure
+        let taken = self
+            .reconfigure
             .push(Reconfigure { config, schedule })
-            .is_ok()
+            .is_ok();
+        if !taken {
+            warn!("the loop has not taken the earlier configurations yet; this one is dropped");
+        }
+        taken
     }
 
     fn reload(&mut self) {
