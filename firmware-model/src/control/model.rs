@@ -151,19 +151,32 @@ mod tests {
     use crate::rig::Rig;
 
     #[test]
-    fn small_step_of_a_slow_loop_is_first_order_like() {
+    fn a_small_step_without_delay_is_the_closed_loops_first_order_response() {
+        // Without dither the valve's lag at a small opening is negligible,
+        // so with no transport delay (delay ½ cycle = the hold alone) and a
+        // fast sampler the loop is ẋ = K (r − x), K = K_p K_v: 63.2 % at
+        // 1/K, no overshoot, and 1 % settling at ln(100)/K.
         let mut c = ControlConfig::DEFAULT;
         c.dither.amplitude_a = 0.0;
         let s = schedule::compute(&Rig::FIG11, &PilotConfig::DEFAULT, &c, None, &|_, _| {
             (0.0, 0.0)
         });
-        let m = predict_step(&s, 1e-4, c.loop_hz, c.delay_cycles, 0.5);
-        let t63 = m.t63_s().unwrap();
+        let k = s.kp * s.kv_per_s;
+        let loop_hz = 200.0 * k;
+        let m = predict_step(&s, 1e-5, loop_hz, 0.5, 10.0 / k);
+        let t63 = m.t63_s().expect("reaches 63 %");
         assert!(
-            t63 > 0.5 * s.closed_loop_time_constant_s && t63 < 3.0 * s.closed_loop_time_constant_s
+            (t63 * k - 1.0).abs() < 0.01,
+            "t63 = {t63} s, 1/K = {} s",
+            1.0 / k
         );
-        assert!(m.settling_s().is_some());
-        assert!(m.overshoot() < 0.05);
+        let settle = m.settling_s().expect("settles");
+        let expected = libm::log(100.0) / k;
+        assert!(
+            (settle / expected - 1.0).abs() < 0.01,
+            "{settle} vs {expected}"
+        );
+        assert!(m.overshoot() < 1e-9, "{}", m.overshoot());
     }
 
     #[test]

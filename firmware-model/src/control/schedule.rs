@@ -340,6 +340,24 @@ mod tests {
         c
     }
 
+    /// Peak overshoot (fraction of the step) of T ẍ + ẋ = K_p K_v (1 − x)
+    /// from rest, integrated with classical Runge–Kutta at T/2000 for 40 T.
+    fn simulated_overshoot(kp: f64, kv: f64, tv: f64) -> f64 {
+        let f = |x: f64, v: f64| (v, (kp * kv * (1.0 - x) - v) / tv);
+        let dt = tv / 2000.0;
+        let (mut x, mut v, mut peak) = (0.0f64, 0.0f64, 0.0f64);
+        for _ in 0..80_000 {
+            let (a1, b1) = f(x, v);
+            let (a2, b2) = f(x + 0.5 * dt * a1, v + 0.5 * dt * b1);
+            let (a3, b3) = f(x + 0.5 * dt * a2, v + 0.5 * dt * b2);
+            let (a4, b4) = f(x + dt * a3, v + dt * b3);
+            x += dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+            v += dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4);
+            peak = peak.max(x);
+        }
+        peak - 1.0
+    }
+
     #[test]
     fn damping_bound_gives_the_configured_zeta() {
         let mut c = no_dither();
@@ -349,7 +367,13 @@ mod tests {
         });
         assert_eq!(s.limited_by, GainLimit::Damping);
         assert!((s.damping_ratio - c.damping_ratio).abs() < 1e-12);
-        assert!((s.kp * s.kv_per_s - s.loop_gain_per_s).abs() < 1e-9);
+        // The loop the law closes with K_p on the valve's K_v/(1 + T_v s)
+        // and the piston's 1/s overshoots a step as a second-order system
+        // of the configured ζ does: exp(−πζ/√(1 − ζ²)), 1.52 % at 0.8.
+        let zeta = c.damping_ratio;
+        let expected = libm::exp(-core::f64::consts::PI * zeta / libm::sqrt(1.0 - zeta * zeta));
+        let got = simulated_overshoot(s.kp, s.kv_per_s, s.tv_s);
+        assert!((got - expected).abs() < 1e-6, "{got} vs {expected}");
     }
 
     #[test]
@@ -396,9 +420,25 @@ mod tests {
             (0.5, 0.25)
         });
         assert!(s.m_omega > 0.0);
-        assert!((s.kv_per_s - 0.5 * Rig::FIG11.tau_per_second()).abs() < 1e-9);
-        let n = Normalization::new(&Rig::FIG11, s.dither.equivalent_amplitude_m);
-        assert!((s.tv_s - n.time_from_tau(0.25 * n.m())).abs() < 1e-15);
+        // Eq. 49 in the rig's physical quantities: K_v = α K_q √p / A and
+        // T_v = β K_q y₀ M / (A² √p), p = p_s − F_l/A (the effective
+        // pressure), y₀ the dither's equivalent amplitude.
+        let r = Rig::FIG11;
+        let (kq, a) = (r.orifice_coefficient(), r.piston_area_m2);
+        let root_p = libm::sqrt(r.effective_pressure_pa());
+        let y0 = s.dither.equivalent_amplitude_m;
+        let kv = 0.5 * kq * root_p / a;
+        let tv = 0.25 * kq * y0 * r.load_mass_kg / (a * a * root_p);
+        assert!(
+            (s.kv_per_s / kv - 1.0).abs() < 1e-12,
+            "{} vs {kv}",
+            s.kv_per_s
+        );
+        assert!((s.tv_s / tv - 1.0).abs() < 1e-12, "{} vs {tv}", s.tv_s);
+        // And α, β scale them alone.
+        let t = compute(&r, &PilotConfig::DEFAULT, &c, None, &|_, _| (1.0, 0.75));
+        assert!((t.kv_per_s / s.kv_per_s - 2.0).abs() < 1e-12);
+        assert!((t.tv_s / s.tv_s - 3.0).abs() < 1e-12);
         assert!(s.spool_limit_m < Rig::FIG11.spool_stroke_m);
     }
 }
