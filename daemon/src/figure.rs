@@ -5,7 +5,7 @@
 //!   a curve polygonal when the figure is enlarged. Figures are drawn
 //!   [`SCALE`] times larger and the SVG's `width`/`height` say the display
 //!   size (the `viewBox` keeps the drawing size), so coordinates fall on a
-//!   quarter of a display pixel.
+//!   sixteenth of a display pixel.
 //! * Ticks: linear axes at 1, 2 or 5 × 10ᵏ with as many decimals as the
 //!   step needs, a true minus sign and never "−0"; log axes at every decade
 //!   in the range, both ends included, labelled 0.01, 0.1, 1, 10, 100.
@@ -27,7 +27,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 /// Drawing pixels per display pixel.
-pub const SCALE: u32 = 4;
+pub const SCALE: u32 = 16;
 
 /// The drawing area of a figure.
 pub type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;

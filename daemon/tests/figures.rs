@@ -202,15 +202,18 @@ fn every_figure_reads_back_from_its_axes() {
             }
             // The panel spans from its highest y tick up a little; above
             // that is the panel before (or the caption).
-            let top = y_ticks.iter().map(|l| l.y).fold(f64::INFINITY, f64::min) - 80.0;
+            let tick_gap = (y_ticks[0].y - y_ticks[1].y).abs();
+            let top = y_ticks.iter().map(|l| l.y).fold(f64::INFINITY, f64::min) - 0.5 * tick_gap;
             let data = curves(&d, first.y, top);
             assert!(!data.is_empty(), "{name}: no curves");
             let axis = last.x - first.x;
+            // A line's end may stand out by its rounding, no more.
+            let slack = 0.002 * axis;
             for (colour, points) in &data {
                 let lo = points.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
                 let hi = points.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
                 assert!(
-                    lo >= first.x - 4.0 && hi <= last.x + 4.0,
+                    lo >= first.x - slack && hi <= last.x + slack,
                     "{name}: curve {colour} leaves the axis: {lo}..{hi} of {}..{}",
                     first.x,
                     last.x

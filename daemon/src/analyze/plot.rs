@@ -180,8 +180,11 @@ fn orifice(root: &Area, o: &Orifice) -> Result<()> {
             },
             q_start,
         )?;
-        let points = samples(0.0, duration, 400)
+        // Dense where q turns fast (from its start, Eqs. 5 and 11 decay
+        // like e^(−mτ) there): t = duration·(k/n)².
+        let points = samples(0.0, 1.0, 600)
             .into_iter()
+            .map(|u| duration * u * u)
             .map(|t| (tau_start - o.sign * t, seg.q(t)))
             .collect();
         curves.push(Curve::new(
