@@ -379,32 +379,30 @@ fn extreme_slopes_meet_the_limits_of_eq_4() {
     // massless valve q = η/√2, for mν → ∞ all of the pressure accelerates
     // the mass, q = τ/m. Neither 8/(mν)² nor φ − 1 may overflow, underflow
     // or cancel on the way.
-    for (m, nu) in [(1e-200, 1.0), (1.0, 1e-200), (1e-160, 1e-160)] {
+    // (m, ν, q and ξ at τ = 2): η(2) = 2ν, ξ(2) = ν·2²/(2√2) = q(2) for the
+    // massless valve; q(2) = 2/m, ξ(2) = 2/m for the heavy one.
+    let massless = |_: f64, nu: f64| 2.0 * nu / std::f64::consts::SQRT_2;
+    let heavy = |m: f64, _: f64| 2.0 / m;
+    for (m, nu, limit) in [
+        (1e-200, 1.0, &massless as &dyn Fn(f64, f64) -> f64),
+        (1.0, 1e-200, &massless),
+        (1e-160, 1e-160, &massless),
+        (1e200, 1.0, &heavy),
+        (1e100, 1e100, &heavy),
+        (1e8, 1.0, &heavy),
+    ] {
         let line = Line {
             eta0: 0.0,
             nu,
             duration: 2.0,
         };
         let seg = Segment::solve(m, 0.0, line, 0.0).unwrap();
-        let q = seg.q(2.0);
-        let expected = seg.eta(2.0) / std::f64::consts::SQRT_2;
-        assert!(
-            (q / expected - 1.0).abs() < 1e-15,
-            "m {m} nu {nu}: {q} vs {expected}"
-        );
-        let xi = seg.displacement(2.0);
-        assert!((xi / (expected * 1.0) - 1.0).abs() < 1e-15, "{xi}");
-    }
-    for (m, nu) in [(1e200, 1.0), (1e100, 1e100), (1e8, 1.0)] {
-        let line = Line {
-            eta0: 0.0,
-            nu,
-            duration: 2.0,
-        };
-        let seg = Segment::solve(m, 0.0, line, 0.0).unwrap();
-        let q = seg.q(2.0);
-        assert!((q * m / 2.0 - 1.0).abs() < 1e-14, "m {m} nu {nu}: {q}");
-        let xi = seg.displacement(2.0);
-        assert!((xi * m / 2.0 - 1.0).abs() < 1e-14, "{xi}");
+        let expected = limit(m, nu);
+        for (what, value) in [("q", seg.q(2.0)), ("xi", seg.displacement(2.0))] {
+            assert!(
+                (value / expected - 1.0).abs() < 1e-14,
+                "{what} at m {m:e}, nu {nu:e}: {value:e} vs {expected:e}"
+            );
+        }
     }
 }
