@@ -3,7 +3,9 @@
 //! `nmt`. Built on the sans-IO CANopen of `firmware_model::canopen` and a
 //! blocking [`link::Link`].
 
+pub mod config;
 mod link;
+pub mod master;
 mod scan;
 mod tools;
 mod transfer;
@@ -72,9 +74,10 @@ impl BusArgs {
     }
 }
 
-/// A data type of CiA 301 as the tools name it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum TypeName {
+/// A data type of CiA 301 as the tools (and `[canopen]` writes) name it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TypeName {
     /// BOOLEAN.
     Bool,
     /// UNSIGNED8.

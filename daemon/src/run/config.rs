@@ -74,6 +74,8 @@ pub struct ServodConfig {
     pub realtime: RealtimeConfig,
     /// The controller.
     pub control: ControlConfig,
+    /// The NMT master (boot, configuration, heartbeats of the nodes).
+    pub canopen: crate::canopen::config::CanopenConfig,
 }
 
 /// Configuration and rig, validated.
@@ -94,6 +96,8 @@ impl ServodConfig {
     pub fn validate(&self) -> Result<()> {
         self.control.validate()?;
         self.nodes.validate()?;
+        self.canopen
+            .plans(self.nodes.valve(), self.nodes.sensor())?;
         let rt = &self.realtime;
         if !(0..=99).contains(&rt.priority) {
             bail!(

@@ -221,15 +221,26 @@ pub fn run(args: RunArgs) -> Result<()> {
     };
     check_outputs(&args, &prepared.loaded)?;
     log_schedule("start", &prepared.schedule);
+    // The nodes booted, checked, configured and started before the first SYNC.
+    let mut master = crate::canopen::master::Master::boot(&iface, &c.canopen, &c.nodes)?;
     let bus = socketcan_bus::SocketCanBus::open(&iface, &c.nodes)?;
     info!(iface, loop_hz = c.control.loop_hz, reference = %args.reference, "servod running");
-    let summary = supervise(
+    let shared = std::sync::Arc::new(rt::Shared::default());
+    if let Some(m) = &mut master {
+        m.watch(shared.clone())?;
+    }
+    let summary = supervise::supervise_with(
+        shared,
         prepared,
         bus,
         settings,
         args.record.as_deref(),
         args.duration_s,
-    )?;
+    );
+    if let Some(m) = master {
+        m.finish()?;
+    }
+    let summary = summary?;
     summary.print();
     if let Some(p) = &args.summary_json {
         std::fs::write(p, serde_json::to_string_pretty(&summary)?)

@@ -14,12 +14,13 @@
 //! A cycle that ends after the next deadline is an overrun; the loop then
 //! skips to the next future slot instead of bursting to catch up.
 
-use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, AtomicU8, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU16, AtomicU64, AtomicU8, Ordering};
 
 use firmware_model::control::config::ControlConfig;
 use firmware_model::control::cycle::{Controller, CycleRecord};
 use firmware_model::control::schedule::Schedule;
 use firmware_model::control::supervisor::State;
+use firmware_model::protocol::EmcyCode;
 
 use crate::run::bus::{Bus, RxKind, SendOutcome};
 use crate::run::counters::{BusCounters, LoopCounters};
@@ -83,6 +84,12 @@ pub struct Shared {
     pub reset: AtomicBool,
     /// Set by the thread when it has sent its last command.
     pub stopped: AtomicBool,
+    /// Set by the NMT master: a node failed while running; the EMCY code
+    /// of the fault (0: none). The loop takes it and faults.
+    pub node_fault: AtomicU16,
+    /// Set by the NMT master while a node waits for (re-)configuration:
+    /// the loop stays in init.
+    pub nodes_pending: AtomicBool,
     /// The controller's and the bus's counters.
     pub counters: LoopCounters,
     /// Latest measured supply pressure (f64 bits; NaN when none).
@@ -177,6 +184,11 @@ pub fn run_loop(
         if shared.reset.swap(false, Ordering::Relaxed) {
             controller.request_reset();
         }
+        match shared.node_fault.swap(0, Ordering::Acquire) {
+            0 => {}
+            code => controller.node_fault(EmcyCode(code)),
+        }
+        controller.set_nodes_pending(shared.nodes_pending.load(Ordering::Acquire));
         let sync = controller.begin_cycle(k);
         if bus.send(&sync) == SendOutcome::Dropped {
             bus_counters.tx_dropped += 1;

@@ -46,7 +46,26 @@ pub fn supervise<B: Bus + Send + 'static>(
     record: Option<&std::path::Path>,
     duration_s: Option<f64>,
 ) -> Result<Summary> {
-    let shared = Arc::new(Shared::default());
+    supervise_with(
+        Arc::new(Shared::default()),
+        prepared,
+        bus,
+        settings,
+        record,
+        duration_s,
+    )
+}
+
+/// [`supervise`] with the loop's `shared` atomics made by the caller (the
+/// NMT master's watcher writes its node faults there).
+pub fn supervise_with<B: Bus + Send + 'static>(
+    shared: Arc<Shared>,
+    prepared: Prepared,
+    bus: B,
+    settings: RtSettings,
+    record: Option<&std::path::Path>,
+    duration_s: Option<f64>,
+) -> Result<Summary> {
     let (records_tx, records_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 16);
     let (reconfigure_tx, reconfigure_rx) = rtrb::RingBuffer::<Reconfigure>::new(8);
     let telemetry = Telemetry::new(records_rx, record)?;

@@ -78,6 +78,12 @@ pub struct Observations {
     pub shutdown: bool,
     /// Operator reset requested.
     pub reset: bool,
+    /// A CANopen node failed while running (its heartbeat was lost, or it
+    /// reset), as the NMT master reports it: the fault's code.
+    pub node_fault: Option<EmcyCode>,
+    /// A CANopen node is not (again) configured by the NMT master: the
+    /// loop may not leave `init`.
+    pub nodes_pending: bool,
 }
 
 /// The supervisor's decision for one cycle.
@@ -160,7 +166,7 @@ impl Supervisor {
         }
         match self.state {
             State::Init => {
-                if obs.feedback_complete && !obs.valve_fault {
+                if obs.feedback_complete && !obs.valve_fault && !obs.nodes_pending {
                     self.state = State::Ready;
                     self.ready_count = 0;
                 }
@@ -225,6 +231,9 @@ impl Supervisor {
     }
 
     fn detect_fault(&self, obs: &Observations, config: &ControlConfig) -> Option<EmcyCode> {
+        if obs.node_fault.is_some() {
+            return obs.node_fault;
+        }
         if self.missing_streak >= config.feedback_timeout_cycles {
             return Some(EmcyCode::FEEDBACK_TIMEOUT);
         }
@@ -271,6 +280,46 @@ mod tests {
         }
         assert_eq!(s.state(), State::Active);
         s
+    }
+
+    #[test]
+    fn a_node_fault_stops_the_loop_and_unconfigured_nodes_keep_it_in_init() {
+        let c = ControlConfig::DEFAULT;
+        let mut s = active(&c);
+        let lost = EmcyCode(0x8130);
+        let d = s.step(
+            &Observations {
+                node_fault: Some(lost),
+                nodes_pending: true,
+                ..good(0.0)
+            },
+            &c,
+        );
+        assert_eq!(d.state, State::Fault);
+        assert_eq!(d.emcy, Some(lost));
+        assert_eq!(d.control_word, ControlWord::DISABLED);
+        assert_eq!(s.fault(), lost);
+        // Reset while the node is still being re-configured: init, and
+        // there it stays, however good the feedback.
+        let pending = Observations {
+            nodes_pending: true,
+            ..good(0.0)
+        };
+        let d = s.step(
+            &Observations {
+                reset: true,
+                ..pending
+            },
+            &c,
+        );
+        assert_eq!(d.state, State::Init);
+        for _ in 0..10 * c.ready_cycles {
+            let d = s.step(&pending, &c);
+            assert_eq!(d.state, State::Init);
+            assert!(!d.run_law);
+        }
+        // Configured again: ready, then active.
+        assert_eq!(s.step(&good(0.0), &c).state, State::Ready);
     }
 
     #[test]

@@ -131,6 +131,8 @@ pub struct Controller {
     active_since: u64,
     shutdown: bool,
     reset: bool,
+    node_fault: Option<EmcyCode>,
+    nodes_pending: bool,
     counters: Counters,
     last_encode_error: Option<EmitError>,
 }
@@ -169,6 +171,8 @@ impl Controller {
             active_since: 0,
             shutdown: false,
             reset: false,
+            node_fault: None,
+            nodes_pending: false,
             counters: Counters {
                 schedules: 1,
                 ..Counters::default()
@@ -355,6 +359,8 @@ impl Controller {
             overrun,
             shutdown: self.shutdown,
             reset: core::mem::take(&mut self.reset),
+            node_fault: self.node_fault.take(),
+            nodes_pending: self.nodes_pending,
         }
     }
 
@@ -524,6 +530,20 @@ impl Controller {
     /// Requests an operator reset of a fault.
     pub fn request_reset(&mut self) {
         self.reset = true;
+    }
+
+    /// A CANopen node failed while running (heartbeat lost, or it reset):
+    /// the loop faults with `code` at the end of this cycle. From servod's
+    /// NMT master, off the real-time path.
+    pub fn node_fault(&mut self, code: EmcyCode) {
+        self.node_fault = Some(code);
+    }
+
+    /// Whether a CANopen node waits for (re-)configuration by the NMT
+    /// master; while one does, the loop stays in `init` (it never goes
+    /// active with a device that failed its configuration).
+    pub fn set_nodes_pending(&mut self, pending: bool) {
+        self.nodes_pending = pending;
     }
 
     /// Installs a new gain schedule (computed off the real-time path).
