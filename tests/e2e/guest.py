@@ -126,6 +126,12 @@ class Scenario:
         write(self.path("servod.rc"), rc)
         self.ev(f"servod exited {rc}")
 
+    def stop_servod(self):
+        """SIGTERM (servod ramps the current down), then its exit status."""
+        self.ev("SIGTERM")
+        self.servod.terminate()
+        self.wait_servod()
+
     def wait_active(self, timeout_s=40.0):
         """Until a controller_status (0x181) on the bus says active."""
         with can.Bus(channel="vcan0", interface="socketcan",
@@ -268,8 +274,7 @@ def sc_bus_setpoint(s):
                 bus.send(m)
                 s.ev(f"sent {frame_text(m)}")
                 time.sleep(hold_s)
-        s.servod.terminate()
-        s.wait_servod()
+        s.stop_servod()
 
 
 def sc_shutdown(s):
@@ -279,9 +284,7 @@ def sc_shutdown(s):
         s.start_servod("--reference", "sine:0.002:2@0.2")
         s.wait_active()
         time.sleep(0.8)
-        s.ev("SIGTERM")
-        s.servod.terminate()
-        s.wait_servod()
+        s.stop_servod()
         time.sleep(0.5)
 
 
