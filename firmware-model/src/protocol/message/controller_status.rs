@@ -64,10 +64,10 @@ pub struct ControllerStatus {
     pub state: ControllerState,
     /// Code of the active fault, [`EmcyCode::NO_ERROR`] when none.
     pub fault_code: EmcyCode,
-    /// Scheduled position-loop gain, A/m (0.01 A/m resolution, 0..655.35).
+    /// Scheduled position-loop gain, A/m (range and resolution: [`SCHEDULED_GAIN`]).
     pub scheduled_gain_a_per_m: f64,
     /// The dither's normalized frequency mΩ (Eq. 26), dimensionless
-    /// (0.001 resolution, 0..65.535).
+    /// (range and resolution: [`DITHER_M_OMEGA`]).
     pub dither_m_omega: f64,
     /// Loop deadline overruns since start, modulo 256.
     pub loop_overruns: u8,
