@@ -6,7 +6,7 @@ use crate::protocol::layout::{
 };
 use crate::protocol::{ControllerState, EmcyCode, EmitError, NodeRole, ParseError};
 
-/// `state`: [`ControllerState`](crate::protocol::ControllerState), 0..=4.
+/// `state`: [`ControllerState`], 0..=4.
 pub const STATE: SignalLayout = unsigned("state", 0, 8, 0, 4);
 /// `fault_code`: an EMCY error code, 0 when none.
 pub const FAULT_CODE: SignalLayout = unsigned("fault_code", 8, 16, 0, 0xFFFF);

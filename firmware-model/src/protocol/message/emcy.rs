@@ -6,9 +6,9 @@ use crate::protocol::layout::{
 };
 use crate::protocol::{EmcyCode, EmitError, ErrorRegister, NodeRole, ParseError};
 
-/// `error_code`: [`EmcyCode`](crate::protocol::EmcyCode).
+/// `error_code`: [`EmcyCode`].
 pub const ERROR_CODE: SignalLayout = unsigned("error_code", 0, 16, 0, 0xFFFF);
-/// `error_register`: [`ErrorRegister`](crate::protocol::ErrorRegister).
+/// `error_register`: [`ErrorRegister`].
 pub const ERROR_REGISTER: SignalLayout = unsigned("error_register", 16, 8, 0, 0xFF);
 /// `vendor_data`: five manufacturer-specific bytes.
 pub const VENDOR_DATA: SignalLayout = unsigned("vendor_data", 24, 40, 0, 0xFF_FFFF_FFFF);

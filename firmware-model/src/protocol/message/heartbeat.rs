@@ -6,7 +6,7 @@ use crate::protocol::layout::{
 };
 use crate::protocol::{NmtState, NodeRole, ParseError};
 
-/// `nmt_state`: [`NmtState`](crate::protocol::NmtState).
+/// `nmt_state`: [`NmtState`].
 pub const NMT_STATE: SignalLayout = unsigned("nmt_state", 0, 8, 0, 127);
 /// The message.
 pub const MESSAGE: MessageLayout = MessageLayout {

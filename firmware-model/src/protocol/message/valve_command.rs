@@ -8,7 +8,7 @@ use crate::protocol::layout::{
 use crate::protocol::{ControlWord, EmitError, NodeRole, ParseError, SyncCounter};
 
 /// `control_word`: CiA 408-style bits, see
-/// [`ControlWord`](crate::protocol::ControlWord).
+/// [`ControlWord`].
 pub const CONTROL_WORD: SignalLayout = unsigned("control_word", 0, 16, 0, 0xFFFF);
 /// `current_setpoint`: torque-motor current, 1 µA per count, ±1 A.
 pub const CURRENT_SETPOINT: SignalLayout = SignalLayout {

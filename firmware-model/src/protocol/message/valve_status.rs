@@ -8,7 +8,7 @@ use crate::protocol::layout::{
 use crate::protocol::{EmitError, NodeRole, ParseError, StatusWord, SyncCounter};
 
 /// `status_word`: CiA 408-style bits, see
-/// [`StatusWord`](crate::protocol::StatusWord).
+/// [`StatusWord`].
 pub const STATUS_WORD: SignalLayout = unsigned("status_word", 0, 16, 0, 0xFFFF);
 /// `spool_position`: 0.1 µm per count, ±10 mm.
 pub const SPOOL_POSITION: SignalLayout = SignalLayout {
