@@ -10,10 +10,13 @@
 //!
 //! (it runs `PROPTEST_CASES` cases if that is set, else 1 000 000).
 
+mod protocol_common;
+
 use firmware_model::protocol::layout::{self, CobId};
 use firmware_model::protocol::*;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
+use protocol_common::node_ids;
 
 /// Every id a codec with `nodes` knows.
 fn known_ids(nodes: &NodeIds) -> Vec<u16> {
@@ -32,28 +35,11 @@ fn known_ids(nodes: &NodeIds) -> Vec<u16> {
     ids
 }
 
-/// Three distinct node ids from indices into the shrinking set of free ids
-/// (no rejection, so a million cases never hit proptest's reject limit).
-fn distinct_node_ids((c, v, s): (u8, u8, u8)) -> NodeIds {
-    let v = if v >= c { v + 1 } else { v };
-    let (lo, hi) = if c < v { (c, v) } else { (v, c) };
-    let s = if s >= lo { s + 1 } else { s };
-    let s = if s >= hi { s + 1 } else { s };
-    NodeIds::new(c, v, s).expect("distinct ids in 1..=127")
-}
-
-fn node_ids() -> impl Strategy<Value = NodeIds> {
-    prop_oneof![
-        3 => Just(NodeIds::DEFAULT),
-        1 => (1u8..=127, 1u8..=126, 1u8..=125).prop_map(distinct_node_ids),
-    ]
-}
-
 /// (node ids, id, data): ids are mostly ones the codec knows so that the
 /// decoders, not only the id lookup, get exercised; data is 0..=12 bytes,
 /// mostly of the right length.
 fn input() -> impl Strategy<Value = (NodeIds, u16, Vec<u8>)> {
-    node_ids().prop_flat_map(|nodes| {
+    node_ids(3, 1).prop_flat_map(|nodes| {
         let known = known_ids(&nodes);
         let id = prop_oneof![
             3 => proptest::sample::select(known),

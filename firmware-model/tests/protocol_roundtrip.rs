@@ -2,31 +2,17 @@
 //! list is `protocol::visit_messages`), and the error variant of every kind
 //! of bad input.
 
+mod protocol_common;
+
 use firmware_model::protocol::layout::SignalLayout;
 use firmware_model::protocol::*;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
+use protocol_common::node_ids;
 use std::cell::Cell;
 
 // ---------------------------------------------------------------------------
 // the generic round trip
-
-/// Three distinct node ids from indices into the shrinking set of free ids
-/// (no rejection, so a million cases never hit proptest's reject limit).
-fn distinct_node_ids((c, v, s): (u8, u8, u8)) -> NodeIds {
-    let v = if v >= c { v + 1 } else { v };
-    let (lo, hi) = if c < v { (c, v) } else { (v, c) };
-    let s = if s >= lo { s + 1 } else { s };
-    let s = if s >= hi { s + 1 } else { s };
-    NodeIds::new(c, v, s).expect("distinct ids in 1..=127")
-}
-
-fn node_ids() -> impl Strategy<Value = NodeIds> {
-    prop_oneof![
-        1 => Just(NodeIds::DEFAULT),
-        3 => (1u8..=127, 1u8..=126, 1u8..=125).prop_map(distinct_node_ids),
-    ]
-}
 
 /// A raw count of `s` inside its range: the ends, small counts (where the
 /// bits of control words and the enumerated states are), anything.
@@ -78,7 +64,7 @@ impl MessageVisitor for RoundTrip {
         let cases = 2000;
         let mut runner = TestRunner::new(Config::with_cases(cases));
         runner
-            .run(&(node_ids(), roles, raws), |(nodes, any, raws)| {
+            .run(&(node_ids(1, 3), roles, raws), |(nodes, any, raws)| {
                 let node = role::<M>(any);
                 let data = payload(layout, &raws);
                 let m = match M::decode(node, &data) {
