@@ -2,6 +2,10 @@
 //! monotonic clock, and hands both to the sans-IO node and fault layer;
 //! writes what they return.
 //!
+//! * The socket is made before the interface name is looked up, so that
+//!   a kernel without SocketCAN (EAFNOSUPPORT) is told apart from a
+//!   missing interface (ENODEV) and from one that is not CAN; each error
+//!   says what to do.
 //! * One raw CAN socket, close-on-exec, with kernel receive filters set
 //!   once at start for exactly the ids the nodes consume (SYNC and the
 //!   valve's RPDO1, 11-bit data frames only): the kernel drops the rest of
@@ -17,7 +21,7 @@
 //!   reports the same condition.
 
 use std::io::{BufWriter, ErrorKind};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -29,7 +33,7 @@ use hil_sim::node::{Node, Output};
 use hil_sim::record::Recorder;
 use socketcan::id::{CAN_EFF_FLAG, CAN_RTR_FLAG, CAN_SFF_MASK};
 use socketcan::{
-    CanDataFrame, CanErrorFrame, CanFilter, CanFrame, CanSocket, EmbeddedFrame, Socket,
+    CanAddr, CanDataFrame, CanErrorFrame, CanFilter, CanFrame, CanSocket, EmbeddedFrame, Socket,
     SocketOptions, StandardId,
 };
 
@@ -128,115 +132,145 @@ fn to_socketcan(frame: &Frame) -> Option<CanDataFrame> {
 
 impl Shell {
     /// Runs until `stop` is set or `--duration-s` has passed.
-    pub fn run(&self, mut node: Node, mut faults: FaultLayer, stop: Arc<AtomicBool>) -> Result<()> {
+    pub fn run(&self, node: Node, faults: FaultLayer, stop: Arc<AtomicBool>) -> Result<()> {
         let iface = &self.iface;
-        let socket = CanSocket::open(iface).with_context(|| {
-            format!(
-                "opening CAN interface `{iface}` (socket(AF_CAN) needs a kernel with CAN and \
-                 the interface up: `ip link add dev vcan0 type vcan && ip link set up vcan0`)"
-            )
-        })?;
-        socket
-            .as_raw_socket()
-            .set_cloexec(true)
-            .context("setting FD_CLOEXEC on the CAN socket")?;
-        let nodes = node.config().nodes;
-        let exact = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
-        let [sync_id, command_id] = node.receive_ids().map(u32::from);
-        socket
-            .set_filters(&[
-                CanFilter::new(sync_id, exact),
-                CanFilter::new(command_id, exact),
-            ])
-            .context("setting the receive filters")?;
-        socket
-            .set_write_timeout(Duration::from_millis(1))
-            .context("setting the write timeout")?;
-        let mut recorder = match &self.record {
-            Some(path) => {
-                let file = std::fs::File::create(path)
-                    .with_context(|| format!("creating the record file {}", path.display()))?;
-                Some(
-                    Recorder::new(BufWriter::new(file))
-                        .with_context(|| format!("writing the record file {}", path.display()))?,
-                )
-            }
+        let socket = open_socket(iface, &node)
+            .with_context(|| format!("opening CAN interface `{iface}`"))?;
+        let recorder = match &self.record {
+            Some(path) => Some(open_recorder(path)?),
             None => None,
         };
-        tracing::info!(
-            iface = %iface,
-            valve_node = format_args!("{:#04x}", nodes.valve()),
-            sensor_node = format_args!("{:#04x}", nodes.sensor()),
-            clock = ?node.config().clock,
-            command_timeout_s = node.config().command_timeout_s,
-            filters = format_args!("0x080, {command_id:#05x}"),
-            "hil-sim running"
-        );
+        let mut shell = Running {
+            io: Io {
+                socket,
+                codec: *node.codec(),
+                counters: ShellCounters::default(),
+            },
+            node,
+            faults,
+            recorder,
+            wire: Vec::with_capacity(32),
+        };
+        shell.serve(&self.iface, self.duration, &stop)?;
+        shell.finish()
+    }
+}
+
+/// What to say when the kernel has no SocketCAN.
+const NO_SOCKETCAN: &str =
+    "this kernel has no SocketCAN: modprobe can vcan, or use tests/vm/run-on-vcan";
+
+/// The raw CAN socket on `iface`, close-on-exec, with the receive filters
+/// of `node` and a 1 ms write timeout.
+fn open_socket(iface: &str, node: &Node) -> Result<CanSocket> {
+    // A socket bound to every interface (ifindex 0), dropped at once: made
+    // first because `CanSocket::open` looks the name up before it makes the
+    // socket, and a kernel without CAN then reports a missing interface.
+    if let Err(e) = CanSocket::open_iface(0) {
+        return Err(if e.raw_os_error() == Some(libc::EAFNOSUPPORT) {
+            anyhow::Error::new(e).context(NO_SOCKETCAN)
+        } else {
+            anyhow::Error::new(e)
+                .context("creating a CAN socket (socket(AF_CAN, SOCK_RAW, CAN_RAW))")
+        });
+    }
+    let addr = CanAddr::from_iface(iface).with_context(|| {
+        format!("no interface {iface}: ip link add dev {iface} type vcan && ip link set up {iface}")
+    })?;
+    let socket = CanSocket::open_addr(&addr).map_err(|e| {
+        if e.raw_os_error() == Some(libc::ENODEV) {
+            anyhow::Error::new(e).context(format!(
+                "{iface} is not a CAN interface (`ip -details link show {iface}` shows its type)"
+            ))
+        } else {
+            anyhow::Error::new(e).context(format!("binding a CAN socket to {iface}"))
+        }
+    })?;
+    socket
+        .as_raw_socket()
+        .set_cloexec(true)
+        .context("setting FD_CLOEXEC on the CAN socket")?;
+    let exact = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
+    let [sync_id, command_id] = node.receive_ids().map(u32::from);
+    socket
+        .set_filters(&[
+            CanFilter::new(sync_id, exact),
+            CanFilter::new(command_id, exact),
+        ])
+        .context("setting the receive filters")?;
+    socket
+        .set_write_timeout(Duration::from_millis(1))
+        .context("setting the write timeout")?;
+    let nodes = node.config().nodes;
+    tracing::info!(
+        iface = %iface,
+        valve_node = format_args!("{:#04x}", nodes.valve()),
+        sensor_node = format_args!("{:#04x}", nodes.sensor()),
+        clock = ?node.config().clock,
+        command_timeout_s = node.config().command_timeout_s,
+        filters = format_args!("{sync_id:#05x}, {command_id:#05x}"),
+        "hil-sim running"
+    );
+    Ok(socket)
+}
+
+type FileRecorder = Recorder<BufWriter<std::fs::File>>;
+
+fn open_recorder(path: &Path) -> Result<FileRecorder> {
+    let file = std::fs::File::create(path)
+        .with_context(|| format!("creating the record file {}", path.display()))?;
+    Recorder::new(BufWriter::new(file))
+        .with_context(|| format!("writing the record file {}", path.display()))
+}
+
+/// The shell while it serves the bus.
+struct Running {
+    io: Io,
+    node: Node,
+    faults: FaultLayer,
+    recorder: Option<FileRecorder>,
+    wire: Vec<WireFrame>,
+}
+
+impl Running {
+    /// The receive loop: boot-up, then frames and timers until `stop` or
+    /// `duration`.
+    fn serve(&mut self, iface: &str, duration: Option<Duration>, stop: &AtomicBool) -> Result<()> {
         let start = Instant::now();
-        let mut io = Io {
-            socket,
-            codec: *node.codec(),
-            counters: ShellCounters::default(),
-        };
-        let mut wire: Vec<WireFrame> = Vec::with_capacity(32);
-        let mut emit = |out: Output,
-                        now: Duration,
-                        node: &Node,
-                        faults: &mut FaultLayer,
-                        io: &mut Io,
-                        recorder: &mut Option<Recorder<BufWriter<std::fs::File>>>|
-         -> Result<()> {
-            wire.clear();
-            faults.handle(now, node.sim_time_s(), out.frames(), &mut wire);
-            for frame in &wire {
-                io.write(frame);
-            }
-            if let (Some(rec), Some(sample)) = (recorder.as_mut(), out.sample) {
-                rec.write(&sample).context("writing the record file")?;
-            }
-            Ok(())
-        };
-        // Boot-up messages.
-        let out = node.on_tick(Duration::ZERO);
-        emit(
-            out,
-            Duration::ZERO,
-            &node,
-            &mut faults,
-            &mut io,
-            &mut recorder,
-        )?;
+        let out = self.node.on_tick(Duration::ZERO);
+        self.send(out, Duration::ZERO)?;
         loop {
             let now = start.elapsed();
             if stop.load(Ordering::Relaxed) {
                 tracing::info!("signal received, stopping");
-                break;
+                return Ok(());
             }
-            if self.duration.is_some_and(|d| now >= d) {
+            if duration.is_some_and(|d| now >= d) {
                 tracing::info!("--duration-s reached, stopping");
-                break;
+                return Ok(());
             }
-            let mut deadline = node.poll_timeout();
-            if let Some(t) = faults.poll_timeout() {
+            let mut deadline = self.node.poll_timeout();
+            if let Some(t) = self.faults.poll_timeout() {
                 deadline = deadline.min(t);
             }
             if now >= deadline {
-                let out = node.on_tick(now);
-                emit(out, now, &node, &mut faults, &mut io, &mut recorder)?;
+                let out = self.node.on_tick(now);
+                self.send(out, now)?;
                 continue;
             }
             // SO_RCVTIMEO of zero would mean "forever": at least 1 µs.
             let wait = (deadline - now).clamp(Duration::from_micros(1), MAX_WAIT);
-            io.socket
+            self.io
+                .socket
                 .set_read_timeout(wait)
                 .context("setting the receive timeout")?;
-            match io.socket.read_frame() {
-                Ok(CanFrame::Error(_)) => io.counters.rx_error_frames += 1,
+            match self.io.socket.read_frame() {
+                Ok(CanFrame::Error(_)) => self.io.counters.rx_error_frames += 1,
                 Ok(frame) => {
-                    io.counters.rx_frames += 1;
+                    self.io.counters.rx_frames += 1;
                     let now = start.elapsed();
-                    let out = node.on_frame(now, &frame);
-                    emit(out, now, &node, &mut faults, &mut io, &mut recorder)?;
+                    let out = self.node.on_frame(now, &frame);
+                    self.send(out, now)?;
                 }
                 Err(e)
                     if matches!(
@@ -248,13 +282,32 @@ impl Shell {
                 }
             }
         }
-        if let Some(rec) = recorder.as_mut() {
+    }
+
+    /// The nodes' output through the faults onto the socket; the SYNC
+    /// sample to the record file.
+    fn send(&mut self, out: Output, now: Duration) -> Result<()> {
+        self.wire.clear();
+        self.faults
+            .handle(now, self.node.sim_time_s(), out.frames(), &mut self.wire);
+        for frame in &self.wire {
+            self.io.write(frame);
+        }
+        if let (Some(rec), Some(sample)) = (self.recorder.as_mut(), out.sample) {
+            rec.write(&sample).context("writing the record file")?;
+        }
+        Ok(())
+    }
+
+    /// Flushes the record and logs what was counted.
+    fn finish(mut self) -> Result<()> {
+        if let Some(rec) = self.recorder.as_mut() {
             rec.flush().context("writing the record file")?;
             tracing::info!(rows = rec.rows(), "record file written");
         }
-        let c = node.counters();
-        let s = io.counters;
-        let f = faults.counters();
+        let c = self.node.counters();
+        let s = self.io.counters;
+        let f = self.faults.counters();
         tracing::info!(
             syncs = c.syncs,
             commands = c.commands,
@@ -278,15 +331,4 @@ impl Shell {
         );
         Ok(())
     }
-}
-
-/// Whether `e` is the "address family not supported" of a kernel without
-/// CAN (for a clearer message).
-pub fn is_no_can_kernel(e: &anyhow::Error) -> bool {
-    e.chain().any(|cause| {
-        cause
-            .downcast_ref::<std::io::Error>()
-            .and_then(std::io::Error::raw_os_error)
-            == Some(libc::EAFNOSUPPORT)
-    })
 }

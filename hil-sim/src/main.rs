@@ -42,12 +42,6 @@ fn main() -> ExitCode {
                 return ExitCode::SUCCESS;
             }
             eprintln!("hil-sim: error: {e:#}");
-            if can::is_no_can_kernel(&e) {
-                eprintln!(
-                    "hil-sim: this kernel has no SocketCAN (socket(AF_CAN) is not supported); \
-                     run it where CAN exists, e.g. through tests/vm/run-on-vcan"
-                );
-            }
             ExitCode::FAILURE
         }
     }
