@@ -122,7 +122,18 @@ impl Wire {
         if self.on_wire.is_some() {
             return;
         }
-        let Some(winner) = (0..self.waiting.len()).min_by_key(|&i| self.waiting[i].priority())
+        // Each sender's frames leave in the order it sent them (a SocketCAN
+        // transmit queue is FIFO); the senders' first frames arbitrate.
+        let first_of_its_sender = |i: usize| {
+            let q = &self.waiting[i];
+            !self
+                .waiting
+                .iter()
+                .any(|o| o.sent.from == q.sent.from && o.seq < q.seq)
+        };
+        let Some(winner) = (0..self.waiting.len())
+            .filter(|&i| first_of_its_sender(i))
+            .min_by_key(|&i| self.waiting[i].priority())
         else {
             return;
         };

@@ -25,8 +25,10 @@
 //!   layer's timer run at their `poll_timeout`s.
 //! * **The bus** ([`BusTiming`]) is either instant or classic CAN at a bit
 //!   rate: one frame at a time, each occupying the bus for its worst-case
-//!   stuffed length ([`frame_bits`]), and when the bus falls idle the
-//!   lowest id among the waiting frames wins the arbitration. At 1 Mbit/s the
+//!   stuffed length ([`frame_bits`]); each sender's frames leave in the
+//!   order it sent them (a SocketCAN transmit queue is FIFO), and when the
+//!   bus falls idle the lowest id among the senders' first frames wins the
+//!   arbitration. At 1 Mbit/s the
 //!   SYNC takes 65 µs and the valve's command reaches it about 0.4 ms after
 //!   the SYNC, as on the real bus. Error frames take no bus time.
 //!
