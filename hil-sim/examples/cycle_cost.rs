@@ -1,34 +1,40 @@
-//! Runs N control cycles with no I/O, for counting instructions per cycle
-//! under `valgrind --tool=callgrind` (see `tools/bench-cycle-cost` and
-//! docs/performance.md): a cost that machine noise does not change.
+//! Runs N control cycles of servod's controller against the real valve
+//! and sensor nodes in a `hil_sim::pair::Pair` (simulated time, no I/O),
+//! for counting instructions per cycle under `valgrind --tool=callgrind`
+//! (see `tools/bench-cycle-cost` and docs/performance.md): a cost that
+//! machine noise does not change.
 //!
 //! One cycle is what the real-time thread of `servod run` asks of
-//! firmware-model, in the same order:
+//! firmware-model, in the same order, with the feedback the real node
+//! sends (status word, LIMIT bit, clamps, its heartbeats):
 //!
 //! 1. `Controller::begin_cycle` (the SYNC, encoded by the codec);
-//! 2. `Controller::on_frame` × 3: valve_status, actuator_position and
-//!    valve_pressures for this SYNC counter, as the valve and the sensor
-//!    send them (encoded by the codec before the loop, one set per counter
-//!    value; parsed here);
+//! 2. `Controller::on_frame` for each frame of the nodes: valve_status,
+//!    actuator_position and valve_pressures for this SYNC counter (and a
+//!    heartbeat pair every 100 ms);
 //! 3. `Controller::end_cycle`: supervisor, the gain-scheduled law, the
 //!    dither, valve_command (+ controller_status every 10th, heartbeat
 //!    every 100th cycle) encoded by the codec;
 //! 4. one `transfer_function::dither_coefficients` lookup, the run-time
 //!    α/β table that the gain schedule reads.
 //!
+//! Around it the pair runs the far side as hil-sim does: the 1 Mbit/s bus,
+//! `Node::on_frame` (codec, device logic, the plant stepped to the
+//! arrival: `paper` fidelity, wall clock), the fault layer (none
+//! configured). `tools/bench-cycle-cost` counts the controller's part (what
+//! servod runs) and the whole.
+//!
 //! The default configuration and the Fig. 11 rig, with the reference of
-//! `servod bench loop` (±2 mm at 5 Hz from 0.1 s). The feedback is a
-//! fixed ±1 mm sine, one period per 240 SYNC counters: the cost of a cycle
-//! does not depend on what the plant does, and a plant here would count
-//! the plant's instructions, not the controller's. The loop stays active
+//! `servod bench loop` (±2 mm at 5 Hz from 0.1 s). The loop stays active
 //! (checked at the end).
 //!
 //! ```sh
-//! cargo run --release -p firmware-model --example cycle_cost -- 100000
+//! cargo run --release -p hil-sim --example cycle_cost -- 100000
 //! ```
 
 use std::hint::black_box;
 use std::process::ExitCode;
+use std::time::Duration;
 
 use firmware_model::analysis::transfer_function::{
     self, DITHER_TABLE_MAX_M_OMEGA, DITHER_TABLE_MIN_M_OMEGA,
@@ -38,60 +44,23 @@ use firmware_model::control::cycle::{Controller, ReferenceSource};
 use firmware_model::control::reference::{Basic, Reference};
 use firmware_model::control::schedule::{self, Schedule};
 use firmware_model::control::supervisor::State;
-use firmware_model::protocol::{
-    ActuatorPosition, Codec, Frame, Message, NodeIds, StatusWord, SyncCounter, ValvePressures,
-    ValveStatus,
-};
+use firmware_model::protocol::NodeIds;
 use firmware_model::rig_file::RigFile;
-
-/// The three feedback frames of each SYNC counter value 1..=240.
-type FeedbackTable = Vec<[Frame; 3]>;
-
-fn feedback_table(nodes: NodeIds, rig: &RigFile) -> Result<FeedbackTable, String> {
-    let codec = Codec::new(nodes);
-    let emit = |m: Message| codec.emit(&m).map_err(|e| format!("{e:?}"));
-    let mut table = Vec::new();
-    for k in SyncCounter::MIN..=SyncCounter::MAX {
-        let counter = SyncCounter::new(k).ok_or("sync counter")?;
-        let phase = 2.0 * std::f64::consts::PI * f64::from(k) / f64::from(SyncCounter::MAX);
-        table.push([
-            emit(Message::ValveStatus(ValveStatus {
-                status_word: StatusWord(StatusWord::ENABLED | StatusWord::READY),
-                spool_position_m: 1.0e-5 * phase.cos(),
-                sync_counter: counter,
-            }))?,
-            emit(Message::ActuatorPosition(ActuatorPosition {
-                position_m: 1.0e-3 * phase.sin(),
-                sync_counter: counter,
-            }))?,
-            emit(Message::ValvePressures(ValvePressures {
-                supply_pressure_pa: rig.hydraulics.supply_pressure_pa,
-                pressure_a_pa: 0.5 * rig.hydraulics.supply_pressure_pa,
-                pressure_b_pa: 0.5 * rig.hydraulics.supply_pressure_pa,
-            }))?,
-        ]);
-    }
-    Ok(table)
-}
+use hil_sim::fault_config::FaultConfig;
+use hil_sim::faults::FaultLayer;
+use hil_sim::node::{Node, NodeConfig};
+use hil_sim::pair::{Pair, PairConfig};
 
 /// Runs `cycles` cycles; returns the state at the end and a checksum of
 /// what was sent (so that nothing is optimized away).
 #[inline(never)]
-fn run_cycles(
-    controller: &mut Controller,
-    table: &FeedbackTable,
-    m_omega: f64,
-    cycles: u64,
-) -> (State, f64) {
+fn run_cycles(pair: &mut Pair, m_omega: f64, cycles: u64) -> (State, f64) {
     let mut checksum = 0.0;
     for k in 0..cycles {
-        let sync = controller.begin_cycle(k);
-        // The SYNC's data byte is its counter, 1..=240.
-        let counter = usize::from(sync.data()[0].max(1)) - 1;
-        for frame in &table[counter % table.len()] {
-            controller.on_frame(frame.id(), frame.data());
-        }
-        let out = controller.end_cycle(false, None);
+        let Some(cycle) = pair.run_cycle() else {
+            break;
+        };
+        let out = cycle.output;
         for frame in out.frames.iter().flatten() {
             checksum += f64::from(frame.data()[0]);
         }
@@ -103,7 +72,7 @@ fn run_cycles(
         }
         black_box(&out);
     }
-    (controller.state(), checksum)
+    (pair.controller().state(), checksum)
 }
 
 fn main() -> ExitCode {
@@ -124,27 +93,34 @@ fn main() -> ExitCode {
     let m_omega = schedule
         .m_omega
         .clamp(DITHER_TABLE_MIN_M_OMEGA, DITHER_TABLE_MAX_M_OMEGA);
-    let table = match feedback_table(nodes, &rig) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("cycle_cost: cannot encode the feedback: {e}");
-            return ExitCode::FAILURE;
-        }
-    };
     let reference = Reference::single(Basic::Sine {
         amplitude_m: 0.002,
         frequency_hz: 5.0,
         at_s: 0.1,
     });
-    let mut controller =
-        Controller::new(nodes, config, schedule, ReferenceSource::Program(reference));
-    let (state, checksum) = run_cycles(&mut controller, &table, m_omega, cycles);
-    let c = controller.counters();
+    let controller = Controller::new(nodes, config, schedule, ReferenceSource::Program(reference));
+    let node_config = NodeConfig {
+        nodes,
+        ..NodeConfig::default()
+    };
+    let node = match Node::new(node_config, &rig, Duration::ZERO) {
+        Ok(n) => n,
+        Err(e) => {
+            eprintln!("cycle_cost: cannot build the nodes: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let faults = FaultLayer::new(FaultConfig::NONE, nodes);
+    let mut pair = Pair::new(controller, node, faults, PairConfig::default());
+    pair.keep = false;
+    let (state, checksum) = run_cycles(&mut pair, m_omega, cycles);
+    let c = pair.controller().counters();
     println!(
-        "cycles: {cycles}  state: {}  fresh feedback frames: {}  missing feedback: {}  checksum: {checksum:.6e}",
+        "cycles: {cycles}  state: {}  fresh feedback frames: {}  missing feedback: {}  frames on the bus: {}  checksum: {checksum:.6e}",
         state.name(),
         c.fresh,
-        c.missing_feedback
+        c.missing_feedback,
+        pair.counters.frames,
     );
     // Past the 20 ready cycles the loop must be active, or the figure
     // would be that of a faulted controller.
