@@ -45,7 +45,7 @@ pub enum Sender {
     Controller,
     /// The valve and sensor nodes (through the fault layer).
     Nodes,
-    /// A test, with [`Pair::inject`].
+    /// A test, with [`Pair::inject`](super::Pair::inject).
     Tool,
 }
 

@@ -17,7 +17,9 @@
 //!   `Controller::on_frame`; the cycle ends (`Controller::end_cycle`, its
 //!   frames go on the bus) as soon as the position and the valve status of
 //!   cycle k are in, or at the receive deadline `k·T + f·T`. Computing takes
-//!   no simulated time. After `stopped` no further cycle begins.
+//!   no simulated time, so no cycle overruns. After `stopped` no further
+//!   cycle begins. A `ReferenceSource::External` controller gets no samples
+//!   (`end_cycle(false, None)`): use `Program` or `Bus` references.
 //! * **The nodes' shell** is that of `hil-sim` (`src/can.rs`): every frame
 //!   that passes the nodes' receive filter ([`Node::receive_ids`]) goes to
 //!   [`Node::on_frame`], what they answer goes through
@@ -25,7 +27,7 @@
 //!   layer's timer run at their `poll_timeout`s.
 //! * **The bus** ([`BusTiming`]) is either instant or classic CAN at a bit
 //!   rate: one frame at a time, each occupying the bus for its worst-case
-//!   stuffed length ([`frame_bits`]); each sender's frames leave in the
+//!   stuffed length (`protocol::bus_load::frame_bits`); each sender's frames leave in the
 //!   order it sent them (a SocketCAN transmit queue is FIFO), and when the
 //!   bus falls idle the lowest id among the senders' first frames wins the
 //!   arbitration. At 1 Mbit/s the
