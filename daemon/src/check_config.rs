@@ -43,6 +43,10 @@ struct Derived {
     spool_limit_m: f64,
     bus_load_fraction: f64,
     bus_max_loop_hz: f64,
+    /// `[canopen] manage`: servod is the NMT master.
+    canopen_manage: bool,
+    /// SDO writes of each node's boot sequence (valve, sensor).
+    canopen_boot_writes: [usize; 2],
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -51,6 +55,8 @@ pub fn run(args: Args) -> Result<()> {
     let s = &prepared.schedule;
     let load = run::check_bus_load(loaded)?;
     let rig = &loaded.rig.hydraulics;
+    let nodes = &loaded.config.nodes;
+    let plans = loaded.config.canopen.plans(nodes.valve(), nodes.sensor())?;
     let d = Derived {
         orifice_coefficient: rig.orifice_coefficient(),
         effective_pressure_pa: rig.effective_pressure_pa(),
@@ -80,6 +86,8 @@ pub fn run(args: Args) -> Result<()> {
         // Floored, as the refusal of servod run says it: the rate shown is
         // one that is accepted.
         bus_max_loop_hz: load.max_loop_hz.floor(),
+        canopen_manage: loaded.config.canopen.manage,
+        canopen_boot_writes: [plans[0].writes.len(), plans[1].writes.len()],
     };
     if args.json {
         return print_json(&d);
@@ -93,7 +101,18 @@ pub fn run(args: Args) -> Result<()> {
                 .to_string())
     );
     let mut t = Table::new(&["derived value", "value"]);
-    let rows: [(&str, String); 16] = [
+    let canopen = if d.canopen_manage {
+        format!(
+            "on: valve {:#04x} {} writes, sensor {:#04x} {} writes",
+            nodes.valve(),
+            d.canopen_boot_writes[0],
+            nodes.sensor(),
+            d.canopen_boot_writes[1]
+        )
+    } else {
+        "off (PDOs only)".to_string()
+    };
+    let rows: [(&str, String); 17] = [
         (
             "K_q (Eq. 54), m^2/(s sqrt Pa)",
             sig(d.orifice_coefficient, 5),
@@ -134,6 +153,7 @@ pub fn run(args: Args) -> Result<()> {
             "highest loop rate under the load limit, Hz",
             format!("{:.0}", d.bus_max_loop_hz),
         ),
+        ("CANopen NMT master ([canopen] manage)", canopen),
     ];
     for (k, v) in rows {
         t.row(vec![k.into(), v]);

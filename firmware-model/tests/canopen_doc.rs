@@ -1,7 +1,8 @@
 //! The CANopen section of `docs/protocol.md` is generated: the object
 //! tables of both devices from their `devices::*::OBJECTS`, and the boot
-//! sequence as the frames an in-process master (SDO client, NMT) and the
-//! valve's `slave::Slave` really exchange. The test fails when the document
+//! sequence as the frames servod's NMT master (`canopen::master`, with the
+//! configuration servod writes by default) and the valve's `slave::Slave`
+//! really exchange. The test fails when the document
 //! differs; regenerate it with
 //!
 //! ```text
@@ -9,9 +10,8 @@
 //! ```
 
 use firmware_model::canopen::devices::{sensor, valve, ERROR_HISTORY_LEN};
-use firmware_model::canopen::nmt::{NmtCommand, NmtFrame, NmtTarget};
+use firmware_model::canopen::master::{valve_configuration, NodeBoot, NodeConfig};
 use firmware_model::canopen::od::{Object, ObjectAddress, Value};
-use firmware_model::canopen::sdo::{DownloadMode, SdoClient};
 use firmware_model::canopen::slave::Slave;
 use firmware_model::canopen::{Duration, Frame, NodeId};
 use std::fmt::Write as _;
@@ -80,112 +80,86 @@ fn hex(f: &Frame) -> String {
 
 type Valve = Slave<{ valve::LEN }, ERROR_HISTORY_LEN>;
 
-/// A master talking to the valve, writing each frame as a table row.
-struct Trace {
-    node: NodeId,
-    slave: Valve,
-    client: SdoClient<1, 64>,
-    rows: String,
+/// What an SDO or NMT frame does, for the table's step column.
+fn step(f: &Frame) -> String {
+    let d = f.data();
+    if f.id() == 0 {
+        return format!("NMT command {:#04x} to node {:#04x}", d[0], d[1]);
+    }
+    if f.id() == 0x710 {
+        return match d {
+            [0] => "boot-up: pre-operational".into(),
+            [0x05] => "heartbeat: operational".into(),
+            _ => "heartbeat".into(),
+        };
+    }
+    let a = ObjectAddress {
+        index: u16::from_le_bytes([d[1], d[2]]),
+        sub: d[3],
+    };
+    match (f.id() & 0x780, d[0] >> 5) {
+        (0x600, 1) => {
+            // Expedited: bits 3..2 of byte 0 count the unused bytes.
+            let len = 4 - usize::from((d[0] >> 2) & 0x03);
+            let mut word = [0u8; 4];
+            word[..len].copy_from_slice(&d[4..4 + len]);
+            format!("write {a} = {:#x}", u32::from_le_bytes(word))
+        }
+        (0x600, 2) => format!("read {a}"),
+        (0x580, 3) => format!("{a} written"),
+        (0x580, 2) => format!("{a} read"),
+        _ => "SDO".into(),
+    }
 }
 
-const NOW: Duration = Duration::ZERO;
-
-impl Trace {
-    fn row(&mut self, step: &str, from: &str, f: &Frame) {
+/// The valve's boot as servod's NMT master runs it
+/// (`canopen::master::NodeBoot` with servod's default configuration of the
+/// valve) against the valve's `Slave`: every frame both send, in order.
+fn boot_sequence(out: &mut String) {
+    let node = NodeId::new(0x10).unwrap();
+    let mut writes = Vec::new();
+    valve_configuration(node, 100, valve::COMMAND_TIMEOUT_MS, |w| writes.push(w));
+    let config = NodeConfig {
+        node,
+        device_type: valve::DEVICE_TYPE,
+        vendor_id: None,
+        product_code: None,
+        boot_timeout: Duration::from_secs(5),
+        sdo_timeout: Duration::from_millis(200),
+        writes: &writes,
+    };
+    let mut master = NodeBoot::new(config, NOW);
+    let mut slave = Valve::new(valve::OBJECTS, node).unwrap();
+    writeln!(out, "| step | from | COB-ID | data |").unwrap();
+    writeln!(out, "|---|---|---|---|").unwrap();
+    let mut row = |from: &str, f: &Frame| {
         writeln!(
-            self.rows,
-            "| {step} | {from} | {:#05x} | `{}` |",
+            out,
+            "| {} | {from} | {:#05x} | `{}` |",
+            step(f),
             f.id(),
             hex(f)
         )
         .unwrap();
-    }
-
-    fn exchange(&mut self, step: &str, first: Frame) {
-        let mut f = first;
-        loop {
-            self.row(step, "master", &f);
-            let r = self
-                .slave
-                .on_frame(NOW, &f, &mut ())
-                .frame
-                .expect("an answer");
-            self.row(step, "valve", &r);
-            let o = self.client.on_frame(NOW, &r);
-            if let Some(done) = o.completed {
-                done.result.expect("accepted");
-                return;
-            }
-            f = o.frame.expect("next request");
+    };
+    let mut to_master = vec![slave.boot(NOW).unwrap()];
+    while let Some(f) = to_master.pop() {
+        row("valve", &f);
+        let out = master.on_frame(NOW, &f);
+        for m in out.frames() {
+            row("master", m);
+            to_master.extend(slave.on_frame(NOW, m, &mut ()).frame);
+        }
+        if let Some(result) = out.result {
+            result.expect("the valve boots");
         }
     }
-
-    fn read(&mut self, step: &str, a: ObjectAddress) {
-        let f = self.client.start_upload(NOW, self.node, a).unwrap();
-        self.exchange(step, f);
-    }
-
-    fn write(&mut self, step: &str, a: ObjectAddress, data: &[u8]) {
-        let f = self
-            .client
-            .start_download(NOW, self.node, a, data, DownloadMode::Auto)
-            .unwrap();
-        self.exchange(step, f);
-    }
+    assert!(master.done());
+    let hb = slave.poll(Duration::from_millis(100)).unwrap();
+    row("valve", &hb);
 }
 
-/// The valve's boot as a master runs it: boot-up, identity, configuration,
-/// read-back, start.
-fn boot_sequence(out: &mut String) {
-    let node = NodeId::new(0x10).unwrap();
-    let mut t = Trace {
-        node,
-        slave: Valve::new(valve::OBJECTS, node).unwrap(),
-        client: SdoClient::new(Duration::from_millis(100)),
-        rows: String::new(),
-    };
-    let at = |index, sub| ObjectAddress { index, sub };
-    let boot = t.slave.boot(NOW).unwrap();
-    t.row("boot-up: pre-operational", "valve", &boot);
-    t.read("read 0x1000 device type", at(0x1000, 0));
-    t.read("read 0x1018:01 vendor id", at(0x1018, 1));
-    t.read("read 0x1018:02 product code", at(0x1018, 2));
-    t.read("read 0x1008 device name (segmented)", at(0x1008, 0));
-    let writes: [(&str, ObjectAddress, &[u8]); 4] = [
-        (
-            "write 0x1017 heartbeat 100 ms",
-            at(0x1017, 0),
-            &100u16.to_le_bytes(),
-        ),
-        (
-            "write 0x1400:05 command timeout 20 ms",
-            at(0x1400, 5),
-            &20u16.to_le_bytes(),
-        ),
-        ("write 0x6042 device mode 1 (bus)", at(0x6042, 0), &[1]),
-        (
-            "write 0x6043 control mode -1 (current)",
-            at(0x6043, 0),
-            &[0xFF],
-        ),
-    ];
-    for (step, a, data) in writes {
-        t.write(step, a, data);
-        t.read(&format!("read back {a}"), a);
-    }
-    let start = NmtFrame {
-        command: NmtCommand::Start,
-        target: NmtTarget::All,
-    }
-    .emit();
-    t.row("NMT start all nodes", "master", &start);
-    let _ = t.slave.on_frame(NOW, &start, &mut ());
-    let hb = t.slave.poll(Duration::from_millis(100)).unwrap();
-    t.row("heartbeat: operational", "valve", &hb);
-    writeln!(out, "| step | from | COB-ID | data |").unwrap();
-    writeln!(out, "|---|---|---|---|").unwrap();
-    out.push_str(&t.rows);
-}
+const NOW: Duration = Duration::ZERO;
 
 fn generated() -> String {
     let mut out = String::from(BEGIN);

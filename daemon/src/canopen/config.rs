@@ -9,7 +9,9 @@ use std::collections::BTreeMap;
 
 use anyhow::{bail, Context, Result};
 use firmware_model::canopen::devices::{self, sensor, valve};
-use firmware_model::canopen::master::{pdo_configuration, NodeConfig, Write};
+use firmware_model::canopen::master::{
+    device_configuration, valve_configuration, NodeConfig, Write,
+};
 use firmware_model::canopen::od::{DataType, Object, ObjectAddress, Value};
 use firmware_model::canopen::NodeId;
 use serde::Deserialize;
@@ -35,7 +37,7 @@ impl Default for CanopenConfig {
     fn default() -> Self {
         CanopenConfig {
             manage: false,
-            sdo_timeout_ms: 200,
+            sdo_timeout_ms: 500,
             valve: NodeSettings::default(),
             sensor: NodeSettings::default(),
         }
@@ -240,32 +242,17 @@ fn plan(role: Role, id: u8, s: &NodeSettings) -> Result<NodePlan> {
             key("command_timeout_ms")
         );
     }
-    let mut writes = vec![Write {
-        address: ObjectAddress {
-            index: 0x1017,
-            sub: 0,
-        },
-        value: Value::U16(s.heartbeat_ms),
-    }];
-    pdo_configuration(role.objects(), node, |w| writes.push(w));
-    if role == Role::Valve {
-        for (index, value) in [
-            (0x6042, Value::I8(valve::DEVICE_MODE_BUS)),
-            (0x6043, Value::I8(valve::CONTROL_MODE_CURRENT)),
-        ] {
-            writes.push(Write {
-                address: ObjectAddress { index, sub: 0 },
-                value,
-            });
+    let mut writes = Vec::new();
+    match role {
+        Role::Valve => valve_configuration(
+            node,
+            s.heartbeat_ms,
+            s.command_timeout_ms.unwrap_or(valve::COMMAND_TIMEOUT_MS),
+            |w| writes.push(w),
+        ),
+        Role::Sensor => {
+            device_configuration(role.objects(), node, s.heartbeat_ms, |w| writes.push(w))
         }
-        let ms = s.command_timeout_ms.unwrap_or(valve::COMMAND_TIMEOUT_MS);
-        writes.push(Write {
-            address: ObjectAddress {
-                index: 0x1400,
-                sub: 5,
-            },
-            value: Value::U16(ms),
-        });
     }
     for (text, value) in &s.writes {
         let address = parse_address(text)

@@ -174,6 +174,16 @@ fn boot(iface: &str, config: &CanopenConfig, plans: &[NodePlan]) -> Result<()> {
         }
     }
     if !failed.is_empty() {
+        // Those that were started go back to their shutdown state.
+        let started: Vec<NodePlan> = results
+            .iter()
+            .zip(plans)
+            .filter(|(r, _)| r.is_ok())
+            .map(|(_, p)| p.clone())
+            .collect();
+        if let Err(e) = shutdown(iface, &started) {
+            warn!("CANopen: {e:#}");
+        }
         bail!(
             "CANopen boot on {iface} failed; the loop does not start:\n  {}",
             failed.join("\n  ")
@@ -339,9 +349,28 @@ impl Watcher {
                     info!("CANopen: every node configured; the loop may go active after a reset");
                 }
             }
-            Ok(Some(Err(e))) => error!("CANopen: {e}; the loop stays in init, trying again"),
+            Ok(Some(Err(e))) => {
+                error!("CANopen: {e}; the loop stays in init, trying again");
+                self.listen();
+            }
             Ok(None) => {}
-            Err(e) => error!("CANopen: re-configuring node {}: {e:#}", plan.node),
+            Err(e) => {
+                error!("CANopen: re-configuring node {}: {e:#}", plan.node);
+                self.listen();
+            }
+        }
+    }
+
+    /// Before trying again: late answers to the failed attempt come and go
+    /// (one SDO timeout), while the heartbeats are watched.
+    fn listen(&mut self) {
+        let deadline = self.link.now() + Duration::from_millis(self.sdo_timeout_ms);
+        while let Ok(Some(received)) = self.link.recv_until(deadline) {
+            if let Received::Frame(frame) = received {
+                if let Some(event) = self.consumer.on_frame(self.link.now(), &frame) {
+                    self.on_event(event);
+                }
+            }
         }
     }
 }

@@ -21,7 +21,7 @@
 use super::nmt::{NmtCommand, NmtFrame, NmtState, NmtTarget};
 use super::od::{DataType, Object, ObjectAddress, SubObject, Value};
 use super::sdo::{
-    scs, sdo_bytes, specifier, ClientOutput, Completed, DownloadMode, Response, SdoAbort,
+    ccs, scs, sdo_bytes, specifier, ClientOutput, Completed, DownloadMode, Response, SdoAbort,
     SdoClient, SdoError, StartError,
 };
 use super::{function_code, node_of, Duration, Frame, NodeId};
@@ -352,9 +352,9 @@ pub struct NodeBoot<'a> {
     /// The object of the last transfer that completed.
     last_done: Option<ObjectAddress>,
     restarts: u8,
-    /// After a restart: answers to requests sent before the node reset
-    /// may still come; initiate responses about other objects are dropped
-    /// until the current object's arrives.
+    /// After a restart, until the current object's answer: answers to
+    /// requests sent before the node reset may still come (a repeated
+    /// object then is no second device).
     after_restart: bool,
 }
 
@@ -500,21 +500,24 @@ impl<'a> NodeBoot<'a> {
         let node = self.config.node;
         let current = self.address_of_job(job);
         if let Some(d) = sdo_bytes(frame) {
-            let initiate = matches!(
+            // Initiate responses and aborts name their object.
+            let named = matches!(
                 specifier(d[0]),
-                scs::INITIATE_UPLOAD | scs::INITIATE_DOWNLOAD
+                scs::INITIATE_UPLOAD | scs::INITIATE_DOWNLOAD | ccs::ABORT
             );
             let address = super::sdo::address_of(&d);
-            if self.after_restart {
-                if !initiate || address != current {
-                    return BootOutput::NONE;
+            if named && address != current {
+                // A second answer to the request before this one: a
+                // second device on the node id.
+                if Some(address) == self.last_done && !self.after_restart {
+                    return self
+                        .finish(BootOutput::fail(BootError::AnsweredTwice { node, address }));
                 }
-                self.after_restart = false;
+                // A late answer to a request that timed out, or one sent
+                // before the node reset: not about this transfer.
+                return BootOutput::NONE;
             }
-            // A response to the request before this one: a second device.
-            if initiate && address != current && Some(address) == self.last_done {
-                return self.finish(BootOutput::fail(BootError::AnsweredTwice { node, address }));
-            }
+            self.after_restart = false;
         }
         let strays = self.client.stray_responses();
         let out = self.client.on_frame(now, frame);
@@ -834,6 +837,51 @@ pub fn pdo_configuration(objects: &[Object], node: NodeId, mut emit: impl FnMut(
             emit(w);
         }
     }
+}
+
+/// What servod writes to a device of `objects` at boot: the producer
+/// heartbeat time 0x1017, then its PDOs as the table has them
+/// ([`pdo_configuration`]).
+pub fn device_configuration(
+    objects: &[Object],
+    node: NodeId,
+    heartbeat_ms: u16,
+    mut emit: impl FnMut(Write),
+) {
+    emit(Write {
+        address: ObjectAddress {
+            index: 0x1017,
+            sub: 0,
+        },
+        value: Value::U16(heartbeat_ms),
+    });
+    pdo_configuration(objects, node, &mut emit);
+}
+
+/// What servod writes to the valve at boot: [`device_configuration`],
+/// then device mode 0x6042 (setpoint via bus), control mode 0x6043 (the
+/// torque-motor current), and the receive (command) timeout 0x1400:05.
+pub fn valve_configuration(
+    node: NodeId,
+    heartbeat_ms: u16,
+    command_timeout_ms: u16,
+    mut emit: impl FnMut(Write),
+) {
+    use super::devices::valve;
+    device_configuration(valve::OBJECTS, node, heartbeat_ms, &mut emit);
+    let at = |index, sub| ObjectAddress { index, sub };
+    emit(Write {
+        address: at(0x6042, 0),
+        value: Value::I8(valve::DEVICE_MODE_BUS),
+    });
+    emit(Write {
+        address: at(0x6043, 0),
+        value: Value::I8(valve::CONTROL_MODE_CURRENT),
+    });
+    emit(Write {
+        address: at(0x1400, 5),
+        value: Value::U16(command_timeout_ms),
+    });
 }
 
 /// A sub-object's default on node `node` (`$NODEID+` added).

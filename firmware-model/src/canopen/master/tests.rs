@@ -172,23 +172,8 @@ impl<'a> Sim<'a> {
 /// The valve's configuration as servod writes it: heartbeat, PDOs as the
 /// table has them, modes, the command timeout.
 fn valve_writes() -> Vec<Write> {
-    let mut w = vec![Write {
-        address: at(0x1017, 0),
-        value: Value::U16(50),
-    }];
-    pdo_configuration(valve::OBJECTS, node(VALVE), |x| w.push(x));
-    w.push(Write {
-        address: at(0x6042, 0),
-        value: Value::I8(valve::DEVICE_MODE_BUS),
-    });
-    w.push(Write {
-        address: at(0x6043, 0),
-        value: Value::I8(valve::CONTROL_MODE_CURRENT),
-    });
-    w.push(Write {
-        address: at(0x1400, 5),
-        value: Value::U16(30),
-    });
+    let mut w = Vec::new();
+    valve_configuration(node(VALVE), 50, 30, |x| w.push(x));
     w
 }
 
