@@ -4,7 +4,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use firmware_model::analysis::line_fit::fit_lines;
+use firmware_model::analysis::line_fit::{fit_lines, rms_error};
 use firmware_model::analysis::normalize::Normalization;
 use firmware_model::analysis::response::{Breakpoint, Propagator, Sampler};
 
@@ -166,7 +166,7 @@ fn fitted_corners(
     let error = fit_lines(times, spools, &knots, &mut values, &mut scratch)?;
     eprintln!(
         "fitted {n} straight lines: rms error {:.3e} m",
-        (error / (t1 - t0)).sqrt()
+        rms_error(error, t1 - t0)
     );
     // The fit may overshoot the stoppers slightly; the spool cannot.
     for v in &mut values {

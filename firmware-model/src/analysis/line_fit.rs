@@ -52,6 +52,12 @@ fn product_integral(width: f64, fa: f64, fb: f64, ga: f64, gb: f64) -> f64 {
     width / 6.0 * (2.0 * fa * ga + fa * gb + fb * ga + 2.0 * fb * gb)
 }
 
+/// The root-mean-square error of a fit over `duration_s`, from the
+/// integrated squared error [`fit_lines`] returns: √(∫(y − fit)² dt / T).
+pub fn rms_error(integrated_squared_error: f64, duration_s: f64) -> f64 {
+    libm::sqrt(integrated_squared_error / duration_s)
+}
+
 /// Fits the polyline (`times`, `values`) by a continuous polyline with the
 /// given `knots`. Writes the knot values into `knot_values` (len = knots)
 /// and returns the minimal integrated squared error ∫(y − fit)² dt.
@@ -157,6 +163,13 @@ pub fn fit_lines(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rms_error_of_a_constant_offset_is_the_offset() {
+        // y = 1 fitted by 0 over 4 s: ∫1² dt = 4, so the rms error is 1.
+        assert_eq!(rms_error(4.0, 4.0), 1.0);
+        assert_eq!(rms_error(0.0, 2.0), 0.0);
+    }
 
     #[test]
     fn reproduces_a_polyline_whose_corners_are_knots() {
