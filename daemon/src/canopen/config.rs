@@ -288,17 +288,12 @@ fn extra_value(role: Role, address: ObjectAddress, value: ExtraValue) -> Result<
 }
 
 fn data_type_of(t: TypeName) -> Result<DataType> {
-    Ok(match t {
-        TypeName::Bool => DataType::Boolean,
-        TypeName::U8 => DataType::Unsigned8,
-        TypeName::U16 => DataType::Unsigned16,
-        TypeName::U32 => DataType::Unsigned32,
-        TypeName::I8 => DataType::Integer8,
-        TypeName::I16 => DataType::Integer16,
-        TypeName::I32 => DataType::Integer32,
-        TypeName::F32 => DataType::Real32,
-        TypeName::Str => bail!("type \"str\": only numbers are written at boot"),
-    })
+    match t.data_type() {
+        DataType::VisibleString | DataType::Domain => {
+            bail!("type \"str\": only numbers are written at boot")
+        }
+        numeric => Ok(numeric),
+    }
 }
 
 /// `number` as a value of `data_type`, if it is one.

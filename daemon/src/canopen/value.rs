@@ -7,7 +7,8 @@ use serde_json::json;
 use super::TypeName;
 
 impl TypeName {
-    fn data_type(self) -> DataType {
+    /// The CiA 301 data type.
+    pub(crate) fn data_type(self) -> DataType {
         match self {
             TypeName::Bool => DataType::Boolean,
             TypeName::U8 => DataType::Unsigned8,

@@ -177,6 +177,20 @@ fn valve_writes() -> Vec<Write> {
     w
 }
 
+/// Changes the `n`-th SDO response of the valve (counting from 1) and
+/// each after it as `change(n, frame)` says: `Some(replacement)` (`None`
+/// drops it), or `None` to pass it unchanged.
+fn sdo_responses(change: fn(u32, &Frame) -> Option<Option<Frame>>) -> Mangle {
+    let mut answered = 0;
+    Box::new(move |_, f| {
+        if f.id() != 0x590 {
+            return Some(*f);
+        }
+        answered += 1;
+        change(answered, f).unwrap_or(Some(*f))
+    })
+}
+
 fn boot_error(r: Option<Result<Booted, BootError>>) -> BootError {
     match r {
         Some(Err(e)) => e,
@@ -391,16 +405,7 @@ fn a_node_that_stops_answering_times_out() {
     let writes = valve_writes();
     let mut sim = Sim::new(config(&writes), vec![valve_station(VALVE, 1)]);
     // Answers 0x1000, then nothing more over SDO.
-    let mut answered = 0;
-    sim.mangle = Box::new(move |_, f| {
-        if f.id() == 0x590 {
-            answered += 1;
-            if answered > 1 {
-                return None;
-            }
-        }
-        Some(*f)
-    });
+    sim.mangle = sdo_responses(|n, _| (n > 1).then_some(None));
     let e = boot_error(sim.run(MS * 1000));
     let BootError::Sdo(sdo) = e else {
         panic!("{e:?}")
@@ -421,16 +426,7 @@ fn a_malformed_sdo_response_is_an_error_naming_the_object() {
     let writes = valve_writes();
     let mut sim = Sim::new(config(&writes), vec![valve_station(VALVE, 1)]);
     // The third response is cut to 5 bytes.
-    let mut answered = 0;
-    sim.mangle = Box::new(move |_, f| {
-        if f.id() == 0x590 {
-            answered += 1;
-            if answered == 3 {
-                return Frame::new(f.id(), &f.data()[..5]);
-            }
-        }
-        Some(*f)
-    });
+    sim.mangle = sdo_responses(|n, f| (n == 3).then(|| Frame::new(f.id(), &f.data()[..5])));
     let BootError::Sdo(sdo) = boot_error(sim.run(MS * 1000)) else {
         panic!()
     };
