@@ -91,7 +91,7 @@ impl Io {
                             "the interface refused the error frame; sending an EMCY instead"
                         );
                         self.counters.error_frames_as_emcy += 1;
-                        match self.codec.emit(&e.fallback_emcy()) {
+                        match self.codec.emit(&hil_sim::faults::fallback_emcy(e)) {
                             Ok(emcy) => return self.write(&WireFrame::Data(emcy)),
                             Err(_) => return,
                         }

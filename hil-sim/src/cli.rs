@@ -5,7 +5,9 @@ use std::path::PathBuf;
 
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 use firmware_model::plant::Fidelity;
-use hil_sim::fault_config::{ErrorFrameKind, FaultConfig, SilentNodes};
+use hil_sim::fault_config::{
+    Babble, ErrorFrameKind, ErrorInjection, FaultConfig, HeartbeatSilence, SilentNodes,
+};
 
 const ABOUT: &str = "The two-stage servo valve and actuator of Sawamura & Hanafusa's Fig. 11 \
 as CANopen nodes on SocketCAN, for hardware-in-the-loop tests of a controller";
@@ -278,9 +280,38 @@ pub struct FaultArgs {
     /// interface refuses error frames).
     #[arg(long, value_name = "S", value_parser = non_negative)]
     pub error_frame_at_s: Option<f64>,
-    /// What the error frame reports.
-    #[arg(long, value_enum)]
-    pub error_frame_kind: Option<ErrorFrameKindArg>,
+    /// What the error frame of --error-frame-at-s reports (a class of
+    /// --error-frame).
+    #[arg(long, value_name = "KIND", value_parser = parse_error_frame_kind)]
+    pub error_frame_kind: Option<ErrorFrameKind>,
+    /// Inject a CAN error frame, as the kernel reports it, at simulated
+    /// time S: KIND[:DETAIL]@S, repeatable. KIND: warning, error-passive,
+    /// error-active, bus-off, restarted, no-ack, protocol, lost-arbitration,
+    /// tx-timeout, rx-overflow, tx-overflow. DETAIL: protocol's location
+    /// (e.g. protocol:0x0a@2), lost-arbitration's bit, or the transmit
+    /// error counter of warning, error-passive and bus-off. Added to the
+    /// rig file's [[faults.error_frames]].
+    #[arg(long, value_name = "KIND@S", value_parser = parse_error_injection)]
+    pub error_frame: Vec<ErrorInjection>,
+    /// One node's heartbeats stop at this simulated time (its other frames
+    /// keep coming): NODE@S, NODE = sensor, valve or all.
+    #[arg(long, value_name = "NODE@S", value_parser = parse_heartbeat_silence)]
+    pub heartbeat_silence: Option<HeartbeatSilence>,
+    /// A babbling node: a flood of 8-byte frames with a high-priority id
+    /// making this bus load (fraction of the bit time, (0, 1]) from
+    /// simulated time S for D seconds of wall time: LOAD@S[:D] (default D
+    /// 1 s); see also --babble-id, --babble-max-frames, --babble-bitrate-bps.
+    #[arg(long, value_name = "LOAD@S[:D]", value_parser = parse_babble)]
+    pub babble: Option<Babble>,
+    /// The babbler's 11-bit id (default 0x001).
+    #[arg(long, value_name = "ID", value_parser = parse_babble_id, requires = "babble")]
+    pub babble_id: Option<u16>,
+    /// The most frames the babbler sends (default 100000).
+    #[arg(long, value_name = "N", value_parser = whole_in::<u64>(1, Babble::MAX_FRAMES), requires = "babble")]
+    pub babble_max_frames: Option<u64>,
+    /// The bus's bit rate the babbler's load is computed for (default 1000000).
+    #[arg(long, value_name = "BPS", value_parser = whole_in::<u32>(1, 8_000_000), requires = "babble")]
+    pub babble_bitrate_bps: Option<u32>,
 }
 
 impl FaultArgs {
@@ -323,7 +354,23 @@ impl FaultArgs {
             base.error_frame_at_s = Some(v);
         }
         if let Some(v) = self.error_frame_kind {
-            base.error_frame_kind = v.into();
+            base.error_frame_kind = v;
+        }
+        base.error_frames.extend(self.error_frame.iter().copied());
+        if let Some(v) = self.heartbeat_silence {
+            base.heartbeat_silence = Some(v);
+        }
+        if let Some(mut b) = self.babble {
+            if let Some(id) = self.babble_id {
+                b.id = id;
+            }
+            if let Some(n) = self.babble_max_frames {
+                b.max_frames = n;
+            }
+            if let Some(bps) = self.babble_bitrate_bps {
+                b.bitrate_bps = bps;
+            }
+            base.babble = Some(b);
         }
         base
     }
@@ -395,24 +442,73 @@ impl From<SilentNodesArg> for SilentNodes {
     }
 }
 
-/// `--error-frame-kind`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum ErrorFrameKindArg {
-    /// Controller error-passive (CAN_ERR_CRTL, counters at 128).
-    #[value(alias = "error_passive")]
-    ErrorPassive,
-    /// Bus off (CAN_ERR_BUSOFF).
-    #[value(alias = "bus_off")]
-    BusOff,
+fn parse_error_frame_kind(text: &str) -> Result<ErrorFrameKind, String> {
+    ErrorFrameKind::from_name(text).ok_or_else(|| {
+        let names: Vec<&str> = ErrorFrameKind::ALL.iter().map(|k| k.name()).collect();
+        format!("unknown error class `{text}` (one of {})", names.join(", "))
+    })
 }
 
-impl From<ErrorFrameKindArg> for ErrorFrameKind {
-    fn from(k: ErrorFrameKindArg) -> ErrorFrameKind {
-        match k {
-            ErrorFrameKindArg::ErrorPassive => ErrorFrameKind::ErrorPassive,
-            ErrorFrameKindArg::BusOff => ErrorFrameKind::BusOff,
+fn parse_error_injection(text: &str) -> Result<ErrorInjection, String> {
+    text.parse()
+}
+
+fn parse_heartbeat_silence(text: &str) -> Result<HeartbeatSilence, String> {
+    let (node, at) = text
+        .split_once('@')
+        .ok_or_else(|| format!("`{text}`: expected NODE@S, e.g. sensor@2.5"))?;
+    let node = match node {
+        "sensor" => SilentNodes::Sensor,
+        "valve" => SilentNodes::Valve,
+        "all" => SilentNodes::All,
+        _ => {
+            return Err(format!(
+                "`{text}`: the node `{node}` is none of sensor, valve, all"
+            ))
+        }
+    };
+    let at_s = non_negative(at).map_err(|e| format!("`{text}`: {e}"))?;
+    Ok(HeartbeatSilence { at_s, node })
+}
+
+fn parse_babble(text: &str) -> Result<Babble, String> {
+    let (load, rest) = text
+        .split_once('@')
+        .ok_or_else(|| format!("`{text}`: expected LOAD@S[:D], e.g. 0.5@1:0.5"))?;
+    let (at, duration) = match rest.split_once(':') {
+        Some((a, d)) => (a, Some(d)),
+        None => (rest, None),
+    };
+    let bus_load = fraction(load).map_err(|e| format!("`{text}`: the load: {e}"))?;
+    if bus_load == 0.0 {
+        return Err(format!("`{text}`: the load must be > 0"));
+    }
+    let at_s = non_negative(at).map_err(|e| format!("`{text}`: the start: {e}"))?;
+    let mut b = Babble {
+        at_s,
+        bus_load,
+        ..Babble::default()
+    };
+    if let Some(d) = duration {
+        b.duration_s = positive(d).map_err(|e| format!("`{text}`: the duration: {e}"))?;
+        if b.duration_s > Babble::MAX_DURATION_S {
+            return Err(format!(
+                "`{text}`: the duration must be at most {} s",
+                Babble::MAX_DURATION_S
+            ));
         }
     }
+    Ok(b)
+}
+
+fn parse_babble_id(text: &str) -> Result<u16, String> {
+    let value = match text.strip_prefix("0x").or_else(|| text.strip_prefix("0X")) {
+        Some(hex) => u16::from_str_radix(hex, 16).ok(),
+        None => text.parse().ok(),
+    };
+    value
+        .filter(|id| *id <= 0x7FF)
+        .ok_or_else(|| format!("`{text}` is no 11-bit CAN id (0..=0x7ff, decimal or 0x hex)"))
 }
 
 /// The longest SYNC period, µs (1 s; a servo loop is far faster).

@@ -18,71 +18,41 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use crate::fault_config::{ErrorFrameKind, FaultConfig, SilentNodes};
+use crate::fault_config::{Babble, ErrorInjection, FaultConfig, SilentNodes};
+use firmware_model::bus_health::table::EMCY_BUS_OFF;
+use firmware_model::bus_health::{BusEvent, ErrorFrame};
 use firmware_model::plant::{GaussianNoise, Xoshiro256StarStar};
 use firmware_model::protocol::layout::{self, MessageKind};
 use firmware_model::protocol::{
     Codec, Emcy, EmcyCode, ErrorRegister, Frame, Message, NodeIds, NodeRole,
 };
 
-/// `CAN_ERR_CRTL`: controller problems, details in data byte 1.
-pub const CAN_ERR_CRTL: u32 = 0x0000_0004;
-/// `CAN_ERR_BUSOFF`: bus off.
-pub const CAN_ERR_BUSOFF: u32 = 0x0000_0040;
-/// `CAN_ERR_CNT`: TX error counter in data byte 6, RX in byte 7.
-pub const CAN_ERR_CNT: u32 = 0x0000_0200;
-/// `CAN_ERR_CRTL_RX_PASSIVE` (data byte 1).
-pub const CAN_ERR_CRTL_RX_PASSIVE: u8 = 0x10;
-/// `CAN_ERR_CRTL_TX_PASSIVE` (data byte 1).
-pub const CAN_ERR_CRTL_TX_PASSIVE: u8 = 0x20;
-
-/// A SocketCAN error frame: the error class bits of the id word (without
-/// `CAN_ERR_FLAG`) and the 8 data bytes of `linux/can/error.h`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ErrorFrame {
-    /// Error class (`CAN_ERR_*` bits of the id).
-    pub class_bits: u32,
-    /// Details.
-    pub data: [u8; 8],
-}
-
-impl ErrorFrame {
-    /// The error frame reporting `kind`.
-    pub fn of_kind(kind: ErrorFrameKind) -> Self {
-        match kind {
-            ErrorFrameKind::ErrorPassive => {
-                let mut data = [0u8; 8];
-                data[1] = CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE;
-                data[6] = 128;
-                data[7] = 128;
-                ErrorFrame {
-                    class_bits: CAN_ERR_CRTL | CAN_ERR_CNT,
-                    data,
-                }
-            }
-            ErrorFrameKind::BusOff => ErrorFrame {
-                class_bits: CAN_ERR_BUSOFF,
-                data: [0; 8],
-            },
-        }
-    }
-
-    /// The valve EMCY that stands in for this error frame where the
-    /// interface refuses error frames: 0x8120 (error passive) or 0x8140
-    /// (bus off, "recovered" since the node is still talking).
-    pub fn fallback_emcy(&self) -> Message {
-        let code = if self.class_bits & CAN_ERR_BUSOFF != 0 {
-            EmcyCode::BUS_OFF_RECOVERED
-        } else {
-            EmcyCode::CAN_ERROR_PASSIVE
-        };
-        Message::Emcy(Emcy {
-            node: NodeRole::Valve,
-            error_code: code,
-            error_register: ErrorRegister(ErrorRegister::GENERIC | ErrorRegister::COMMUNICATION),
-            vendor_data: [0; 5],
-        })
-    }
+/// The valve EMCY that stands in for an error frame where the interface
+/// refuses error frames: 0x8140 for a bus off or restart ("recovered",
+/// since the node is still talking), 0x8120 for error passive, 0x8100
+/// (communication, generic) for the rest.
+pub fn fallback_emcy(frame: &ErrorFrame) -> Message {
+    let code = if frame
+        .events()
+        .iter()
+        .any(|e| matches!(e, BusEvent::BusOff | BusEvent::Restarted))
+    {
+        EmcyCode::BUS_OFF_RECOVERED
+    } else if frame
+        .events()
+        .iter()
+        .any(|e| matches!(e, BusEvent::ErrorPassive { .. }))
+    {
+        EmcyCode::CAN_ERROR_PASSIVE
+    } else {
+        EMCY_BUS_OFF
+    };
+    Message::Emcy(Emcy {
+        node: NodeRole::Valve,
+        error_code: code,
+        error_register: ErrorRegister(ErrorRegister::GENERIC | ErrorRegister::COMMUNICATION),
+        vendor_data: [0; 5],
+    })
 }
 
 /// What goes to the socket.
@@ -111,6 +81,10 @@ pub struct FaultCounters {
     pub noised: u64,
     /// Error frames injected.
     pub error_frames: u64,
+    /// Heartbeats not sent ([`FaultConfig::heartbeat_silence`]).
+    pub heartbeats_silenced: u64,
+    /// Frames the babbler sent.
+    pub babbled: u64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -118,7 +92,23 @@ struct Started {
     continuous: bool,
     freeze: bool,
     silent: bool,
-    error_frame: bool,
+    heartbeat_silent: bool,
+}
+
+/// The babbler once it has started: its frames are due at `start + i ·
+/// interval` (wall time), `sent` of `count` out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Babbling {
+    start: Duration,
+    interval: Duration,
+    sent: u64,
+    count: u64,
+}
+
+impl Babbling {
+    fn next_due(&self) -> Option<Duration> {
+        (self.sent < self.count).then(|| self.start + self.interval.mul_f64(self.sent as f64))
+    }
 }
 
 /// The fault middleware. See the module docs.
@@ -132,6 +122,11 @@ pub struct FaultLayer {
     last_position_m: Option<f64>,
     frozen_position_m: Option<f64>,
     started: Started,
+    /// The error frames in order of time, and how many are out.
+    injections: Vec<ErrorInjection>,
+    injected: usize,
+    babbling: Option<Babbling>,
+    nodes: NodeIds,
     counters: FaultCounters,
 }
 
@@ -149,10 +144,14 @@ impl FaultLayer {
             0
         };
         FaultLayer {
-            config,
+            injections: config.injections(),
+            injected: 0,
+            babbling: None,
+            nodes,
             codec: Codec::new(nodes),
             draws: Xoshiro256StarStar::from_seed(config.seed),
             noise: GaussianNoise::from_seed(config.seed ^ 0x6E6F_6973_6500_0000),
+            config,
             delayed: VecDeque::with_capacity(capacity),
             last_position_m: None,
             frozen_position_m: None,
@@ -171,10 +170,17 @@ impl FaultLayer {
         &self.counters
     }
 
-    /// When the next delayed frame is due, if any.
+    /// When the next delayed or babbled frame is due, if any (wall time).
+    /// The error frames and the start of the babbler are due at plant
+    /// times, which the node's own timers and SYNCs reach.
     #[must_use = "the delayed frames are released by a call at that time"]
     pub fn poll_timeout(&self) -> Option<Duration> {
-        self.delayed.front().map(|(at, _)| *at)
+        let delayed = self.delayed.front().map(|(at, _)| *at);
+        let babble = self.babbling.and_then(|b| b.next_due());
+        match (delayed, babble) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
     }
 
     /// Whether any drop, delay, noise or corruption is configured.
@@ -190,9 +196,9 @@ impl FaultLayer {
 
     /// Passes the nodes' `frames` (sent at wall time `now`, plant time
     /// `sim_time_s`) through the faults, and appends what goes to the
-    /// socket now to `out`: due delayed frames first, then error frames,
-    /// then the rest in order. Call it after every node call, even with no
-    /// frames, and at [`FaultLayer::poll_timeout`].
+    /// socket now to `out`: error frames due first, then due babbled and
+    /// delayed frames, then the rest in order. Call it after every node
+    /// call, even with no frames, and at [`FaultLayer::poll_timeout`].
     pub fn handle(
         &mut self,
         now: Duration,
@@ -200,7 +206,8 @@ impl FaultLayer {
         frames: impl IntoIterator<Item = Frame>,
         out: &mut Vec<WireFrame>,
     ) {
-        self.start_faults(sim_time_s, out);
+        self.start_faults(now, sim_time_s, out);
+        self.babble(now, out);
         while let Some((at, frame)) = self.delayed.front().copied() {
             if at > now {
                 break;
@@ -213,8 +220,8 @@ impl FaultLayer {
         }
     }
 
-    fn start_faults(&mut self, sim_time_s: f64, out: &mut Vec<WireFrame>) {
-        let c = self.config;
+    fn start_faults(&mut self, now: Duration, sim_time_s: f64, out: &mut Vec<WireFrame>) {
+        let c = &self.config;
         if !self.started.continuous && self.has_continuous() && sim_time_s >= c.after_s {
             self.started.continuous = true;
             tracing::warn!(
@@ -250,18 +257,55 @@ impl FaultLayer {
                 );
             }
         }
-        if let Some(at) = c.error_frame_at_s {
-            if !self.started.error_frame && sim_time_s >= at {
-                self.started.error_frame = true;
-                let frame = ErrorFrame::of_kind(c.error_frame_kind);
-                self.counters.error_frames += 1;
-                tracing::warn!(
-                    time_s = sim_time_s,
-                    kind = ?c.error_frame_kind,
-                    class_bits = format_args!("{:#x}", frame.class_bits),
-                    "fault: CAN error frame injected"
-                );
-                out.push(WireFrame::Error(frame));
+        if let Some(h) = c.heartbeat_silence {
+            if !self.started.heartbeat_silent && sim_time_s >= h.at_s {
+                self.started.heartbeat_silent = true;
+                tracing::warn!(time_s = sim_time_s, node = ?h.node, "fault: heartbeats stop");
+            }
+        }
+        if let (Some(b), None) = (c.babble, self.babbling) {
+            if sim_time_s >= b.at_s {
+                self.babbling = Some(start_babbling(&b, now, sim_time_s));
+            }
+        }
+        while let Some(injection) = self.injections.get(self.injected) {
+            if sim_time_s < injection.at_s {
+                break;
+            }
+            self.injected += 1;
+            let frame = injection.frame();
+            self.counters.error_frames += 1;
+            tracing::warn!(
+                time_s = sim_time_s,
+                kind = injection.kind.name(),
+                id_word = format_args!("{:#010x}", frame.id_word()),
+                data = ?frame.data,
+                "fault: CAN error frame injected"
+            );
+            out.push(WireFrame::Error(frame));
+        }
+    }
+
+    /// The babbled frames due by `now`.
+    fn babble(&mut self, now: Duration, out: &mut Vec<WireFrame>) {
+        let Some(b) = self.babbling.as_mut() else {
+            return;
+        };
+        let id = self.config.babble.map_or(0, |c| c.id);
+        while let Some(due) = b.next_due() {
+            if due > now {
+                break;
+            }
+            let n = b.sent;
+            b.sent += 1;
+            self.counters.babbled += 1;
+            // The sequence number in the data, so that frames differ.
+            // id ≤ 0x7FF (validated) and 8 bytes: the frame exists.
+            if let Some(frame) = Frame::new(id, &n.to_le_bytes()) {
+                out.push(WireFrame::Data(frame));
+            }
+            if b.sent == b.count {
+                tracing::warn!(frames = b.count, "fault: the babbling node is quiet again");
             }
         }
     }
@@ -280,7 +324,27 @@ impl FaultLayer {
         self.draws.next_unit()
     }
 
+    fn heartbeat_silenced(&self, id: u16) -> bool {
+        let Some(h) = self
+            .config
+            .heartbeat_silence
+            .filter(|_| self.started.heartbeat_silent)
+        else {
+            return false;
+        };
+        let heartbeat = |node: u8| id == 0x700 + u16::from(node);
+        match h.node {
+            SilentNodes::All => heartbeat(self.nodes.valve()) || heartbeat(self.nodes.sensor()),
+            SilentNodes::Valve => heartbeat(self.nodes.valve()),
+            SilentNodes::Sensor => heartbeat(self.nodes.sensor()),
+        }
+    }
+
     fn one(&mut self, now: Duration, frame: Frame, out: &mut Vec<WireFrame>) {
+        if self.heartbeat_silenced(frame.id()) {
+            self.counters.heartbeats_silenced += 1;
+            return;
+        }
         let Some((message_layout, role)) = self.codec.lookup(frame.id()) else {
             out.push(WireFrame::Data(frame));
             return;
@@ -299,24 +363,26 @@ impl FaultLayer {
             return;
         }
         let continuous = self.started.continuous;
-        let c = self.config;
         // Draw for every feedback frame (active or not) so that the decision
         // for a frame does not depend on the other faults' settings.
         let drop_draw = self.draw();
         let corrupt_draw = self.draw();
-        if continuous && drop_draw <= c.drop_fraction {
+        let c = &self.config;
+        let (drop_fraction, corrupt_fraction, delay_s) =
+            (c.drop_fraction, c.corrupt_fraction, c.delay_s);
+        if continuous && drop_draw <= drop_fraction {
             self.counters.dropped += 1;
             return;
         }
         let mut frame = self.falsify(frame, continuous);
-        if continuous && corrupt_draw <= c.corrupt_fraction {
+        if continuous && corrupt_draw <= corrupt_fraction {
             frame = self.corrupt(frame, kind);
             self.counters.corrupted += 1;
         }
-        if continuous && c.delay_s > 0.0 {
+        if continuous && delay_s > 0.0 {
             self.counters.delayed += 1;
             self.delayed
-                .push_back((now + Duration::from_secs_f64(c.delay_s), frame));
+                .push_back((now + Duration::from_secs_f64(delay_s), frame));
         } else {
             out.push(WireFrame::Data(frame));
         }
@@ -328,7 +394,12 @@ impl FaultLayer {
         let Ok(message) = self.codec.parse(frame.id(), frame.data()) else {
             return frame;
         };
-        let c = self.config;
+        let c = &self.config;
+        let (position_noise_std_m, spool_noise_std_m, pressure_noise_std_pa) = (
+            c.position_noise_std_m,
+            c.spool_noise_std_m,
+            c.pressure_noise_std_pa,
+        );
         let changed = match message {
             Message::ActuatorPosition(mut p) => {
                 if self.started.freeze {
@@ -338,23 +409,23 @@ impl FaultLayer {
                 } else {
                     self.last_position_m = Some(p.position_m);
                 }
-                if continuous && c.position_noise_std_m > 0.0 {
-                    p.position_m += c.position_noise_std_m * self.noise.next_standard();
+                if continuous && position_noise_std_m > 0.0 {
+                    p.position_m += position_noise_std_m * self.noise.next_standard();
                     p.position_m = clamp(p.position_m, &layout::actuator_position::POSITION);
                     self.counters.noised += 1;
                 }
                 Message::ActuatorPosition(p)
             }
-            Message::ValveStatus(mut s) if continuous && c.spool_noise_std_m > 0.0 => {
-                s.spool_position_m += c.spool_noise_std_m * self.noise.next_standard();
+            Message::ValveStatus(mut s) if continuous && spool_noise_std_m > 0.0 => {
+                s.spool_position_m += spool_noise_std_m * self.noise.next_standard();
                 s.spool_position_m =
                     clamp(s.spool_position_m, &layout::valve_status::SPOOL_POSITION);
                 self.counters.noised += 1;
                 Message::ValveStatus(s)
             }
-            Message::ValvePressures(mut p) if continuous && c.pressure_noise_std_pa > 0.0 => {
+            Message::ValvePressures(mut p) if continuous && pressure_noise_std_pa > 0.0 => {
                 use layout::valve_pressures as vp;
-                let sd = c.pressure_noise_std_pa;
+                let sd = pressure_noise_std_pa;
                 p.supply_pressure_pa = clamp(
                     p.supply_pressure_pa + sd * self.noise.next_standard(),
                     &vp::SUPPLY_PRESSURE,
@@ -409,6 +480,26 @@ impl FaultLayer {
             _ => layout::actuator_position::POSITION.insert_raw(i64::from(i32::MAX), &mut data),
         }
         Frame::new(frame.id(), &data[..len]).unwrap_or(frame)
+    }
+}
+
+/// The babbler's schedule from `now`, logged.
+fn start_babbling(b: &Babble, now: Duration, sim_time_s: f64) -> Babbling {
+    let count = b.frame_count();
+    tracing::warn!(
+        time_s = sim_time_s,
+        id = format_args!("{:#05x}", b.id),
+        bus_load = b.bus_load,
+        bitrate_bps = b.bitrate_bps,
+        frames = count,
+        interval_us = b.interval_s() * 1e6,
+        "fault: a node babbles"
+    );
+    Babbling {
+        start: now,
+        interval: Duration::from_secs_f64(b.interval_s()),
+        sent: 0,
+        count,
     }
 }
 

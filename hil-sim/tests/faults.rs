@@ -1,14 +1,19 @@
 //! The fault layer between the nodes and the bus, in process with the
-//! SYNC clock: drop, delay, stuck sensor, noise, silence, corruption and
-//! the error frame.
+//! SYNC clock: drop, delay, stuck sensor, noise, silence, corruption, the
+//! error frames of every class, one node's heartbeat silence and a babbling
+//! node.
 
 use std::time::Duration;
 
+use firmware_model::bus_health::{BusEvent, ErrorFrame};
 use firmware_model::plant::SensorConfig;
 use firmware_model::protocol::{ControlWord, Message, NodeRole, ParseError};
 use firmware_model::rig_file::RigFile;
-use hil_sim::fault_config::{ErrorFrameKind, FaultConfig, SilentNodes};
-use hil_sim::faults::{ErrorFrame, WireFrame, CAN_ERR_BUSOFF, CAN_ERR_CNT, CAN_ERR_CRTL};
+use hil_sim::fault_config::{
+    Babble, ErrorFrameKind, ErrorInjection, FaultConfig, FaultsSection, HeartbeatSilence,
+    SilentNodes,
+};
+use hil_sim::faults::{fallback_emcy, WireFrame};
 use hil_sim::node::{Clock, NodeConfig};
 use hil_sim::pair::Pair;
 
@@ -60,7 +65,7 @@ fn drop_fraction_is_seeded_and_about_right() {
         after_s: 0.1005,
         ..FaultConfig::NONE
     };
-    let h = run(faults, 2000);
+    let h = run(faults.clone(), 2000);
     // Nothing dropped during the first 100 SYNCs.
     let first: Vec<_> = h.received().into_iter().take(2 + 300).collect();
     assert_eq!(
@@ -77,7 +82,7 @@ fn drop_fraction_is_seeded_and_about_right() {
     // Heartbeats are never dropped.
     assert_eq!(count(&h, 0x710), 1 + 20);
     // The same seed, the same drops; another seed, others.
-    let again = run(faults, 2000);
+    let again = run(faults.clone(), 2000);
     assert_eq!(again.received(), h.received());
     let other = run(FaultConfig { seed: 7, ..faults }, 2000);
     assert_ne!(other.received(), h.received());
@@ -184,7 +189,7 @@ fn silent_sensor_stops_everything_it_sends() {
         silent_nodes: SilentNodes::Sensor,
         ..FaultConfig::NONE
     };
-    let h = run(faults, 500);
+    let h = run(faults.clone(), 500);
     let last_at = |id: u16| {
         h.received()
             .iter()
@@ -240,39 +245,294 @@ fn corrupted_frames_are_rejected_by_the_codec() {
     assert_eq!(good + corrupted, 3000 + 2 + 2 * 10);
 }
 
+/// The error frames received, with their times.
+fn error_frames(h: &Pair) -> Vec<(Duration, ErrorFrame)> {
+    h.received()
+        .iter()
+        .filter_map(|r| match r.frame {
+            WireFrame::Error(e) => Some((r.at, e)),
+            WireFrame::Data(_) => None,
+        })
+        .collect()
+}
+
+/// The wall time of the first SYNC at or after plant time `at_s`: SYNC k
+/// (plant time k ms) is sent at (k − 1) ms.
+fn sync_at_or_after(at_s: f64) -> Duration {
+    let k = (at_s * 1e3).ceil() as u64;
+    Duration::from_millis(k - 1)
+}
+
 #[test]
-fn one_error_frame_at_the_given_time() {
-    for kind in [ErrorFrameKind::ErrorPassive, ErrorFrameKind::BusOff] {
-        let faults = FaultConfig {
-            error_frame_at_s: Some(0.0305),
-            error_frame_kind: kind,
-            ..FaultConfig::NONE
-        };
-        let h = run(faults, 100);
-        let errors: Vec<_> = h
-            .received()
-            .iter()
-            .filter_map(|r| match r.frame {
-                WireFrame::Error(e) => Some((r.at, e)),
-                WireFrame::Data(_) => None,
-            })
-            .collect();
-        assert_eq!(errors.len(), 1);
-        // The first SYNC at or after 30.5 ms of plant time: SYNC 31, sent at
-        // 30 ms wall.
-        assert_eq!(errors[0].0, Duration::from_millis(30));
-        let e = errors[0].1;
-        assert_eq!(e, ErrorFrame::of_kind(kind));
-        match kind {
-            ErrorFrameKind::ErrorPassive => {
-                assert_eq!(e.class_bits, CAN_ERR_CRTL | CAN_ERR_CNT);
-                assert_eq!((e.data[6], e.data[7]), (128, 128));
-            }
-            ErrorFrameKind::BusOff => assert_eq!(e.class_bits, CAN_ERR_BUSOFF),
-        }
-        match e.fallback_emcy() {
-            Message::Emcy(emcy) => assert_eq!(emcy.node, NodeRole::Valve),
-            other => panic!("{other:?}"),
-        }
+fn every_error_class_is_injected_as_the_kernel_reports_it_at_its_time() {
+    // Each class with what the kernel reports for it: the event and the
+    // error counters (transmit, receive) of its frame. Given out of order,
+    // several at one time, the shorthand key among them.
+    let cases: [(f64, ErrorInjection, BusEvent, (u8, u8)); 12] = [
+        (
+            0.0605,
+            ErrorInjection::new(0.0605, ErrorFrameKind::Warning),
+            BusEvent::Warning {
+                rx: false,
+                tx: true,
+            },
+            (96, 0),
+        ),
+        (
+            0.0105,
+            ErrorInjection {
+                rx_errors: Some(130),
+                tx_errors: Some(5),
+                ..ErrorInjection::new(0.0105, ErrorFrameKind::ErrorPassive)
+            },
+            BusEvent::ErrorPassive {
+                rx: true,
+                tx: false,
+            },
+            (5, 130),
+        ),
+        (
+            0.0205,
+            ErrorInjection::new(0.0205, ErrorFrameKind::ErrorActive),
+            BusEvent::ErrorActive,
+            (0, 0),
+        ),
+        (
+            0.0205,
+            ErrorInjection::new(0.0205, ErrorFrameKind::BusOff),
+            BusEvent::BusOff,
+            (255, 0),
+        ),
+        (
+            0.025,
+            ErrorInjection::new(0.025, ErrorFrameKind::Restarted),
+            BusEvent::Restarted,
+            (0, 0),
+        ),
+        (
+            0.031,
+            ErrorInjection::new(0.031, ErrorFrameKind::NoAck),
+            BusEvent::NoAck,
+            (0, 0),
+        ),
+        (
+            0.0400,
+            ErrorInjection {
+                location: 0x0A,
+                protocol_type: 0x04,
+                ..ErrorInjection::new(0.04, ErrorFrameKind::Protocol)
+            },
+            BusEvent::Protocol {
+                kind: 0x04,
+                location: 0x0A,
+            },
+            (0, 0),
+        ),
+        (
+            0.0455,
+            ErrorInjection {
+                bit: 12,
+                ..ErrorInjection::new(0.0455, ErrorFrameKind::LostArbitration)
+            },
+            BusEvent::LostArbitration { bit: 12 },
+            (0, 0),
+        ),
+        (
+            0.050,
+            ErrorInjection::new(0.05, ErrorFrameKind::TxTimeout),
+            BusEvent::TxTimeout,
+            (0, 0),
+        ),
+        (
+            0.0701,
+            ErrorInjection::new(0.0701, ErrorFrameKind::RxOverflow),
+            BusEvent::ControllerRxOverflow,
+            (0, 0),
+        ),
+        (
+            0.0802,
+            ErrorInjection::new(0.0802, ErrorFrameKind::TxOverflow),
+            BusEvent::ControllerTxOverflow,
+            (0, 0),
+        ),
+        (
+            0.0905,
+            // The shorthand error_frame_at_s / error_frame_kind.
+            ErrorInjection::new(0.0905, ErrorFrameKind::ErrorPassive),
+            BusEvent::ErrorPassive {
+                rx: false,
+                tx: true,
+            },
+            (128, 0),
+        ),
+    ];
+    let faults = FaultConfig {
+        error_frames: cases[..11].iter().map(|c| c.1).collect(),
+        error_frame_at_s: Some(0.0905),
+        ..FaultConfig::NONE
+    };
+    let h = run(faults, 100);
+    let mut expected: Vec<(Duration, ErrorFrame)> = cases
+        .iter()
+        .map(|(at, _, event, (tx, rx))| {
+            (
+                sync_at_or_after(*at),
+                ErrorFrame::reporting(*event, *tx, *rx),
+            )
+        })
+        .collect();
+    // In order of time; two at the same time in the order given.
+    expected.sort_by_key(|(at, _)| *at);
+    let got = error_frames(&h);
+    assert_eq!(got, expected);
+    assert_eq!(h.faults.counters().error_frames, 12);
+    // What each frame says, read back as servod reads it.
+    for (_, _, event, (tx, rx)) in &cases {
+        let frame = ErrorFrame::reporting(*event, *tx, *rx);
+        let read = ErrorFrame::parse(frame.id_word(), &frame.data).unwrap();
+        assert!(read.events().iter().any(|e| e == *event), "{event:?}");
     }
+}
+
+#[test]
+fn error_frames_from_the_rig_file_and_the_command_line_spelling() {
+    let text = r#"
+        [faults]
+        error_frame_at_s = 0.5
+        error_frame_kind = "bus-off"
+        [[faults.error_frames]]
+        at_s = 0.2
+        kind = "protocol"
+        location = 0x19
+        [[faults.error_frames]]
+        at_s = 0.1
+        kind = "lost_arbitration"
+        bit = 3
+        [faults.heartbeat_silence]
+        at_s = 2.0
+        node = "sensor"
+        [faults.babble]
+        at_s = 1.0
+        bus_load = 0.25
+    "#;
+    let faults = toml::from_str::<FaultsSection>(text).unwrap().faults;
+    faults.validate().unwrap();
+    let from_flags: Vec<ErrorInjection> = ["protocol:0x19@0.2", "lost-arbitration:3@0.1"]
+        .iter()
+        .map(|t| t.parse().unwrap())
+        .collect();
+    assert_eq!(faults.error_frames, from_flags);
+    let all = faults.injections();
+    assert_eq!(
+        all.iter().map(|i| (i.at_s, i.kind)).collect::<Vec<_>>(),
+        vec![
+            (0.1, ErrorFrameKind::LostArbitration),
+            (0.2, ErrorFrameKind::Protocol),
+            (0.5, ErrorFrameKind::BusOff),
+        ]
+    );
+    assert_eq!(
+        faults.heartbeat_silence,
+        Some(HeartbeatSilence {
+            at_s: 2.0,
+            node: SilentNodes::Sensor
+        })
+    );
+    let babble = faults.babble.unwrap();
+    assert_eq!(
+        (babble.at_s, babble.bus_load, babble.id),
+        (1.0, 0.25, 0x001)
+    );
+    // A warning without a counter at the warning level is no kernel frame.
+    let e = "warning:40@1".parse::<ErrorInjection>().unwrap_err();
+    assert!(e.contains("96") && e.contains("warning:40@1"), "{e}");
+    let e = "bus-of@1".parse::<ErrorInjection>().unwrap_err();
+    assert!(e.contains("bus-of") && e.contains("restarted"), "{e}");
+    assert!("restarted:3@1".parse::<ErrorInjection>().is_err());
+}
+
+#[test]
+fn the_stand_in_emcy_says_what_the_error_frame_said() {
+    let code = |event| match fallback_emcy(&ErrorFrame::reporting(event, 0, 0)) {
+        Message::Emcy(emcy) => {
+            assert_eq!(emcy.node, NodeRole::Valve);
+            emcy.error_code.0
+        }
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(code(BusEvent::BusOff), 0x8140);
+    assert_eq!(code(BusEvent::Restarted), 0x8140);
+    assert_eq!(code(BusEvent::ErrorPassive { rx: true, tx: true }), 0x8120);
+    assert_eq!(code(BusEvent::TxTimeout), 0x8100);
+}
+
+#[test]
+fn one_nodes_heartbeat_falls_silent_and_nothing_else() {
+    let faults = FaultConfig {
+        // Between SYNC 249 and 250.
+        heartbeat_silence: Some(HeartbeatSilence {
+            at_s: 0.2495,
+            node: SilentNodes::Sensor,
+        }),
+        ..FaultConfig::NONE
+    };
+    let h = run(faults, 500);
+    // The boot-up and the heartbeats at 100 and 200 ms, then none; its
+    // position keeps coming, the valve's heartbeat too.
+    assert_eq!(count(&h, 0x720), 1 + 2);
+    assert_eq!(count(&h, 0x1A0), 500);
+    assert_eq!(count(&h, 0x710), 1 + 5);
+    // Those of 300, 400 and 500 ms.
+    assert_eq!(h.faults.counters().heartbeats_silenced, 3);
+}
+
+/// The wire time of a classic 11-bit frame with 8 data bytes, worst-case
+/// stuffed, interframe space included, bits (docs: 47 + 8n + ⌊(34 + 8n − 1)/4⌋).
+const BITS_8_BYTES: f64 = (47 + 64 + (34 + 64 - 1) / 4) as f64;
+
+#[test]
+fn the_babbler_makes_its_bus_load_within_its_window_and_bounds() {
+    let babble = Babble {
+        at_s: 0.0205,
+        duration_s: 0.05,
+        bus_load: 0.5,
+        bitrate_bps: 1_000_000,
+        id: 0x001,
+        max_frames: 100_000,
+    };
+    let faults = FaultConfig {
+        babble: Some(babble),
+        ..FaultConfig::NONE
+    };
+    let h = run(faults, 100);
+    let times: Vec<Duration> = h
+        .received()
+        .iter()
+        .filter(|r| matches!(r.frame, WireFrame::Data(f) if f.id() == 0x001))
+        .map(|r| r.at)
+        .collect();
+    // It starts at the first SYNC at or after its plant time (21 ms of
+    // plant time, sent at 20 ms wall) and lasts its wall-time window.
+    let start = sync_at_or_after(babble.at_s);
+    assert_eq!(times[0], start);
+    let window = Duration::from_secs_f64(babble.duration_s);
+    assert!(times.iter().all(|t| *t >= start && *t < start + window));
+    let load = times.len() as f64 * BITS_8_BYTES / (1e6 * babble.duration_s);
+    assert!((load / 0.5 - 1.0).abs() < 0.05, "load {load}");
+    assert_eq!(h.faults.counters().babbled, times.len() as u64);
+    // The node's own frames still go out, one per SYNC.
+    assert_eq!(count(&h, 0x190), 100);
+
+    // Bounded in count.
+    let few = run(
+        FaultConfig {
+            babble: Some(Babble {
+                max_frames: 7,
+                ..babble
+            }),
+            ..FaultConfig::NONE
+        },
+        100,
+    );
+    assert_eq!(count(&few, 0x001), 7);
 }
