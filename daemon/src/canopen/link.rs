@@ -51,6 +51,18 @@ impl Link {
         })
     }
 
+    /// Receives only data frames with these 11-bit ids (and error
+    /// frames), for a listener that must not wake for every PDO.
+    pub fn only(&self, ids: &[u16]) -> Result<()> {
+        let filters: Vec<socketcan::CanFilter> = ids
+            .iter()
+            .map(|&id| socketcan::CanFilter::new(u32::from(id), 0x7FF))
+            .collect();
+        self.socket
+            .set_filters(&filters)
+            .with_context(|| format!("setting CAN receive filters on {}", self.iface))
+    }
+
     /// Time since the link was opened.
     pub fn now(&self) -> Duration {
         self.epoch.elapsed()

@@ -24,7 +24,7 @@ use firmware_model::bus_health::{BusHealth, Input, Phase, PolicyConfig};
 use firmware_model::canopen::heartbeat::{Consumer, HeartbeatEvent};
 use firmware_model::canopen::master::{BootError, BootOutput, Booted, NodeBoot, NodeConfig};
 use firmware_model::canopen::nmt::{NmtCommand, NmtFrame, NmtTarget};
-use firmware_model::canopen::Frame;
+use firmware_model::canopen::{function_code, Frame};
 use firmware_model::protocol::NodeIds;
 use tracing::{error, info, warn};
 
@@ -208,6 +208,17 @@ impl Watch {
         shared: Arc<Shared>,
     ) -> Result<Watch> {
         let link = Link::open(iface)?;
+        // Heartbeats and SDO answers of our nodes only, not the PDOs.
+        let ids: Vec<u16> = plans
+            .iter()
+            .flat_map(|p| {
+                [
+                    p.node.cob_id(function_code::HEARTBEAT),
+                    p.node.cob_id(function_code::SDO_TX),
+                ]
+            })
+            .collect();
+        link.only(&ids)?;
         let mut consumer = Consumer::<2>::new();
         for p in plans {
             consumer

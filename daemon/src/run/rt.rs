@@ -5,7 +5,10 @@
 //! ([`Shared`]) and two lock-free single-producer rings (records out,
 //! schedules in). Each cycle:
 //!
-//! 1. sleep until `start + k·T` (`clock_nanosleep`, `TIMER_ABSTIME`);
+//! 1. sleep until `start + k·T` (`clock_nanosleep`, `TIMER_ABSTIME`); take
+//!    the reconfigure ring, the shutdown/reset flags and the NMT master's
+//!    node fault and "nodes pending" ([`Shared::node_fault`],
+//!    [`Shared::nodes_pending`]);
 //! 2. send SYNC; receive until this cycle's position and valve status are
 //!    in, or until the receive deadline `start + k·T + f·T`;
 //! 3. run the controller, send `valve_command` (+ EMCY/status/heartbeat);
