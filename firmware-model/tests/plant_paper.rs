@@ -1,7 +1,9 @@
 //! The `paper` fidelity against the paper's exact solutions: step (Eq. 13),
 //! ramp from rest (Eq. 16), constant spool from a non-zero velocity
 //! (Eqs. 8–9), the closing ramp (Eqs. 10–12) and a whole trapezoid
-//! (Figs. 3–4) composed from them; static load by Eq. 44; integrator error.
+//! (Figs. 3–4) composed from them, also with the spool within a micrometre
+//! of null (where Eq. 43 is stiffest); static load by Eq. 44; the
+//! integrator's error at any step length.
 //!
 //! The closed forms are written out here from the paper (not taken from the
 //! crate) so the test is independent of the code under test.
@@ -96,10 +98,10 @@ fn step_matches_eq_13_to_1e_6() {
         n.m(),
         t_v * 1e3
     );
-    assert!(err < 1e-6, "{err}");
-    assert!(err_neg < 1e-6, "{err_neg}");
-    assert!(err_half < 1e-6, "{err_half}");
-    assert!(small < 1e-6, "{small}");
+    assert!(err < 1e-12, "{err}");
+    assert!(err_neg < 1e-12, "{err_neg}");
+    assert!(err_half < 1e-12, "{err_half}");
+    assert!(small < 1e-12, "{small}");
 }
 
 #[test]
@@ -118,12 +120,13 @@ fn step_under_static_load_follows_eq_44() {
     let up = step_error(&rig, &pushing, rig.spool_stroke_m, 1.0e-5, t_end);
     let down = step_error(&rig, &helped, -rig.spool_stroke_m, 1.0e-5, t_end);
     eprintln!("Eq. 44 static load lambda = 0.2: y > 0 {up:.3e}, y < 0 {down:.3e}");
-    assert!(up < 1e-6 && down < 1e-6, "{up} {down}");
+    assert!(up < 1e-12 && down < 1e-12, "{up} {down}");
 }
 
 #[test]
-fn step_integrator_error_by_step_halving() {
-    // Against the exact Eq. 13 and by Richardson: the error falls as h⁴.
+fn step_integrator_error_is_round_off_at_any_step() {
+    // Against the exact Eq. 13: the pieces are the closed forms, so the
+    // error is round-off whatever the step (an RK4 would show h⁴ here).
     let rig = Rig::FIG11;
     let n = Normalization::new(&rig, rig.spool_stroke_m);
     let t_end = 0.02;
@@ -138,16 +141,12 @@ fn step_integrator_error_by_step_halving() {
     let e2 = rel(v2, exact);
     let e4 = rel(v4, exact);
     eprintln!(
-        "RK4 on Eq. 13 at t = 20 ms: rel. error h = 40 us {e1:.3e}, 20 us {e2:.3e}, \
-         10 us {e4:.3e}; halving estimate |v(10us) - v(20us)|/v = {:.3e}",
-        rel(v4, v2) * rel(v2, exact).signum()
+        "Eq. 13 at t = 20 ms: rel. error h = 40 us {e1:.3e}, 20 us {e2:.3e}, 10 us {e4:.3e}; \
+         one 20 ms step {:.3e}",
+        rel(run(t_end), exact)
     );
-    assert!(e4 < 1e-9, "{e4}");
-    // Fourth order: each halving cuts the error by ~16 (allow 8..32 while
-    // the error is above round-off).
-    if e2 > 1e-13 {
-        let ratio = e1 / e2;
-        assert!(ratio > 8.0 && ratio < 32.0, "{ratio}");
+    for e in [e1, e2, e4, rel(run(t_end), exact)] {
+        assert!(e < 1e-12, "{e1} {e2} {e4}");
     }
 }
 
@@ -191,7 +190,7 @@ fn ramp_matches_eq_16() {
         m_nu(&rig, rig.spool_stroke_m / 0.02),
         m_nu(&light, rig.spool_stroke_m / 0.02)
     );
-    assert!(fast < 1e-4 && slow < 1e-4 && light_err < 1e-4);
+    assert!(fast < 1e-12 && slow < 1e-12 && light_err < 1e-12);
 }
 
 #[test]
@@ -216,21 +215,33 @@ fn plateau_from_moving_piston_matches_eqs_8_9() {
             worst = worst.max(rel(hyd.state().piston_velocity_m_s, exact));
         }
         eprintln!("Eqs. 8-9 plateau from q_B = {q_b}: max rel. velocity error {worst:.3e}");
-        assert!(worst < 1e-6, "{worst}");
+        assert!(worst < 1e-12, "{worst}");
     }
+}
+
+/// ∫₀^τ q by composite Simpson on 4000 intervals (the reference
+/// displacement, from the closed-form velocities above).
+fn integral(q: impl Fn(f64) -> f64, tau: f64) -> f64 {
+    let n = 4000;
+    let h = tau / n as f64;
+    let inner: f64 = (1..n)
+        .map(|k| q(k as f64 * h) * if k % 2 == 1 { 4.0 } else { 2.0 })
+        .sum();
+    h / 3.0 * (q(0.0) + inner + q(tau))
 }
 
 /// One trapezoid of Fig. 3 from rest: ramp 0 → y_m in `t_ramp`, plateau for
 /// `t_flat`, ramp back to 0 in `t_ramp`. Returns the worst relative errors
-/// on (opening ramp, plateau, closing ramp down to |η| = `eta_floor`) and
-/// the velocity when the valve has closed.
+/// on (opening ramp, plateau, closing ramp down to |η| = `eta_floor`, the
+/// piston's displacement at the end) and the velocity when the valve has
+/// closed.
 fn trapezoid_errors(
     plant_path: bool,
     y_m: f64,
     t_ramp: f64,
     t_flat: f64,
     eta_floor: f64,
-) -> ([f64; 3], f64) {
+) -> ([f64; 4], f64) {
     let rig = Rig::FIG11;
     let n = Normalization::new(&rig, y_m);
     let m = n.m();
@@ -241,13 +252,17 @@ fn trapezoid_errors(
     let mut plant = Plant::try_from(&file).unwrap();
     let mut hyd = paper_hydraulics(&rig, 1.0e-5);
     let samples = 100;
-    let mut worst = [0.0f64; 3];
+    let mut worst = [0.0f64; 4];
+    let mut x = 0.0;
     // Drives one straight piece and returns the velocity at its end.
     let mut drive = |dt: f64, y0: f64, y1: f64| -> f64 {
         if plant_path {
-            plant.step(dt, &Inputs::spool(y1)).piston_velocity_m_s
+            let out = plant.step(dt, &Inputs::spool(y1));
+            x = out.piston_position_m;
+            out.piston_velocity_m_s
         } else {
             hyd.step(dt, y0, y1);
+            x = hyd.state().piston_position_m;
             hyd.state().piston_velocity_m_s
         }
     };
@@ -276,6 +291,14 @@ fn trapezoid_errors(
             worst[2] = worst[2].max(rel(v, exact));
         }
     }
+    let (tau_ramp, tau_flat) = (n.tau_from_time(t_ramp), n.tau_from_time(t_flat));
+    let xi = integral(|t| ramp_q(m, nu, t), tau_ramp)
+        + integral(|t| plateau_q(m, 1.0, q_b, t), tau_flat)
+        + integral(
+            |t| closing_q(m, nu, q_c, t.min(tau_ramp * (1.0 - 1e-12))),
+            tau_ramp,
+        );
+    worst[3] = rel(x, n.displacement_from_xi(xi));
     (worst, v)
 }
 
@@ -291,21 +314,54 @@ fn trapezoid_matches_composed_exact_solution() {
         let (via_plant, _) = trapezoid_errors(true, y_m, t_ramp, t_flat, 0.01);
         eprintln!(
             "trapezoid ramp {:.1} ms, plateau {:.1} ms: max rel. error opening {:.3e}, \
-             plateau {:.3e}, closing (to eta = 0.01) {:.3e}; v at closure {v_closed:e}; \
-             via Plant spool override: {:.3e} {:.3e} {:.3e}",
+             plateau {:.3e}, closing (to eta = 0.01) {:.3e}, displacement {:.3e}; \
+             v at closure {v_closed:e}; via Plant spool override: {via_plant:?}",
             t_ramp * 1e3,
             t_flat * 1e3,
             errors[0],
             errors[1],
             errors[2],
-            via_plant[0],
-            via_plant[1],
-            via_plant[2]
+            errors[3],
         );
-        for e in errors.iter().chain(via_plant.iter()) {
-            assert!(*e < 1e-4, "{errors:?} {via_plant:?}");
+        // Velocities to round-off; the displacement to the reference
+        // quadrature's own accuracy.
+        for (e, limit) in errors
+            .iter()
+            .chain(via_plant.iter())
+            .zip([1e-12, 1e-12, 1e-12, 1e-10].iter().cycle())
+        {
+            assert!(e < limit, "{errors:?} {via_plant:?}");
         }
+        assert!(deep[2] < 1e-12, "{deep:?}");
         assert_eq!(v_closed, 0.0, "a closed valve holds the piston");
+    }
+}
+
+#[test]
+fn trapezoid_near_spool_null_matches_composed_exact_solution() {
+    // A spool within a micrometre (and a nanometre) of centre, as in a
+    // position loop at rest: Eq. 43's local time constant is 4.4 µs (and
+    // 9 ns) against the 10 µs step, so this is where an explicit integrator
+    // fails or crawls; the exact pieces do not notice.
+    // The displacement is checked against a 4000-interval Simpson of the
+    // closed forms, which the 1 nm case's boundary layers limit to ~1e-8.
+    for (y_m, t_ramp, t_flat, x_limit) in [
+        (0.5e-6, 50.0e-6, 1.0e-3, 1e-10),
+        (1.0e-9, 20.0e-6, 0.2e-3, 1e-7),
+    ] {
+        for plant_path in [false, true] {
+            let (errors, v_closed) = trapezoid_errors(plant_path, y_m, t_ramp, t_flat, 0.01);
+            eprintln!(
+                "near null y_m = {y_m:e} m, ramp {:.0} us, plateau {:.1} ms, plant {plant_path}: \
+                 max rel. error opening, plateau, closing, displacement {errors:?}",
+                t_ramp * 1e6,
+                t_flat * 1e3,
+            );
+            for (e, limit) in errors.iter().zip([1e-12, 1e-12, 1e-12, x_limit]) {
+                assert!(*e < limit, "{errors:?}");
+            }
+            assert_eq!(v_closed, 0.0, "a closed valve holds the piston");
+        }
     }
 }
 

@@ -32,7 +32,7 @@ pub use config::{
 };
 pub use hydraulics::{
     CompressibleHydraulics, HydraulicState, Hydraulics, PaperHydraulics, MAX_HALVINGS,
-    STIFFNESS_LIMIT,
+    QUADRATURE_AGREEMENT, STIFFNESS_LIMIT,
 };
 pub use pilot::{PilotStage, SpoolPath, SETTLED_FRACTION, SPOOL_PATH_POINTS};
 pub use sensors::{GaussianNoise, Measurements, Sensors, Xoshiro256StarStar};

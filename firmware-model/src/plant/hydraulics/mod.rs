@@ -19,7 +19,7 @@ mod paper;
 mod piston;
 
 pub use compressible::CompressibleHydraulics;
-pub use paper::{PaperHydraulics, MAX_HALVINGS, STIFFNESS_LIMIT};
+pub use paper::{PaperHydraulics, MAX_HALVINGS, QUADRATURE_AGREEMENT, STIFFNESS_LIMIT};
 
 use crate::plant::config::{Fidelity, PlantConfig};
 use crate::rig::Rig;

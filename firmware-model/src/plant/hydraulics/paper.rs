@@ -23,31 +23,57 @@
 //! opened valve (only reachable by [`super::Hydraulics::set_state`]), where
 //! it decelerates the piston with a chamber pressure above p_s.
 //!
-//! **Stiffness as y → 0.** ∂(dv/dt)/∂v = −4 A_a³ |v| / (M_l K_q² y²): the
-//! valve's closing makes the equation arbitrarily stiff (for the default rig
-//! the local time constant is ≈ 8.8 s/m · |y|, 5 ms at full stroke but
-//! 9 ns at 1 nm). Each step is therefore split where y changes sign (a
-//! closed valve, y = 0, holds the piston: v = 0 there) and, where h times
-//! that rate exceeds [`STIFFNESS_LIMIT`], halved, up to [`MAX_HALVINGS`]
-//! times. An interval that is still too stiff is taken with one
-//! backward-Euler step, solved in closed form (a quadratic in v): it is
-//! L-stable, gives v = 0 exactly when the interval ends with the valve
-//! closed, and is *exact* on the paper's straight solutions v ∝ y
-//! (Eqs. 4, 10, 16), which are the local behaviour near y = 0. Elsewhere
-//! the step is classical RK4.
+//! **Integration: the exact segment solutions.** Within a step the spool
+//! moves on a straight line (the pilot's path is a polyline, and each step
+//! is split where y changes sign), which is exactly the input of the
+//! paper's closed forms: each piece is solved with
+//! [`crate::analysis::segment::Segment`] (Eqs. 4–12, with the static load
+//! of Eqs. 43–44) in the normalization of Eq. 2 about the spool stroke.
+//! The velocity at the end of the piece is the closed form; the
+//! displacement is the closed form too for a spool at rest (log-cosh) and
+//! where the piece holds a boundary layer (see [`QUADRATURE_AGREEMENT`];
+//! the exact displacement of Eqs. 5 and 11 is an incomplete beta series,
+//! several times dearer), and otherwise the quadrature exact for quintics
+//! from the closed-form velocity at both ends and the middle and Eq. 43's
+//! acceleration at both ends (a relative error of ~1e-13 on a 10 µs piece;
+//! Simpson's rule on the same values, 1e-9, checks it). Nothing here depends on the stiffness of Eq. 43 near y = 0
+//! (∂(dv/dt)/∂v = −4 A_a³ |v| / (M_l K_q² y²): a local time constant of
+//! ≈ 8.8 s/m · |y| for the default rig, 9 ns at 1 nm), so a spool held near
+//! null costs what a moving one does. A closed valve (y = 0) holds the
+//! piston: v = 0 there.
+//!
+//! **Outside Eq. 3's domain** (a piston moving against the opened valve,
+//! reachable only through [`super::Hydraulics::set_state`]) the segment
+//! solutions do not apply; the piece is then integrated as before: classical
+//! RK4, halved where h times that rate exceeds [`STIFFNESS_LIMIT`], up to
+//! [`MAX_HALVINGS`] times, then one backward-Euler step solved in closed
+//! form (a quadratic in v), which is L-stable and exact on the straight
+//! solutions v ∝ y (Eqs. 4, 10, 16).
 
 use super::piston::Piston;
 use super::HydraulicState;
+use crate::analysis::segment::{Line, Segment};
 use crate::plant::config::PlantConfig;
 use crate::rig::Rig;
 
 /// Largest h·|∂(dv/dt)/∂v| for which an interval of the `paper` model is
-/// taken with one RK4 step; above it the interval is halved.
+/// taken with one RK4 step outside Eq. 3's domain; above it the interval is
+/// halved.
 pub const STIFFNESS_LIMIT: f64 = 0.1;
 
 /// How many times an interval of the `paper` model may be halved before the
 /// backward-Euler step takes over (at most 2⁶ = 64 pieces per step).
 pub const MAX_HALVINGS: u32 = 6;
+
+/// Largest relative difference between Simpson's rule and the five-point
+/// Hermite rule (velocities at both ends and the middle, accelerations at
+/// both ends) for which the Hermite value is taken as a piece's
+/// displacement. On a smooth 10 µs piece Simpson is off by ~1e-9 and the
+/// Hermite rule by ~1e-13; a larger difference means a boundary
+/// layer within the piece (the velocity relaxing onto Eq. 4's or Eq. 10's
+/// straight solution faster than the piece is long, as near spool null),
+/// and the displacement is then the closed form.
+pub const QUADRATURE_AGREEMENT: f64 = 1e-7;
 
 /// The valve + piston + load of Eq. 1 / Eq. 43 with incompressible oil.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,6 +83,24 @@ pub struct PaperHydraulics {
     drag_coefficient: f64,
     /// K_q √((p_s + P_l/A_a)/2) / A_a: v/y bound for the stiffness estimate.
     ratio_bound_per_s: f64,
+    /// The normalization of Eq. 2 about y₀ = the spool stroke.
+    eq2: Eq2,
+}
+
+/// The constants of Eq. 2's normalization that the segment solutions need
+/// (y₀ = the spool stroke, Δ = p_s − F_l/A_a).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Eq2 {
+    /// y₀, m.
+    y0_m: f64,
+    /// dτ/dt = K_q √Δ / A_a, 1/s.
+    tau_per_s: f64,
+    /// K_q y₀ √Δ / A_a: piston speed per unit q, m/s.
+    velocity_scale_m_s: f64,
+    /// m = K_q² y₀ M_l / A_a³.
+    m: f64,
+    /// λ = (P_l/A_a)/Δ (Eq. 45).
+    load_ratio: f64,
 }
 
 impl PaperHydraulics {
@@ -71,6 +115,17 @@ impl PaperHydraulics {
             ratio_bound_per_s: kq
                 * libm::sqrt(0.5 * (rig.supply_pressure_pa + rig.static_load_n.abs() / a))
                 / a,
+            eq2: {
+                let tau_per_s = rig.tau_per_second();
+                let y0_m = rig.spool_stroke_m;
+                Eq2 {
+                    y0_m,
+                    tau_per_s,
+                    velocity_scale_m_s: tau_per_s * y0_m,
+                    m: kq * kq * y0_m * rig.load_mass_kg / (a * a * a),
+                    load_ratio: rig.load_ratio(),
+                }
+            },
         }
     }
 
@@ -114,7 +169,73 @@ impl PaperHydraulics {
     /// One step of length `h` > 0 with the spool moving linearly from `y0`
     /// to `y1`, which do not differ in sign.
     pub(super) fn advance_one_sign(&mut self, h: f64, y0: f64, y1: f64) {
-        self.interval(h, y0, y1, 0);
+        // A closed valve throughout, or a state outside Eq. 3: the old way.
+        if (y0 == 0.0 && y1 == 0.0) || !self.exact_segment(h, y0, y1) {
+            self.interval(h, y0, y1, 0);
+        }
+    }
+
+    /// The piece solved exactly (see the module doc); false, with nothing
+    /// changed, when the state lies outside Eq. 3's domain.
+    fn exact_segment(&mut self, h: f64, y0: f64, y1: f64) -> bool {
+        let n = self.eq2;
+        let duration = h * n.tau_per_s;
+        let eta0 = y0 / n.y0_m;
+        let line = Line {
+            eta0,
+            nu: (y1 / n.y0_m - eta0) / duration,
+            duration,
+        };
+        let q0 = self.piston.v / n.velocity_scale_m_s;
+        let Ok(segment) = Segment::solve(n.m, n.load_ratio, line, q0) else {
+            return false;
+        };
+        let q1 = if y1 == 0.0 {
+            // The valve closes at the end: it holds the piston (the limit
+            // of Eq. 11, which rounding would leave a hair above 0).
+            0.0
+        } else {
+            segment.q_end()
+        };
+        let v1 = q1 * n.velocity_scale_m_s;
+        let dx = if line.nu == 0.0 || y0 == 0.0 || y1 == 0.0 {
+            // Closed forms that cost no more than a quadrature: the log-cosh
+            // of Eqs. 8–9 (spool at rest), the polynomial of Eq. 4 (opening
+            // from a closed valve); and the closing onto y = 0, where Eq. 43's
+            // acceleration is 0/0.
+            segment.displacement_end() * n.y0_m
+        } else {
+            // Values at both ends and the middle, accelerations (Eq. 43) at
+            // both ends: exact for quintics, checked against Simpson's rule
+            // on the same three values.
+            let half = 0.5 * h;
+            let v0 = self.piston.v;
+            let v_mid = segment.q(0.5 * duration) * n.velocity_scale_m_s;
+            let slopes = self.free_acceleration(v0, y0) - self.free_acceleration(v1, y1);
+            let hermite =
+                half * (7.0 / 15.0 * (v0 + v1) + 16.0 / 15.0 * v_mid) + half * half / 15.0 * slopes;
+            let simpson = half / 3.0 * (v0 + 4.0 * v_mid + v1);
+            if libm::fabs(hermite - simpson) <= QUADRATURE_AGREEMENT * libm::fabs(hermite) {
+                hermite
+            } else {
+                // A boundary layer within the piece: the incomplete beta
+                // series of Eqs. 5 and 11.
+                segment.displacement_end() * n.y0_m
+            }
+        };
+        self.piston.x += dx;
+        self.piston.v = v1;
+        self.piston.apply_stops();
+        true
+    }
+
+    /// dv/dt of Eq. 43 for a free piston (no end stop) at velocity v of the
+    /// sign of the spool y ≠ 0: friction folded into Δ as in Eq. 1.
+    fn free_acceleration(&self, v: f64, y: f64) -> f64 {
+        let p = &self.piston;
+        let sign_y = y.signum();
+        let drive = sign_y * (p.area_m2 * p.supply_pa - p.friction_n) - p.static_load_n;
+        (drive - self.drag_coefficient * v * v.abs() / (y * y)) / p.mass_kg
     }
 
     /// dv/dt of Eq. 43 at position x, velocity v, spool y ≠ 0.
