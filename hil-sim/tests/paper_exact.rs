@@ -1,7 +1,8 @@
 //! With fidelity `paper`, the piston velocity the nodes simulate matches
 //! firmware-model's exact solutions (`segment::Segment`,
-//! `response::Propagator`) to 1e-4 relative, for step, ramp and
-//! trapezoidal spool inputs: driven through the node (SYNCs and
+//! `response::Propagator`) to 1e-10 relative (the plant's pieces are the
+//! closed forms: measured 1e-14 to 5e-12), for step, ramp and trapezoidal
+//! spool inputs: driven through the node (SYNCs and
 //! valve_commands in process, the pilot making the spool motion) and
 //! through the experiment path (the current pulse train of Sec. 6).
 
@@ -92,7 +93,7 @@ fn step_through_the_node_matches_segment() {
         worst.compared, worst.rel
     );
     assert_eq!(worst.compared, cycles);
-    assert!(worst.rel <= 1e-4, "{}", worst.rel);
+    assert!(worst.rel <= 1e-10, "{}", worst.rel);
 }
 
 #[test]
@@ -142,7 +143,7 @@ fn ramp_through_the_node_matches_propagator() {
         ramp.rel, ramp.compared, plateau.rel, plateau.compared
     );
     assert_eq!(ramp.compared + plateau.compared, cycles);
-    assert!(ramp.rel <= 1e-4 && plateau.rel <= 1e-4);
+    assert!(ramp.rel <= 1e-10 && plateau.rel <= 1e-10);
 }
 
 #[test]
@@ -207,7 +208,7 @@ fn trapezoid_through_the_node_matches_propagator() {
         worst.rel, worst.compared
     );
     assert!(worst.compared >= 70);
-    assert!(worst.rel <= 1e-4, "{}", worst.rel);
+    assert!(worst.rel <= 1e-10, "{}", worst.rel);
 }
 
 #[test]
@@ -269,6 +270,6 @@ fn pulse_train_of_the_experiment_matches_propagator() {
             worst.rel, worst.compared
         );
         assert!(worst_spool < 1e-9, "{worst_spool}");
-        assert!(worst.rel <= 1e-4, "{}", worst.rel);
+        assert!(worst.rel <= 1e-10, "{}", worst.rel);
     }
 }

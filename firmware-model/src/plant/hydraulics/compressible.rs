@@ -124,10 +124,15 @@ impl CompressibleHydraulics {
             .max(1e-3 * self.line_volume_a_m3);
         let vb = (self.line_volume_b_m3 + p.area_m2 * (p.stroke_m - x))
             .max(1e-3 * self.line_volume_b_m3);
-        let open_pos = y.max(0.0);
-        let open_neg = (-y).max(0.0);
-        let q_a = p.kq * (open_pos * g(p.supply_pa - pa) - open_neg * g(pa));
-        let q_b = p.kq * (open_neg * g(p.supply_pa - pb) - open_pos * g(pb));
+        // Only the two edges the spool opens pass oil (the other two terms
+        // are 0 × g; skipping them halves the square roots).
+        let (q_a, q_b) = if y > 0.0 {
+            (p.kq * (y * g(p.supply_pa - pa)), p.kq * -(y * g(pb)))
+        } else if y < 0.0 {
+            (p.kq * -(-y * g(pa)), p.kq * (-y * g(p.supply_pa - pb)))
+        } else {
+            (0.0, 0.0)
+        };
         let leak = self.leakage * (pa - pb);
         let mut dpa = self.bulk_modulus_pa / va * (q_a - p.area_m2 * v - leak);
         let mut dpb = self.bulk_modulus_pa / vb * (q_b + p.area_m2 * v + leak);
