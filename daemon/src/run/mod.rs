@@ -229,7 +229,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     if let Some(m) = &mut master {
         m.watch(shared.clone())?;
     }
-    let summary = supervise::supervise_with(
+    let summary = supervise(
         shared,
         prepared,
         bus,

@@ -39,26 +39,9 @@ pub fn state_name(raw: u8) -> &'static str {
 
 /// Starts the real-time thread on `bus`, supervises it until it stops, and
 /// returns the summary. Shared by `servod run` and `servod bench loop`.
+/// The caller makes the loop's `shared` atomics (servod run's NMT master
+/// writes its node faults there).
 pub fn supervise<B: Bus + Send + 'static>(
-    prepared: Prepared,
-    bus: B,
-    settings: RtSettings,
-    record: Option<&std::path::Path>,
-    duration_s: Option<f64>,
-) -> Result<Summary> {
-    supervise_with(
-        Arc::new(Shared::default()),
-        prepared,
-        bus,
-        settings,
-        record,
-        duration_s,
-    )
-}
-
-/// [`supervise`] with the loop's `shared` atomics made by the caller (the
-/// NMT master's watcher writes its node faults there).
-pub fn supervise_with<B: Bus + Send + 'static>(
     shared: Arc<Shared>,
     prepared: Prepared,
     bus: B,
