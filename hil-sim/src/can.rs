@@ -7,8 +7,9 @@
 //!   missing interface (ENODEV) and from one that is not CAN; each error
 //!   says what to do.
 //! * One raw CAN socket, close-on-exec, with kernel receive filters set
-//!   once at start for exactly the ids the nodes consume (SYNC and the
-//!   valve's RPDO1, 11-bit data frames only): the kernel drops the rest of
+//!   once at start for exactly the ids the nodes consume
+//!   ([`Node::receive_ids`]: SYNC, the valve's RPDO1, NMT and both nodes'
+//!   SDO requests; 11-bit data frames only): the kernel drops the rest of
 //!   the bus traffic before it reaches the process.
 //! * The receive wait is `SO_RCVTIMEO` (microsecond resolution) set to the
 //!   next deadline (heartbeat, receive timeout, delayed frame), at most
@@ -191,12 +192,10 @@ fn open_socket(iface: &str, node: &Node) -> Result<CanSocket> {
         .set_cloexec(true)
         .context("setting FD_CLOEXEC on the CAN socket")?;
     let exact = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
-    let [sync_id, command_id] = node.receive_ids().map(u32::from);
+    let receive_ids = node.receive_ids();
+    let filters = receive_ids.map(|id| CanFilter::new(u32::from(id), exact));
     socket
-        .set_filters(&[
-            CanFilter::new(sync_id, exact),
-            CanFilter::new(command_id, exact),
-        ])
+        .set_filters(&filters)
         .context("setting the receive filters")?;
     socket
         .set_write_timeout(Duration::from_millis(1))
@@ -208,7 +207,8 @@ fn open_socket(iface: &str, node: &Node) -> Result<CanSocket> {
         sensor_node = format_args!("{:#04x}", nodes.sensor()),
         clock = ?node.config().clock,
         command_timeout_s = node.config().command_timeout_s,
-        filters = format_args!("{sync_id:#05x}, {command_id:#05x}"),
+        filters = ?receive_ids.map(|id| format!("{id:#05x}")),
+        nmt = ?node.config().nmt,
         "hil-sim running"
     );
     Ok(socket)

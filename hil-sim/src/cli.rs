@@ -215,6 +215,13 @@ pub struct RunArgs {
     /// control word's reset bit R (CiA 408); `auto` = the next command.
     #[arg(long, value_enum, default_value_t = FaultResetArg::Command)]
     pub fault_reset: FaultResetArg,
+    /// After the boot-up messages: `auto-start` = both nodes enter NMT
+    /// operational at once (for a controller that is no NMT master);
+    /// `pre-operational` = they wait, SDO only, for an NMT start, as
+    /// CiA 301 devices do (servod with `[canopen] manage = true`, or any
+    /// CANopen master). After an NMT reset they always wait.
+    #[arg(long, value_enum, default_value_t = NmtArg::AutoStart)]
+    pub nmt: NmtArg,
     /// Heartbeat producer time of both nodes, ms (wall time; 1..=65535,
     /// CiA 301's 16-bit producer heartbeat time).
     #[arg(long, value_name = "MS", default_value_t = 100, value_parser = whole_in::<u64>(1, 65_535))]
@@ -392,6 +399,15 @@ pub enum FaultResetArg {
     Command,
     /// The next valid command.
     Auto,
+}
+
+/// `--nmt`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum NmtArg {
+    /// Operational right after the boot-up.
+    AutoStart,
+    /// Pre-operational until an NMT start.
+    PreOperational,
 }
 
 /// `--fidelity`.

@@ -17,12 +17,12 @@ use anyhow::{bail, Context, Result};
 use firmware_model::protocol::NodeIds;
 use hil_sim::experiment::{self, Drive, ExperimentConfig, MeasuredPoint};
 use hil_sim::faults::FaultLayer;
-use hil_sim::node::{Clock, FaultReset, Node, NodeConfig};
+use hil_sim::node::{Clock, FaultReset, NmtStartup, Node, NodeConfig};
 use serde_json::json;
 
 use crate::cli::{
     BenchArgs, Cli, ClockArg, Command, DriveArg, Experiment, FaultResetArg, FrequencyResponseArgs,
-    RunArgs,
+    NmtArg, RunArgs,
 };
 
 fn main() -> ExitCode {
@@ -91,11 +91,15 @@ fn run_nodes(args: &RunArgs) -> Result<()> {
             FaultResetArg::Command => FaultReset::Command,
             FaultResetArg::Auto => FaultReset::Auto,
         },
+        nmt: match args.nmt {
+            NmtArg::AutoStart => NmtStartup::AutoStart,
+            NmtArg::PreOperational => NmtStartup::PreOperational,
+        },
     };
     let node = Node::new(config, &file, Duration::ZERO).context("building the nodes")?;
-    if let Clock::Sync { .. } = config.clock {
+    if let Some(timeout_syncs) = node.timeout_syncs() {
         tracing::info!(
-            timeout_syncs = node.timeout_syncs(),
+            timeout_syncs,
             "--clock sync: the receive timeout counts SYNC periods"
         );
     }

@@ -97,7 +97,9 @@ fn boot_up_then_heartbeats_every_100_ms() {
         assert_eq!(pair[0], (due, NodeRole::Valve));
         assert_eq!(pair[1], (due, NodeRole::Sensor));
     }
-    assert_eq!(h.nodes.state().next_heartbeat, Duration::from_millis(1100));
+    let next = Some(Duration::from_millis(1100));
+    assert_eq!(h.nodes.state().valve_slave.poll_timeout(), next);
+    assert_eq!(h.nodes.state().sensor_slave.poll_timeout(), next);
 }
 
 #[test]
@@ -222,7 +224,7 @@ fn bad_frames_change_nothing() {
                 state: NmtState::Operational,
             }))
             .unwrap();
-        let state = *h.nodes.state();
+        let state = h.nodes.state().clone();
         let sent = h.received().len();
         let mut now = h.now;
         let check = |h: &mut Pair, out: hil_sim::node::Output, before: Counters, label, what| {
@@ -343,7 +345,7 @@ fn emcys(h: &Pair) -> Vec<(Duration, EmcyCode)> {
 #[test]
 fn receive_timeout_trips_to_fail_safe_with_the_sync_clock() {
     let mut h = Pair::open_loop_rig(sync_config(), &ideal(), FaultConfig::NONE).unwrap();
-    assert_eq!(h.nodes.timeout_syncs(), 20);
+    assert_eq!(h.nodes.timeout_syncs(), Some(20));
     for _ in 0..10 {
         h.open_loop_cycle(Some((ControlWord::ACTIVE, 2.0 * rated())), MS);
     }
@@ -494,7 +496,7 @@ fn configured_node_ids_move_the_frames() {
             sync_counter: counter,
         }))
         .unwrap();
-    let state = *h.nodes.state();
+    let state = h.nodes.state().clone();
     // Past the receive filter (the node itself must not take it either).
     let out = h.nodes.on_frame(h.now, &foreign);
     assert!(out.is_empty());

@@ -35,11 +35,16 @@
 //!   [`Clock::Sync`] the timeout counts SYNC periods: the valve trips at the
 //!   SYNC that ends N = round(timeout / period) consecutive periods without
 //!   a command (20 at the defaults).
-//! * **Heartbeats** (CiA 301): a boot-up message (NMT state 0) of each node
-//!   on the first call, then `heartbeat_valve` and `heartbeat_sensor`
-//!   (operational, 5) every [`NodeConfig::heartbeat_period`] of wall time,
-//!   whatever the clock: a controller that waits for the nodes before it
-//!   starts its SYNCs must see them.
+//! * **CANopen** (CiA 301, [`canopen`](self::canopen)): each node is a
+//!   `firmware_model::canopen::slave::Slave` over its object table
+//!   (`devices::valve`, `devices::sensor`): a boot-up message (NMT state 0)
+//!   on the first call, then pre-operational (SDO, EMCY, heartbeats; no
+//!   PDOs: SYNCs unanswered, commands ignored) until an NMT start, or at
+//!   once operational with [`NmtStartup::AutoStart`]; stopped; NMT reset
+//!   node / communication boot again with the dictionary restored.
+//!   Heartbeats every 0x1017 ms of wall time, whatever the clock. What SDO
+//!   writes change is in [`objects`](self::objects): 0x1017, the command
+//!   timeout 0x1400:05, the PDOs' COB-ID valid bit and mapping count.
 //! * **Bad frames**: a frame the codec rejects (wrong length, unknown id,
 //!   out-of-range value, reserved bits, remote or extended frame) is counted
 //!   in [`Counters`] and changes nothing else; so is a valid frame of the
@@ -56,19 +61,32 @@
 //! SYNCs come). A command received between two SYNCs then applies from the
 //! earlier SYNC on, i.e. to the whole cycle it belongs to.
 
-mod heartbeat;
+mod canopen;
+mod objects;
 mod sync_answer;
 mod valve;
 
 use std::time::Duration;
 
+use firmware_model::canopen::devices::{sensor, valve as valve_table, ERROR_HISTORY_LEN};
+use firmware_model::canopen::slave::Slave;
 use firmware_model::plant::Outputs;
 use firmware_model::plant::Plant;
-use firmware_model::protocol::{Codec, Frame, Message, NodeIds, ParseError, SyncCounter};
+use firmware_model::protocol::{
+    ActuatorPosition, Codec, Frame, Message, NodeIds, ParseError, SyncCounter, ValveCommand,
+    ValvePressures, ValveStatus,
+};
 use firmware_model::rig_file::{RigFile, RigFileError};
 use thiserror::Error;
 
+pub use objects::{Pdo, PdoState};
 pub use valve::{DeviceState, Valve};
+
+/// The valve's CANopen stack over its table (CiA 408).
+pub type ValveSlave = Slave<{ valve_table::LEN }, ERROR_HISTORY_LEN>;
+
+/// The sensor's CANopen stack over its table (CiA 406).
+pub type SensorSlave = Slave<{ sensor::LEN }, ERROR_HISTORY_LEN>;
 
 /// CiA 301 producer heartbeat time used unless configured, 100 ms.
 pub const DEFAULT_HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
@@ -80,9 +98,23 @@ pub const DEFAULT_COMMAND_TIMEOUT_S: f64 = 0.020;
 /// Nominal SYNC period of [`Clock::Sync`] used unless configured, 1 ms.
 pub const DEFAULT_SYNC_PERIOD_S: f64 = 1.0e-3;
 
-/// Most frames one call can return: two boot-ups, two heartbeats, three
-/// SYNC answers and an EMCY.
-pub const MAX_FRAMES_PER_CALL: usize = 8;
+/// Most frames one call can return: two boot-ups, two heartbeats, two SDO
+/// timeout aborts, three SYNC answers and an EMCY (fewer come together).
+pub const MAX_FRAMES_PER_CALL: usize = 12;
+
+/// What the nodes do after their boot-up message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NmtStartup {
+    /// Enter operational at once, as if an NMT master had started them
+    /// (after power-on only; after an NMT reset they wait for a start like
+    /// any CANopen device). For a controller that is no NMT master. The
+    /// default until servod boots its nodes by default.
+    #[default]
+    AutoStart,
+    /// Stay pre-operational (SDO, no PDOs) until an NMT start, as CiA 301
+    /// devices do.
+    PreOperational,
+}
 
 /// What advances the plant's time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -115,12 +147,16 @@ pub struct NodeConfig {
     pub nodes: NodeIds,
     /// What advances the plant.
     pub clock: Clock,
-    /// Receive timeout of the valve, s (see the module docs).
+    /// Receive timeout of the valve at power-on, s (see the module docs);
+    /// 0x1400:05 reads it rounded to whole ms, and a write replaces it.
     pub command_timeout_s: f64,
-    /// Heartbeat producer time (wall time).
+    /// Heartbeat producer time at power-on (0x1017; wall time, whole ms,
+    /// 1..=65535 ms).
     pub heartbeat_period: Duration,
     /// How a timeout fault is cleared.
     pub fault_reset: FaultReset,
+    /// Operational at once, or pre-operational until an NMT start.
+    pub nmt: NmtStartup,
 }
 
 impl Default for NodeConfig {
@@ -131,6 +167,7 @@ impl Default for NodeConfig {
             command_timeout_s: DEFAULT_COMMAND_TIMEOUT_S,
             heartbeat_period: DEFAULT_HEARTBEAT_PERIOD,
             fault_reset: FaultReset::Command,
+            nmt: NmtStartup::AutoStart,
         }
     }
 }
@@ -149,12 +186,19 @@ pub enum NodeError {
         /// The rejected value.
         value: f64,
     },
+    /// The heartbeat period is not a whole number of ms in 1..=65535
+    /// (0x1017 is an UNSIGNED16 of ms).
+    #[error("node configuration `heartbeat_period` must be whole ms in 1..=65535, got {0:?}")]
+    HeartbeatPeriod(Duration),
+    /// An object table failed its own checks (a bug of the table).
+    #[error("object table: {0}")]
+    Table(#[from] firmware_model::canopen::od::TableError),
 }
 
 /// Everything that makes up the nodes' behaviour, for comparison in tests:
 /// two nodes with equal states answer every input identically. The
 /// diagnostic [`Counters`] are kept apart.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct NodeState {
     /// The simulated valve, actuator and sensors (noise generator included).
     pub plant: Plant,
@@ -164,12 +208,34 @@ pub struct NodeState {
     pub epoch: Duration,
     /// Whether the boot-up messages have been sent.
     pub booted: bool,
-    /// When the next heartbeats are due.
-    pub next_heartbeat: Duration,
     /// SYNCs received.
     pub sync_index: u64,
     /// The counter of the last SYNC.
     pub last_sync: Option<SyncCounter>,
+    /// The valve's CANopen stack: NMT state, heartbeat, SDO, EMCY and its
+    /// dictionary.
+    pub valve_slave: ValveSlave,
+    /// The sensor's.
+    pub sensor_slave: SensorSlave,
+    /// The valve's receive timeout now, s (0x1400:05; `None`: off).
+    pub command_timeout_s: Option<f64>,
+    /// Each PDO's COB-ID valid bit and mapping ([`Pdo`] indexes it).
+    pub pdos: [PdoState; Pdo::COUNT],
+    /// What the PDOs last carried, for the mapped objects' SDO reads.
+    pub last_pdos: LastPdos,
+}
+
+/// The last frame of each PDO: the values of its mapped objects.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LastPdos {
+    /// The last applied `valve_command` (RPDO1).
+    pub command: Option<ValveCommand>,
+    /// The last `valve_status` sent.
+    pub status: Option<ValveStatus>,
+    /// The last `actuator_position` sent.
+    pub position: Option<ActuatorPosition>,
+    /// The last `valve_pressures` sent.
+    pub pressures: Option<ValvePressures>,
 }
 
 /// Diagnostic counts. They change on every frame, bad ones included.
@@ -190,6 +256,12 @@ pub struct Counters {
     pub malformed: u64,
     /// Valid frames of the protocol the nodes do not consume.
     pub ignored: u64,
+    /// SYNCs left unanswered and commands not applied because the node
+    /// was not operational or the PDO was disabled over SDO.
+    pub pdo_ignored: u64,
+    /// NMT and SDO frames taken (requests, commands; their effect is the
+    /// stacks').
+    pub canopen_frames: u64,
     /// Values that could not be put in a frame (NaN): frame not sent.
     pub emit_errors: u64,
     /// Receive timeouts (FAULT trips).
@@ -247,6 +319,12 @@ impl Output {
         }
     }
 
+    fn push_some(&mut self, frame: Option<Frame>) {
+        if let Some(f) = frame {
+            self.push(f);
+        }
+    }
+
     /// The frames, in the order they are to be sent.
     pub fn frames(&self) -> impl Iterator<Item = Frame> + '_ {
         self.frames[..self.len].iter().flatten().copied()
@@ -269,7 +347,6 @@ pub struct Node {
     config: NodeConfig,
     codec: Codec,
     stroke_m: f64,
-    timeout_syncs: u64,
     state: NodeState,
     counters: Counters,
 }
@@ -288,30 +365,38 @@ impl Node {
             }
         };
         positive("command_timeout_s", config.command_timeout_s)?;
-        positive("heartbeat_period_s", config.heartbeat_period.as_secs_f64())?;
-        let timeout_syncs = match config.clock {
-            Clock::Wall => 0,
-            Clock::Sync { period_s } => {
-                positive("sync_period_s", period_s)?;
-                ((config.command_timeout_s / period_s).round() as u64).max(1)
-            }
-        };
-        Ok(Node {
+        let heartbeat_ms = config.heartbeat_period.as_millis();
+        if !(1..=u128::from(u16::MAX)).contains(&heartbeat_ms)
+            || !config.heartbeat_period.subsec_nanos().is_multiple_of(1_000_000)
+        {
+            return Err(NodeError::HeartbeatPeriod(config.heartbeat_period));
+        }
+        if let Clock::Sync { period_s } = config.clock {
+            positive("sync_period_s", period_s)?;
+        }
+        let valve_id = canopen::node_id(config.nodes.valve());
+        let sensor_id = canopen::node_id(config.nodes.sensor());
+        let mut node = Node {
             config,
             codec: Codec::new(config.nodes),
             stroke_m: file.hydraulics.spool_stroke_m,
-            timeout_syncs,
             state: NodeState {
                 plant,
                 valve: Valve::new(),
                 epoch: now,
                 booted: false,
-                next_heartbeat: now,
                 sync_index: 0,
                 last_sync: None,
+                valve_slave: Slave::new(valve_table::OBJECTS, valve_id)?,
+                sensor_slave: Slave::new(sensor::OBJECTS, sensor_id)?,
+                command_timeout_s: Some(config.command_timeout_s),
+                pdos: [PdoState::DEFAULT; Pdo::COUNT],
+                last_pdos: LastPdos::default(),
             },
             counters: Counters::default(),
-        })
+        };
+        node.restore_stored(None);
+        Ok(node)
     }
 
     /// The configuration.
@@ -350,30 +435,50 @@ impl Node {
     }
 
     /// With [`Clock::Sync`], the number of SYNC periods without a command
-    /// after which the valve trips.
-    pub fn timeout_syncs(&self) -> u64 {
-        self.timeout_syncs
+    /// after which the valve trips (`None`: wall clock, or the timeout is
+    /// off, 0x1400:05 = 0).
+    pub fn timeout_syncs(&self) -> Option<u64> {
+        match (self.config.clock, self.state.command_timeout_s) {
+            (Clock::Sync { period_s }, Some(timeout_s)) => {
+                Some(((timeout_s / period_s).round() as u64).max(1))
+            }
+            _ => None,
+        }
     }
 
-    /// The ids of the frames the nodes consume: the SYNC and the valve's
-    /// `valve_command` (its RPDO1). Every other frame is counted and
+    /// The ids of the frames the nodes consume: the SYNC, the valve's
+    /// `valve_command` (its RPDO1), NMT (0x000) and both nodes' SDO
+    /// requests (0x600 + node id). Every other frame is counted and
     /// dropped; a shell sets its receive filters to exactly these.
-    pub fn receive_ids(&self) -> [u16; 2] {
+    pub fn receive_ids(&self) -> [u16; 5] {
+        use firmware_model::canopen::function_code as canopen_fc;
         use firmware_model::protocol::layout::function_code;
+        let nodes = self.config.nodes;
         [
             function_code::SYNC_EMCY,
-            function_code::RPDO1 + u16::from(self.config.nodes.valve()),
+            function_code::RPDO1 + u16::from(nodes.valve()),
+            canopen_fc::NMT,
+            canopen_fc::SDO_RX + u16::from(nodes.valve()),
+            canopen_fc::SDO_RX + u16::from(nodes.sensor()),
         ]
     }
 
     /// The next time [`Node::on_tick`] has something to do: a heartbeat,
-    /// or (wall clock) the valve's receive-timeout deadline.
+    /// an SDO server timeout, or (wall clock) the valve's receive-timeout
+    /// deadline. `Duration::MAX` when nothing is due (heartbeats off).
     #[must_use = "on_tick must be called by then"]
     pub fn poll_timeout(&self) -> Duration {
-        let mut next = self.state.next_heartbeat;
         if !self.state.booted {
             return self.state.epoch;
         }
+        let mut next = [
+            self.state.valve_slave.poll_timeout(),
+            self.state.sensor_slave.poll_timeout(),
+        ]
+        .into_iter()
+        .flatten()
+        .min()
+        .unwrap_or(Duration::MAX);
         if let (Clock::Wall, Some(deadline_s)) = (self.config.clock, self.wall_deadline_s()) {
             // 1 µs late rather than a rounding early: `on_tick` at this
             // instant must find the deadline passed, or a caller that waits
@@ -390,6 +495,11 @@ impl Node {
     #[must_use = "the frames must be sent"]
     pub fn on_frame<F: embedded_can::Frame>(&mut self, now: Duration, frame: &F) -> Output {
         let mut out = Output::new();
+        if let Some(f) = self.canopen_frame(frame) {
+            self.boot(now, &mut out);
+            self.on_canopen(now, &f, &mut out);
+            return out;
+        }
         let message = match self.codec.parse_frame(frame) {
             Ok(m) => m,
             Err(e) => {
@@ -411,8 +521,8 @@ impl Node {
         out
     }
 
-    /// Handles the passage of time: boot-up, heartbeats and (wall clock)
-    /// the plant and the receive timeout. Call it at
+    /// Handles the passage of time: boot-up, heartbeats, SDO timeouts and
+    /// (wall clock) the plant and the receive timeout. Call it at
     /// [`Node::poll_timeout`], or more often.
     #[must_use = "the frames must be sent"]
     pub fn on_tick(&mut self, now: Duration) -> Output {
@@ -421,7 +531,7 @@ impl Node {
         if self.config.clock == Clock::Wall {
             self.advance_to(self.wall_time_s(now), &mut out);
         }
-        self.heartbeats(now, &mut out);
+        self.poll_stacks(now, &mut out);
         out
     }
 
@@ -466,6 +576,14 @@ impl Node {
                 self.counters.emit_errors += 1;
                 tracing::warn!(error = %e, "frame not sent");
             }
+        }
+    }
+
+    /// Steps the plant to `now` first (wall clock), so that a change of the
+    /// valve's inputs applies from `now` on (zero-order hold).
+    fn hold_until(&mut self, now: Duration, out: &mut Output) {
+        if self.config.clock == Clock::Wall {
+            self.advance_to(self.wall_time_s(now), out);
         }
     }
 }

@@ -10,7 +10,7 @@ use firmware_model::protocol::{
     ActuatorPosition, Message, StatusWord, SyncCounter, ValvePressures, ValveStatus,
 };
 
-use super::{Clock, DeviceState, Node, Output, SyncSample};
+use super::{Clock, Node, Output, Pdo, SyncSample};
 
 impl Node {
     pub(super) fn on_sync(&mut self, now: Duration, counter: SyncCounter, out: &mut Output) {
@@ -20,14 +20,25 @@ impl Node {
             Clock::Sync { period_s } => {
                 self.advance_to(self.state.sync_index as f64 * period_s, out);
                 let valve = &self.state.valve;
-                if let (true, Some(last)) = (valve.enabled(), valve.last_command_sync) {
-                    if self.state.sync_index - last > self.timeout_syncs {
+                if let (true, Some(last), Some(n)) = (
+                    valve.enabled(),
+                    valve.last_command_sync,
+                    self.timeout_syncs(),
+                ) {
+                    if self.state.sync_index - last > n {
                         self.trip(out);
                     }
                 }
             }
         }
         self.state.last_sync = Some(counter);
+        let pdos = self.state.pdos;
+        let valve_on = self.state.valve_slave.pdo_allowed();
+        let sensor_on = self.state.sensor_slave.pdo_allowed();
+        if !valve_on && !sensor_on {
+            self.counters.pdo_ignored += 1;
+            return;
+        }
         self.counters.syncs += 1;
         let inputs = self.state.valve.inputs();
         // A zero step reads the sensors without advancing.
@@ -35,29 +46,32 @@ impl Node {
         let m = outputs.measured;
         let status_word = self.status_word(&outputs, &inputs);
         use layout::{actuator_position as ap, valve_pressures as vp, valve_status as vs};
-        self.emit(
-            &Message::ValveStatus(ValveStatus {
+        if valve_on && pdos[Pdo::ValveStatus as usize].enabled() {
+            let status = ValveStatus {
                 status_word,
                 spool_position_m: clamp(m.spool_m, &vs::SPOOL_POSITION),
                 sync_counter: counter,
-            }),
-            out,
-        );
-        self.emit(
-            &Message::ActuatorPosition(ActuatorPosition {
+            };
+            self.state.last_pdos.status = Some(status);
+            self.emit(&Message::ValveStatus(status), out);
+        }
+        if sensor_on && pdos[Pdo::Position as usize].enabled() {
+            let position = ActuatorPosition {
                 position_m: clamp(m.piston_position_m, &ap::POSITION),
                 sync_counter: counter,
-            }),
-            out,
-        );
-        self.emit(
-            &Message::ValvePressures(ValvePressures {
+            };
+            self.state.last_pdos.position = Some(position);
+            self.emit(&Message::ActuatorPosition(position), out);
+        }
+        if valve_on && pdos[Pdo::Pressures as usize].enabled() {
+            let pressures = ValvePressures {
                 supply_pressure_pa: clamp(m.supply_pressure_pa, &vp::SUPPLY_PRESSURE),
                 pressure_a_pa: clamp(m.pressure_a_pa, &vp::PRESSURE_A),
                 pressure_b_pa: clamp(m.pressure_b_pa, &vp::PRESSURE_B),
-            }),
-            out,
-        );
+            };
+            self.state.last_pdos.pressures = Some(pressures);
+            self.emit(&Message::ValvePressures(pressures), out);
+        }
         out.sample = Some(SyncSample {
             time_s: outputs.time_s,
             sync_counter: counter,
@@ -73,17 +87,7 @@ impl Node {
     }
 
     fn status_word(&self, outputs: &Outputs, inputs: &Inputs) -> StatusWord {
-        let mut bits = match self.state.valve.state {
-            DeviceState::Disabled => StatusWord::READY,
-            DeviceState::Hold => StatusWord::ENABLED | StatusWord::HOLD_BIT | StatusWord::READY,
-            DeviceState::Active => {
-                StatusWord::ENABLED
-                    | StatusWord::HOLD_BIT
-                    | StatusWord::ACTIVE_BIT
-                    | StatusWord::READY
-            }
-            DeviceState::Fault => StatusWord::FAULT,
-        };
+        let mut bits = self.state.valve.status_bits();
         let commanded_m = self
             .state
             .plant

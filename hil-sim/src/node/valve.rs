@@ -4,11 +4,9 @@
 use std::time::Duration;
 
 use firmware_model::plant::Inputs;
-use firmware_model::protocol::{
-    ControlWord, Emcy, EmcyCode, ErrorRegister, Message, NodeRole, ValveCommand,
-};
+use firmware_model::protocol::{ControlWord, EmcyCode, ErrorRegister, StatusWord, ValveCommand};
 
-use super::{Clock, FaultReset, Node, Output};
+use super::{Clock, FaultReset, Node, Output, Pdo};
 
 /// The valve's device state (CiA 408-style).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -62,6 +60,21 @@ impl Valve {
     pub(super) fn enabled(&self) -> bool {
         matches!(self.state, DeviceState::Hold | DeviceState::Active)
     }
+
+    /// The status word's device-state bits (0x6041 without the limit bit).
+    pub fn status_bits(&self) -> u16 {
+        match self.state {
+            DeviceState::Disabled => StatusWord::READY,
+            DeviceState::Hold => StatusWord::ENABLED | StatusWord::HOLD_BIT | StatusWord::READY,
+            DeviceState::Active => {
+                StatusWord::ENABLED
+                    | StatusWord::HOLD_BIT
+                    | StatusWord::ACTIVE_BIT
+                    | StatusWord::READY
+            }
+            DeviceState::Fault => StatusWord::FAULT,
+        }
+    }
 }
 
 impl Node {
@@ -71,9 +84,8 @@ impl Node {
         if !valve.enabled() {
             return None;
         }
-        valve
-            .last_command_s
-            .map(|t| t + self.config.command_timeout_s)
+        let timeout_s = self.state.command_timeout_s?;
+        valve.last_command_s.map(|t| t + timeout_s)
     }
 
     pub(super) fn trip(&mut self, out: &mut Output) {
@@ -83,29 +95,33 @@ impl Node {
         self.counters.timeouts += 1;
         tracing::warn!(
             time_s = self.state.plant.time_s(),
-            timeout_s = self.config.command_timeout_s,
+            timeout_s = self.state.command_timeout_s,
             from = ?from,
             "valve: no valve_command within the receive timeout: FAULT, spool to centre"
         );
-        self.emit(
-            &Message::Emcy(Emcy {
-                node: NodeRole::Valve,
-                error_code: EmcyCode::FEEDBACK_TIMEOUT,
-                error_register: ErrorRegister(
-                    ErrorRegister::GENERIC | ErrorRegister::COMMUNICATION,
-                ),
-                vendor_data: [0; 5],
-            }),
-            out,
+        // Through the stack: error register 0x1001 (generic +
+        // communication), history 0x1003; not sent while stopped.
+        let emcy = self.state.valve_slave.raise(
+            EmcyCode::FEEDBACK_TIMEOUT.0,
+            ErrorRegister::COMMUNICATION,
+            [0; 5],
         );
+        out.push_some(emcy);
     }
 
     pub(super) fn on_command(&mut self, now: Duration, command: ValveCommand, out: &mut Output) {
+        if !self.state.valve_slave.pdo_allowed()
+            || !self.state.pdos[Pdo::Command as usize].enabled()
+        {
+            self.counters.pdo_ignored += 1;
+            return;
+        }
         if self.config.clock == Clock::Wall {
             // Zero-order hold: the old command up to the arrival.
             self.advance_to(self.wall_time_s(now), out);
         }
         self.counters.commands += 1;
+        self.state.last_pdos.command = Some(command);
         if self.state.last_sync != Some(command.sync_counter) {
             self.counters.command_counter_mismatches += 1;
         }
@@ -120,15 +136,8 @@ impl Node {
                 return;
             }
             tracing::info!("valve: fault reset");
-            self.emit(
-                &Message::Emcy(Emcy {
-                    node: NodeRole::Valve,
-                    error_code: EmcyCode::NO_ERROR,
-                    error_register: ErrorRegister(0),
-                    vendor_data: [0; 5],
-                }),
-                out,
-            );
+            let emcy = self.state.valve_slave.reset_errors();
+            out.push_some(emcy);
         }
         let valve = &mut self.state.valve;
         let previous = valve.state;
