@@ -367,7 +367,10 @@ impl Node {
         positive("command_timeout_s", config.command_timeout_s)?;
         let heartbeat_ms = config.heartbeat_period.as_millis();
         if !(1..=u128::from(u16::MAX)).contains(&heartbeat_ms)
-            || !config.heartbeat_period.subsec_nanos().is_multiple_of(1_000_000)
+            || !config
+                .heartbeat_period
+                .subsec_nanos()
+                .is_multiple_of(1_000_000)
         {
             return Err(NodeError::HeartbeatPeriod(config.heartbeat_period));
         }

@@ -237,14 +237,10 @@ impl<'a> Objects<'a> {
 
     /// A write to a PDO's COB-ID or mapping count.
     fn pdo_write(&mut self, address: ObjectAddress, value: Value) -> Option<Result<(), SdoAbort>> {
-        let (i, spec) = self
-            .specs
-            .iter()
-            .enumerate()
-            .find(|(_, s)| {
-                (s.comm == address.index && address.sub == 1)
-                    || (s.mapping == address.index && address.sub == 0)
-            })?;
+        let (i, spec) = self.specs.iter().enumerate().find(|(_, s)| {
+            (s.comm == address.index && address.sub == 1)
+                || (s.mapping == address.index && address.sub == 0)
+        })?;
         let state = &mut self.pdos[spec.pdo as usize];
         Some(match (address.index == spec.comm, address.sub, value) {
             (true, 1, Value::U32(id)) => {
