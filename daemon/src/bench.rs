@@ -50,8 +50,8 @@ pub struct LoopArgs {
     /// SCHED_FIFO priority (0: normal scheduler).
     #[arg(long, default_value_t = 80)]
     priority: i32,
-    /// Pin the loop thread to this CPU.
-    #[arg(long)]
+    /// Pin the loop thread to this CPU (0 or more, a CPU of this machine).
+    #[arg(long, value_parser = parse_cpu)]
     cpu: Option<usize>,
     /// Do not mlockall.
     #[arg(long)]
@@ -511,4 +511,15 @@ mod tests {
             || x == "--mlockall"
             || x.starts_with("--affinity")));
     }
+}
+
+/// `--cpu`: a CPU number of this machine, with the range named.
+fn parse_cpu(text: &str) -> std::result::Result<usize, String> {
+    let cpu: i64 = text
+        .parse()
+        .map_err(|_| format!("`{text}` is not a CPU number (0, 1, ...)"))?;
+    let cpu = usize::try_from(cpu)
+        .map_err(|_| format!("{cpu} is not a CPU number: CPUs are 0 or more"))?;
+    run::config::check_cpu("--cpu", cpu).map_err(|e| e.to_string())?;
+    Ok(cpu)
 }

@@ -93,3 +93,36 @@ fn analyze_help_names_every_subcommand() {
         assert!(about.contains(name), "about line lacks `{name}`: {about}");
     }
 }
+
+/// A node id beyond a byte in the config names CANopen's range, not
+/// serde's "expected u8".
+#[test]
+fn a_node_id_in_the_config_gets_canopens_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("servod.toml");
+    std::fs::write(&config, "[nodes]\nvalve = 300\n").unwrap();
+    let out = servod()
+        .args(["check-config", "--config"])
+        .arg(&config)
+        .assert()
+        .failure()
+        .get_output()
+        .clone();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("node id 300 is outside 1..=127"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("expected u8"), "{stderr}");
+}
+
+/// `servod bench loop --cpu` names what a CPU number is, and this
+/// machine's CPUs.
+#[test]
+fn bench_loop_cpu_gets_its_range() {
+    fails_with(&["bench", "loop", "--cpu", "-1"], "CPUs are 0 or more");
+    fails_with(
+        &["bench", "loop", "--cpu", "4096"],
+        "is not a CPU of this machine",
+    );
+}

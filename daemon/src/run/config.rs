@@ -112,7 +112,7 @@ impl ServodConfig {
             );
         }
         if let Some(cpu) = rt.cpu {
-            check_cpu(cpu)?;
+            check_cpu("`realtime.cpu`", cpu)?;
         }
         check_iface_name(&self.can.iface).context("`can.iface`")?;
         let bitrate = self.can.bitrate_bps;
@@ -225,8 +225,9 @@ fn parse_cpu_list(text: &str) -> Option<Vec<(usize, usize)>> {
         .collect()
 }
 
-/// `realtime.cpu` must be a CPU of this machine (when it says which).
-fn check_cpu(cpu: usize) -> Result<()> {
+/// A CPU to pin to (`what` names the key or flag) must be one of this
+/// machine's (when it says which).
+pub fn check_cpu(what: &str, cpu: usize) -> Result<()> {
     let Some(present) = std::fs::read_to_string(CPUS_PRESENT)
         .ok()
         .and_then(|t| parse_cpu_list(&t).map(|ranges| (t, ranges)))
@@ -236,7 +237,7 @@ fn check_cpu(cpu: usize) -> Result<()> {
     let (text, ranges) = present;
     if !ranges.iter().any(|&(a, b)| (a..=b).contains(&cpu)) {
         bail!(
-            "`realtime.cpu` = {cpu} is not a CPU of this machine: it has CPUs {} ({CPUS_PRESENT})",
+            "{what} = {cpu} is not a CPU of this machine: it has CPUs {} ({CPUS_PRESENT})",
             text.trim()
         );
     }

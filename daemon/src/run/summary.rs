@@ -84,37 +84,49 @@ impl Summary {
         }
     }
 
-    /// Prints the closing summary.
+    /// Prints the closing summary. A closed stdout (`servod run | head`)
+    /// loses the summary, never the run: the loop has already ramped down.
     pub fn print(&self) {
+        use std::fmt::Write as _;
+        use std::io::Write as _;
         let l = &self.loop_figures;
-        println!("servod summary");
-        println!(
+        let mut text = String::new();
+        // Invariant: writing to a String cannot fail, so `let _` loses nothing.
+        macro_rules! line {
+            ($($arg:tt)*) => { let _ = writeln!(text, $($arg)*); };
+        }
+        line!("servod summary");
+        line!(
             "  final state            {} (fault code {:#06x})",
-            self.final_state, self.fault_code
+            self.final_state,
+            self.fault_code
         );
-        println!(
+        line!(
             "  cycles                 {} ({} overruns)",
-            l.cycles, l.overruns
+            l.cycles,
+            l.overruns
         );
-        println!(
+        line!(
             "  wake-up latency, us    p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
             l.wakeup_latency_us.p50,
             l.wakeup_latency_us.p99,
             l.wakeup_latency_us.p999,
             l.wakeup_latency_us.max
         );
-        println!(
+        line!(
             "  receive latency, us    p50 {:.1}  p99 {:.1}  max {:.1}",
-            l.receive_latency_us.p50, l.receive_latency_us.p99, l.receive_latency_us.max
+            l.receive_latency_us.p50,
+            l.receive_latency_us.p99,
+            l.receive_latency_us.max
         );
-        println!("  SCHED_FIFO / mlockall  {} / {}", l.sched_fifo, l.mlockall);
-        println!(
+        line!("  SCHED_FIFO / mlockall  {} / {}", l.sched_fifo, l.mlockall);
+        line!(
             "  tracking error         rms {:.3} mm, max {:.3} mm over {} active cycles",
             self.tracking.rms_m * 1e3,
             self.tracking.max_abs_m * 1e3,
             self.tracking.samples
         );
-        println!(
+        line!(
             "  schedule               gain {:.3} A/m, K_v {:.1} 1/s, T_v {:.3} ms, dither mOmega {:.3}, closed-loop tau {:.2} ms",
             self.scheduled_gain_a_per_m,
             self.kv_per_s,
@@ -122,5 +134,10 @@ impl Summary {
             self.dither_m_omega,
             self.closed_loop_time_constant_s * 1e3
         );
+        if let Err(e) = std::io::stdout().lock().write_all(text.as_bytes()) {
+            if e.kind() != std::io::ErrorKind::BrokenPipe {
+                tracing::warn!("printing the summary: {e}");
+            }
+        }
     }
 }

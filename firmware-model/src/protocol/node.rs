@@ -33,9 +33,23 @@ impl NodeRole {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct NodeIds {
+    #[cfg_attr(feature = "serde", serde(deserialize_with = "node_id"))]
     controller: u8,
+    #[cfg_attr(feature = "serde", serde(deserialize_with = "node_id"))]
     valve: u8,
+    #[cfg_attr(feature = "serde", serde(deserialize_with = "node_id"))]
     sensor: u8,
+}
+
+/// A node id as a file gives it: any integer, refused with CANopen's range
+/// (rather than serde's "expected u8") when it is not in 1..=127.
+#[cfg(feature = "serde")]
+fn node_id<'de, D: serde::Deserializer<'de>>(d: D) -> Result<u8, D::Error> {
+    let v = <i64 as serde::Deserialize>::deserialize(d)?;
+    u8::try_from(v)
+        .ok()
+        .filter(|id| (1..=127).contains(id))
+        .ok_or_else(|| serde::de::Error::custom(format_args!("node id {v} is outside 1..=127")))
 }
 
 /// Why a [`NodeIds`] was rejected.
