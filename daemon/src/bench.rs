@@ -454,6 +454,17 @@ fn parse_cyclictest(when: &'static str, text: &str) -> Result<CyclictestFigures>
     })
 }
 
+/// `--cpu`: a CPU number of this machine, with the range named.
+fn parse_cpu(text: &str) -> std::result::Result<usize, String> {
+    let cpu: i64 = text
+        .parse()
+        .map_err(|_| format!("`{text}` is not a CPU number (0, 1, ...)"))?;
+    let cpu = usize::try_from(cpu)
+        .map_err(|_| format!("{cpu} is not a CPU number: CPUs are 0 or more"))?;
+    run::config::check_cpu("--cpu", cpu).map_err(|e| e.to_string())?;
+    Ok(cpu)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -511,15 +522,4 @@ mod tests {
             || x == "--mlockall"
             || x.starts_with("--affinity")));
     }
-}
-
-/// `--cpu`: a CPU number of this machine, with the range named.
-fn parse_cpu(text: &str) -> std::result::Result<usize, String> {
-    let cpu: i64 = text
-        .parse()
-        .map_err(|_| format!("`{text}` is not a CPU number (0, 1, ...)"))?;
-    let cpu = usize::try_from(cpu)
-        .map_err(|_| format!("{cpu} is not a CPU number: CPUs are 0 or more"))?;
-    run::config::check_cpu("--cpu", cpu).map_err(|e| e.to_string())?;
-    Ok(cpu)
 }
