@@ -7,8 +7,10 @@ use std::vec::Vec;
 
 use super::*;
 use crate::canopen::devices::{sensor, valve, ERROR_HISTORY_LEN};
+use crate::canopen::nmt::{NmtCommand, NmtFrame, NmtTarget};
 use crate::canopen::od::ObjectHooks;
 use crate::canopen::slave::Slave;
+use crate::canopen::Frame;
 
 type Valve = Slave<{ valve::LEN }, ERROR_HISTORY_LEN>;
 
