@@ -88,30 +88,8 @@ pub fn main() -> ExitCode {
 /// own parser or validation can say what range is allowed, instead of
 /// clap's "unexpected argument '-5' found".
 fn parse() -> Cli {
-    let matches = allow_negative_numbers(Cli::command()).get_matches();
+    let matches = hil_sim::negative_numbers::allow_negative_numbers(Cli::command()).get_matches();
     Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
-}
-
-/// `command` and all its subcommands with `allow_negative_numbers` on
-/// every option that takes a value.
-fn allow_negative_numbers(command: clap::Command) -> clap::Command {
-    let command = command.mut_args(|arg| {
-        if arg.get_value_delimiter().is_some() {
-            // A list such as `-1,2` is no number to clap: take any value.
-            arg.allow_hyphen_values(true)
-        } else if arg.get_action().takes_values() {
-            arg.allow_negative_numbers(true)
-        } else {
-            arg
-        }
-    });
-    let names: Vec<String> = command
-        .get_subcommands()
-        .map(|s| s.get_name().to_owned())
-        .collect();
-    names.into_iter().fold(command, |command, name| {
-        command.mut_subcommand(name, allow_negative_numbers)
-    })
 }
 
 /// Lets a write to a closed pipe end the process as it ends `cat`: killed

@@ -39,7 +39,7 @@ fn an_invalid_hydraulics_field_is_reported_once() {
 fn an_invalid_plant_key_is_named_as_written_once() {
     let text = format!("{FIG11_TOML}\n[sensors.piston]\nresolution_m = -1e-6\n");
     let stderr = rig_error(&["check-config"], &text);
-    let message = "rig file key `sensors.piston.resolution_m` must be >= 0, got -0.000001";
+    let message = "rig file key `sensors.piston.resolution_m` must be >= 0, got -1e-6";
     assert_eq!(stderr.matches(message).count(), 1, "{stderr}");
     assert_eq!(stderr.matches("must be").count(), 1, "{stderr}");
 }

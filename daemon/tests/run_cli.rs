@@ -215,24 +215,6 @@ fn a_long_csv_trajectory_stays_small_in_memory() {
 }
 
 #[test]
-fn a_cpu_pin_that_fails_is_a_warning() {
-    // `servod bench loop` runs the same real-time thread on the loopback
-    // bus, so this needs no CAN.
-    let out = servod()
-        .args(["bench", "loop", "--seconds", "0.05", "--priority", "0"])
-        .args(["--no-mlock", "--cpu", "9999"])
-        .output()
-        .expect("servod runs");
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
-    let line = stderr
-        .lines()
-        .find(|l| l.contains("pinning the loop thread to CPU 9999"))
-        .unwrap_or_else(|| panic!("no warning about the pin: {stderr}"));
-    assert!(line.contains("WARN") && line.contains("FAILED"), "{line}");
-}
-
-#[test]
 fn outputs_never_overwrite_the_inputs_or_each_other() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

@@ -35,6 +35,7 @@ pub mod canopen;
 pub mod control;
 pub mod plant;
 pub mod protocol;
+pub mod readable;
 pub mod rig;
 pub mod rig_file;
 

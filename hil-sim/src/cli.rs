@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 use firmware_model::plant::Fidelity;
+use firmware_model::readable::Readable;
 use hil_sim::fault_config::{
     Babble, ErrorFrameKind, ErrorInjection, FaultConfig, HeartbeatSilence, SilentNodes,
 };
@@ -60,31 +61,10 @@ impl Cli {
     /// so that its parser says what range is allowed instead of clap's
     /// "unexpected argument '-1' found".
     pub fn parse_args() -> Cli {
-        let matches = allow_negative_numbers(Cli::command()).get_matches();
+        let matches =
+            hil_sim::negative_numbers::allow_negative_numbers(Cli::command()).get_matches();
         Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
     }
-}
-
-/// `command` and its subcommands with `allow_negative_numbers` on every
-/// option that takes a value.
-fn allow_negative_numbers(command: clap::Command) -> clap::Command {
-    let command = command.mut_args(|arg| {
-        if arg.get_value_delimiter().is_some() {
-            // A list such as `-1,2` is no number to clap: take any value.
-            arg.allow_hyphen_values(true)
-        } else if arg.get_action().takes_values() {
-            arg.allow_negative_numbers(true)
-        } else {
-            arg
-        }
-    });
-    let names: Vec<String> = command
-        .get_subcommands()
-        .map(|s| s.get_name().to_owned())
-        .collect();
-    names.into_iter().fold(command, |command, name| {
-        command.mut_subcommand(name, allow_negative_numbers)
-    })
 }
 
 /// Offline commands.
@@ -530,7 +510,7 @@ fn parse_babble_id(text: &str) -> Result<u16, String> {
 /// The longest SYNC period, µs (1 s; a servo loop is far faster).
 pub const MAX_SYNC_PERIOD_US: u64 = 1_000_000;
 /// The longest receive timeout or feedback delay, ms (one hour).
-pub const MAX_WAIT_MS: f64 = 3.6e6;
+pub const MAX_WAIT_MS: f64 = hil_sim::fault_config::FaultConfig::MAX_DELAY_S * 1e3;
 /// The longest `--duration-s` (about 32 years; leave it out to run until
 /// a signal).
 pub const MAX_DURATION_S: f64 = 1e9;
@@ -613,15 +593,9 @@ fn whole_in<T: TryFrom<u64>>(
     }
 }
 
-/// A number as a person reads it: plainly from 0.001 to a million,
-/// scientific beyond (no 300-digit numbers for 1e300).
+/// A number in a message (see [`Readable`]).
 pub fn shown(value: f64) -> String {
-    let magnitude = value.abs();
-    if value == 0.0 || (1e-3..1e6).contains(&magnitude) || !value.is_finite() {
-        format!("{value}")
-    } else {
-        format!("{value:e}")
-    }
+    Readable(value).to_string()
 }
 
 /// A CANopen node id: decimal or `0x` hex, 1..=127.

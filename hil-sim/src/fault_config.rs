@@ -12,6 +12,7 @@ use firmware_model::bus_health::error_frame::{
 };
 use firmware_model::bus_health::{BusEvent, ErrorFrame};
 use firmware_model::protocol::bus_load::frame_bits;
+use firmware_model::readable::Readable;
 use firmware_model::rig_file::KeyError;
 
 /// Which simulated nodes fall silent at [`FaultConfig::silent_after_s`].
@@ -430,7 +431,7 @@ pub enum FaultConfigError {
     #[error(transparent)]
     Key(#[from] KeyError),
     /// A number outside its own range.
-    #[error("rig file key `{key}` must be in [{min}, {max}], got {value}")]
+    #[error("rig file key `{key}` must be in [{min}, {max}], got {}", Readable(*value))]
     OutOfRange {
         /// The key, `faults.…`.
         key: &'static str,
@@ -545,6 +546,11 @@ pub struct FaultConfig {
 }
 
 impl FaultConfig {
+    /// The longest feedback delay, s (one hour, as `--delay-ms` allows):
+    /// a frame held back longer is a lost frame, and a larger figure would
+    /// overflow the simulator's clock.
+    pub const MAX_DELAY_S: f64 = 3600.0;
+
     /// No faults.
     pub const NONE: FaultConfig = FaultConfig {
         seed: 1961,
@@ -595,6 +601,14 @@ impl FaultConfig {
         KeyError::non_negative("faults.after_s", self.after_s)?;
         KeyError::fraction("faults.drop_fraction", self.drop_fraction)?;
         KeyError::non_negative("faults.delay_s", self.delay_s)?;
+        if self.delay_s > Self::MAX_DELAY_S {
+            return Err(FaultConfigError::OutOfRange {
+                key: "faults.delay_s",
+                value: self.delay_s,
+                min: 0.0,
+                max: Self::MAX_DELAY_S,
+            });
+        }
         KeyError::non_negative("faults.position_noise_std_m", self.position_noise_std_m)?;
         KeyError::non_negative("faults.spool_noise_std_m", self.spool_noise_std_m)?;
         KeyError::non_negative("faults.pressure_noise_std_pa", self.pressure_noise_std_pa)?;

@@ -51,6 +51,20 @@ fn an_invalid_fault_key_is_named_as_written_once() {
     assert_eq!(stderr.matches("must be").count(), 1, "{stderr}");
 }
 
+#[test]
+fn a_feedback_delay_beyond_an_hour_is_refused_with_its_range() {
+    // 1e300 s once overflowed the simulator's clock (a panic) at the
+    // first delayed frame; the bound is the command line's `--delay-ms`.
+    let text = format!("{FIG11_TOML}\n[faults]\ndelay_s = 1e300\n");
+    let (code, stderr) = run(&[], Some(&text));
+    assert_eq!(code, Some(1));
+    let message = "rig file key `faults.delay_s` must be in [0, 3600], got 1e300";
+    assert_eq!(stderr.matches(message).count(), 1, "{stderr}");
+    let text = format!("{FIG11_TOML}\n[faults]\ndelay_s = 3600\n");
+    let (_, stderr) = run(&[], Some(&text));
+    assert!(!stderr.contains("faults.delay_s"), "{stderr}");
+}
+
 /// The fault configuration hil-sim logged before it tried the socket.
 fn configured_kind(stderr: &str) -> &str {
     let line = stderr

@@ -26,20 +26,12 @@ import time
 import can
 import canopen
 
+from checks import Checks
+
 SERVOD, EDS = sys.argv[1], sys.argv[2]
 NODE = 0x10
 IFACE = "vcan0"
-passed = failed = 0
-
-
-def check(name, ok, detail=""):
-    global passed, failed
-    if ok:
-        passed += 1
-        print(f"PASS {name}")
-    else:
-        failed += 1
-        print(f"FAIL {name}: {detail}")
+check = Checks()
 
 
 def servod(*args):
@@ -119,5 +111,4 @@ for cmd, state, hb in (("start", "OPERATIONAL", "operational"),
 
 node.nmt.stop_heartbeat()
 network.disconnect()
-print(f"{passed} passed, {failed} failed")
-sys.exit(1 if failed else 0)
+check.finish()

@@ -25,20 +25,12 @@ import time
 import can
 import canopen
 
+from checks import Checks
+
 HIL_SIM, VALVE_EDS, SENSOR_EDS = sys.argv[1], sys.argv[2], sys.argv[3]
 IFACE = "vcan0"
 VALVE, SENSOR = 0x10, 0x20
-passed = failed = 0
-
-
-def check(name, ok, detail=""):
-    global passed, failed
-    if ok:
-        passed += 1
-        print(f"PASS {name}")
-    else:
-        failed += 1
-        print(f"FAIL {name}: {detail}")
+check = Checks()
 
 
 class Heartbeats:
@@ -158,5 +150,4 @@ finally:
         sim.kill()
     check("hil-sim exits cleanly on SIGTERM", sim.returncode == 0, sim.returncode)
 
-print(f"{passed} passed, {failed} failed")
-sys.exit(1 if failed else 0)
+check.finish()

@@ -28,20 +28,12 @@ import time
 
 import canopen
 
+from checks import Checks
+
 SERVOD, VALVE_EDS, SENSOR_EDS = sys.argv[1], sys.argv[2], sys.argv[3]
 VALVE, SENSOR = 0x10, 0x20
 IFACE = "vcan0"
-passed = failed = 0
-
-
-def check(name, ok, detail=""):
-    global passed, failed
-    if ok:
-        passed += 1
-        print(f"PASS {name}")
-    else:
-        failed += 1
-        print(f"FAIL {name}: {detail}")
+check = Checks()
 
 
 CONFIG = """
@@ -184,5 +176,4 @@ check("never booted: error names the valve and the nodes seen",
 
 sensor.nmt.stop_heartbeat()
 network.disconnect()
-print(f"{passed} passed, {failed} failed")
-sys.exit(1 if failed else 0)
+check.finish()

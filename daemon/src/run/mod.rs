@@ -31,6 +31,7 @@ use anyhow::{bail, Context, Result};
 use firmware_model::control::config::ControlConfig;
 use firmware_model::control::schedule::{self, Schedule};
 use firmware_model::protocol::bus_load::{bus_load, BusLoadParams};
+use firmware_model::readable::Readable;
 use firmware_model::rig_file::RigFile;
 use tracing::{info, warn};
 
@@ -148,14 +149,9 @@ pub fn prepare(
     })
 }
 
-/// A number in an error message: as typed when ordinary, in scientific
-/// notation when huge or tiny (never 300 digits).
+/// A number in an error message (see [`Readable`]).
 pub fn shown(v: f64) -> String {
-    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
-    }
+    Readable(v).to_string()
 }
 
 /// Logs a new gain schedule and why it was made.

@@ -16,6 +16,7 @@
 //! counted). The mean over cycles is reported as well.
 
 use super::layout::{self, MessageLayout};
+use crate::readable::Readable;
 use thiserror::Error;
 
 /// Bits on the wire for a classic CAN data frame with an 11-bit id and
@@ -114,30 +115,14 @@ pub struct BusLoad {
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum BusLoadError {
     /// `loop_hz` is not a finite number > 0.
-    #[error("loop rate must be a finite number > 0 Hz, got {}", Readable(.0))]
+    #[error("loop rate must be a finite number > 0 Hz, got {}", Readable(*.0))]
     LoopHz(f64),
     /// `bitrate_bps` is not a finite number > 0.
-    #[error("bit rate must be a finite number > 0 bit/s, got {}", Readable(.0))]
+    #[error("bit rate must be a finite number > 0 bit/s, got {}", Readable(*.0))]
     Bitrate(f64),
     /// `load_limit` is not in (0, 1].
-    #[error("load limit must be in (0, 1], got {}", Readable(.0))]
+    #[error("load limit must be in (0, 1], got {}", Readable(*.0))]
     LoadLimit(f64),
-}
-
-/// A number as a person reads it: as typed up to 1e9, in shortest
-/// scientific notation beyond (`1e300`, not 301 digits) and below 1e-4.
-struct Readable<'a>(&'a f64);
-
-impl core::fmt::Display for Readable<'_> {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        let v = *self.0;
-        let a = v.abs();
-        if a.is_finite() && (a >= 1e9 || (a != 0.0 && a < 1e-4)) {
-            write!(f, "{v:e}")
-        } else {
-            write!(f, "{v}")
-        }
-    }
 }
 
 fn frame(m: &MessageLayout, per_cycle: f64) -> FrameLoad {

@@ -5,12 +5,14 @@
 
 use thiserror::Error;
 
+use crate::readable::Readable;
+
 /// Why one rig-file value was rejected; every variant names the key as
 /// `section.key` (e.g. `pilot.time_constant_s`).
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum KeyError {
     /// The value is NaN or infinite.
-    #[error("rig file key `{key}` must be a finite number, got {value}")]
+    #[error("rig file key `{key}` must be a finite number, got {}", Readable(*value))]
     NotFinite {
         /// The key, as `section.key`.
         key: &'static str,
@@ -18,7 +20,7 @@ pub enum KeyError {
         value: f64,
     },
     /// A value that must be strictly positive is not.
-    #[error("rig file key `{key}` must be > 0, got {value}")]
+    #[error("rig file key `{key}` must be > 0, got {}", Readable(*value))]
     NotPositive {
         /// The key, as `section.key`.
         key: &'static str,
@@ -26,7 +28,7 @@ pub enum KeyError {
         value: f64,
     },
     /// A value that must be ≥ 0 is negative.
-    #[error("rig file key `{key}` must be >= 0, got {value}")]
+    #[error("rig file key `{key}` must be >= 0, got {}", Readable(*value))]
     Negative {
         /// The key, as `section.key`.
         key: &'static str,
@@ -34,7 +36,7 @@ pub enum KeyError {
         value: f64,
     },
     /// A fraction lies outside 0..=1.
-    #[error("rig file key `{key}` must be a fraction in [0, 1], got {value}")]
+    #[error("rig file key `{key}` must be a fraction in [0, 1], got {}", Readable(*value))]
     NotAFraction {
         /// The key, as `section.key`.
         key: &'static str,
