@@ -75,6 +75,8 @@ struct Fixture {
     shared: Shared,
     records: rtrb::Producer<TimedRecord>,
     records_out: rtrb::Consumer<TimedRecord>,
+    bus_health: servod::run::bus_watch::BusReporter,
+    _bus_watch: servod::run::bus_watch::BusWatch,
     _reconfigure_in: rtrb::Producer<Reconfigure>,
     reconfigure: rtrb::Consumer<Reconfigure>,
     control: ControlConfig,
@@ -95,6 +97,10 @@ impl Fixture {
             loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s()).unwrap();
         let (records, records_out) = rtrb::RingBuffer::<TimedRecord>::new(1 << 14);
         let (reconfigure_in, reconfigure) = rtrb::RingBuffer::<Reconfigure>::new(4);
+        let (bus_health, bus_watch) = servod::run::bus_watch::channel(
+            firmware_model::bus_health::PolicyConfig::DEFAULT,
+            &[c.nodes.valve(), c.nodes.sensor()],
+        );
         Fixture {
             controller,
             bus,
@@ -102,6 +108,8 @@ impl Fixture {
             shared: Shared::default(),
             records,
             records_out,
+            bus_health,
+            _bus_watch: bus_watch,
             _reconfigure_in: reconfigure_in,
             reconfigure,
             control: c.control,
@@ -116,6 +124,7 @@ impl Fixture {
             &settings(cycles),
             &self.shared,
             &mut self.records,
+            &mut self.bus_health,
             &mut self.reconfigure,
             None,
         );
@@ -134,21 +143,35 @@ fn the_cycle_makes_no_heap_allocation_after_start() {
         at_s: 0.0,
     }));
     let handle = std::thread::spawn(move || {
-        // Start-up (may allocate), then count over 1500 cycles of steady state.
-        f.run(200);
-        COUNT_HERE.with(|c| c.set(true));
-        f.run(1500);
-        COUNT_HERE.with(|c| c.set(false));
-        f
+        // Start-up (may allocate) until active, however long a loaded
+        // machine takes; then count while the loop runs until it has been
+        // active for 1000 cycles (the law's path, not only init's).
+        for _ in 0..200 {
+            if f.controller.state() == State::Active {
+                break;
+            }
+            f.run(50);
+        }
+        let _ = f.records();
+        let mut active = 0;
+        for _ in 0..100 {
+            if active >= 1000 {
+                break;
+            }
+            COUNT_HERE.with(|c| c.set(true));
+            f.run(250);
+            COUNT_HERE.with(|c| c.set(false));
+            active += f
+                .records()
+                .iter()
+                .filter(|r| r.record.state == ControllerState::Active.raw())
+                .count();
+        }
+        (f, active)
     });
-    let mut f = handle.join().unwrap();
-    let active = f
-        .records()
-        .iter()
-        .filter(|r| r.record.state == ControllerState::Active.raw())
-        .count();
+    let (f, active) = handle.join().unwrap();
     assert!(
-        active > 1000,
+        active >= 1000,
         "the loop was active for {active} cycles only (state {:?})",
         f.controller.state()
     );

@@ -49,6 +49,10 @@ fn every_active_cycle_follows_the_file_at_its_slot() {
         loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s()).unwrap();
     let (mut records, mut records_out) = rtrb::RingBuffer::<TimedRecord>::new(1 << 12);
     let (_reconfigure_in, mut reconfigure) = rtrb::RingBuffer::<Reconfigure>::new(4);
+    let (mut bus_health, _bus_watch) = servod::run::bus_watch::channel(
+        firmware_model::bus_health::PolicyConfig::DEFAULT,
+        &[c.nodes.valve(), c.nodes.sensor()],
+    );
     let settings = RtSettings {
         priority: None,
         cpu: None,
@@ -62,6 +66,7 @@ fn every_active_cycle_follows_the_file_at_its_slot() {
         &settings,
         &Shared::default(),
         &mut records,
+        &mut bus_health,
         &mut reconfigure,
         Some(&trajectory),
     );

@@ -20,7 +20,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context, Result};
-use firmware_model::bus_health::{BusHealth, Input, Phase, PolicyConfig};
+use firmware_model::bus_health::{BusEvent, BusHealth, Input, Phase, PolicyConfig};
 use firmware_model::canopen::heartbeat::{Consumer, HeartbeatEvent};
 use firmware_model::canopen::master::{BootError, BootOutput, Booted, NodeBoot, NodeConfig};
 use firmware_model::canopen::nmt::{NmtCommand, NmtFrame, NmtTarget};
@@ -284,6 +284,15 @@ impl Watcher {
             }
             while let Some(event) = self.consumer.poll(self.link.now()) {
                 self.on_event(event);
+            }
+            if self.shared.reboot_nodes.load(Ordering::Acquire) {
+                // Bus-on after a bus off (the supervisor's bus watch):
+                // every node through the boot sequence again.
+                let _ = self
+                    .health
+                    .on_input(Phase::Running, Input::Bus(BusEvent::Restarted));
+                self.shared.nodes_pending.store(true, Ordering::Release);
+                self.shared.reboot_nodes.store(false, Ordering::Release);
             }
             let pending: Vec<NodePlan> = self
                 .plans

@@ -14,6 +14,9 @@ use crate::run::rt_sys::Nanos;
 pub struct RxFrame {
     /// The 11-bit id.
     pub id: u16,
+    /// The raw id word as the socket gave it (`CAN_*_FLAG` bits included):
+    /// for an error frame, `CAN_ERR_FLAG` and its classes.
+    pub id_word: u32,
     /// Data length.
     pub len: u8,
     /// Data bytes (past `len`: zero).
@@ -58,4 +61,23 @@ pub trait Bus {
     /// The next received frame, waiting at most until `deadline_ns`
     /// (CLOCK_MONOTONIC); `None` when the deadline passes first.
     fn recv_until(&mut self, deadline_ns: Nanos) -> Option<RxFrame>;
+    /// Frames the kernel dropped because our socket's receive queue was
+    /// full, since the socket opened (`SO_RXQ_OVFL`); 0 where none can be.
+    fn rx_dropped(&self) -> u32 {
+        0
+    }
+    /// The interface's name, for messages.
+    fn iface(&self) -> &str {
+        "the loopback bus"
+    }
+}
+
+/// An error frame as the real-time thread hands it to the supervisor,
+/// unparsed: fixed size, no allocation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RawErrorFrame {
+    /// The id word (`CAN_ERR_FLAG` and the classes).
+    pub id_word: u32,
+    /// The eight data bytes.
+    pub data: [u8; 8],
 }

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use firmware_model::bus_health::{PolicyConfig, Recover};
 use firmware_model::control::config::ControlConfig;
 use firmware_model::protocol::NodeIds;
 use firmware_model::rig_file::RigFile;
@@ -23,14 +24,47 @@ pub struct CanConfig {
     pub bitrate_bps: f64,
     /// Highest acceptable worst-case bus load, fraction (0, 1].
     pub bus_load_limit: f64,
+    /// What clears a bus-off fault once the bus is on again
+    /// (docs/reliability.md).
+    pub recover: CanRecover,
+    /// Frames in a row the interface does not take (ENOBUFS) that fault
+    /// the loop, >= 1.
+    pub tx_drop_fault_count: u32,
+}
+
+/// `can.recover`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum CanRecover {
+    /// An operator reset (the default).
+    #[default]
+    Reset,
+    /// By itself, once every node is configured again.
+    Auto,
 }
 
 impl Default for CanConfig {
     fn default() -> Self {
+        let policy = PolicyConfig::DEFAULT;
         CanConfig {
             iface: "can0".into(),
             bitrate_bps: 1_000_000.0,
             bus_load_limit: 0.7,
+            recover: CanRecover::Reset,
+            tx_drop_fault_count: policy.tx_drop_fault_count,
+        }
+    }
+}
+
+impl CanConfig {
+    /// The bus-health policy's settings.
+    pub fn policy(&self) -> PolicyConfig {
+        PolicyConfig {
+            recover: match self.recover {
+                CanRecover::Reset => Recover::Reset,
+                CanRecover::Auto => Recover::Auto,
+            },
+            tx_drop_fault_count: self.tx_drop_fault_count,
         }
     }
 }
@@ -128,6 +162,9 @@ impl ServodConfig {
                 "`can.bus_load_limit` = {} is out of range: must be in (0, 1]",
                 shown(self.can.bus_load_limit)
             );
+        }
+        if self.can.tx_drop_fault_count == 0 {
+            bail!("`can.tx_drop_fault_count` = 0 is out of range: at least 1 (drops in a row that fault the loop)");
         }
         let c = &self.control;
         for (key, value, most, why) in [
@@ -337,6 +374,11 @@ mod tests {
                 "control.dither.frequency_hz",
             ),
             ("[can]\nbitrate_bps = 1e9\n", "`can.bitrate_bps` = 1e9"),
+            (
+                "[can]\ntx_drop_fault_count = 0\n",
+                "`can.tx_drop_fault_count` = 0",
+            ),
+            ("[can]\nrecover = \"never\"\n", "expected `reset` or `auto`"),
             ("[control\n", "expected"),
             (
                 "[control]\ndelay_cycles = 1e300\n",

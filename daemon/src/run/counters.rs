@@ -18,6 +18,12 @@ pub struct BusCounters {
     pub bus_errors: u64,
     /// Frames the interface did not take (ENOBUFS or down).
     pub tx_dropped: u64,
+    /// Frames the kernel dropped from our full receive queue
+    /// (`SO_RXQ_OVFL`, cumulative).
+    pub rx_overflow: u64,
+    /// Error frames the supervisor's ring had no room for (counted in
+    /// `bus_errors`, not classified).
+    pub error_frames_lost: u64,
 }
 
 macro_rules! counters {
@@ -111,6 +117,10 @@ counters! {
         bus_errors,
         /// Frames the interface did not take.
         tx_dropped,
+        /// Frames the kernel dropped from the full receive queue.
+        rx_overflow,
+        /// Error frames not handed to the supervisor (its ring full).
+        error_frames_lost,
     }
 }
 
@@ -153,6 +163,8 @@ mod tests {
         let bus = BusCounters {
             bus_errors: 16,
             tx_dropped: 17,
+            rx_overflow: 18,
+            error_frames_lost: 19,
         };
         let shared = LoopCounters::default();
         shared.publish(&controller, &bus);
@@ -161,11 +173,13 @@ mod tests {
         assert_eq!(s.encode_errors, 15);
         assert_eq!((s.bus_errors, s.tx_dropped), (16, 17));
         let named = s.named();
-        assert_eq!(named.len(), 17);
+        assert_eq!(named.len(), 19);
         assert_eq!(named[0], ("cycles", 1));
         assert_eq!(named[10], ("missing_feedback", 11));
         assert_eq!(named[14], ("encode_errors", 15));
         assert_eq!(named[16], ("tx_dropped", 17));
+        assert_eq!(named[17], ("rx_overflow", 18));
+        assert_eq!(named[18], ("error_frames_lost", 19));
         assert!(s.log_line().contains("wrong_length=8 malformed=9"));
         let json = serde_json::to_value(s).unwrap();
         assert_eq!(json["future"], 6);

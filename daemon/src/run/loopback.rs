@@ -4,7 +4,9 @@
 //! `servod bench loop` and the tests of the real-time cycle run on machines
 //! without CAN. The node runs on `--clock sync` (one nominal period per
 //! SYNC: deterministic physics); its heartbeats follow the thread's wall
-//! clock, as on a real bus.
+//! clock, as on a real bus. [`pair_with_faults`] puts hil-sim's real
+//! `FaultLayer` behind the node, as hil-sim's shell does: its error frames
+//! reach the loop as a socket's would.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -14,6 +16,8 @@ use std::time::Duration;
 use anyhow::Context;
 use firmware_model::protocol::{Frame, NodeIds};
 use firmware_model::rig_file::RigFile;
+use hil_sim::fault_config::FaultConfig;
+use hil_sim::faults::{FaultLayer, WireFrame};
 use hil_sim::node::{Clock, Node, NodeConfig, Output};
 
 use crate::run::bus::{Bus, RxFrame, RxKind, SendOutcome};
@@ -70,7 +74,7 @@ impl Doorbell {
 /// The controller's end of the loopback.
 pub struct LoopbackBus {
     to_rig: rtrb::Producer<Frame>,
-    from_rig: rtrb::Consumer<Frame>,
+    from_rig: rtrb::Consumer<WireFrame>,
     rig_bell: Arc<Doorbell>,
     own_bell: Arc<Doorbell>,
 }
@@ -108,8 +112,19 @@ pub fn pair(
     nodes: NodeIds,
     period_s: f64,
 ) -> anyhow::Result<(LoopbackBus, SimulatedRig)> {
+    pair_with_faults(rig, nodes, period_s, FaultConfig::NONE)
+}
+
+/// [`pair`] with hil-sim's fault layer (`faults`, which must be valid)
+/// between the node and the loop.
+pub fn pair_with_faults(
+    rig: RigFile,
+    nodes: NodeIds,
+    period_s: f64,
+    faults: FaultConfig,
+) -> anyhow::Result<(LoopbackBus, SimulatedRig)> {
     let (to_rig, rig_rx) = rtrb::RingBuffer::<Frame>::new(256);
-    let (rig_tx, from_rig) = rtrb::RingBuffer::<Frame>::new(256);
+    let (rig_tx, from_rig) = rtrb::RingBuffer::<WireFrame>::new(256);
     let config = NodeConfig {
         nodes,
         clock: Clock::Sync { period_s },
@@ -123,6 +138,8 @@ pub fn pair(
     let (tid_tx, tid_rx) = std::sync::mpsc::sync_channel(1);
     let mut thread = RigThread {
         node,
+        faults: FaultLayer::new(faults, nodes),
+        wire: Vec::with_capacity(64),
         rx: rig_rx,
         tx: rig_tx,
         bell: rig_bell.clone(),
@@ -157,8 +174,10 @@ pub fn pair(
 /// The rig's thread: the node, fed from one ring, answering into the other.
 struct RigThread {
     node: Node,
+    faults: FaultLayer,
+    wire: Vec<WireFrame>,
     rx: rtrb::Consumer<Frame>,
-    tx: rtrb::Producer<Frame>,
+    tx: rtrb::Producer<WireFrame>,
     bell: Arc<Doorbell>,
     controller_bell: Arc<Doorbell>,
     stop: Arc<AtomicBool>,
@@ -170,26 +189,34 @@ impl RigThread {
         let elapsed = |now_ns: Nanos| Duration::from_nanos(now_ns.saturating_sub(start_ns));
         while !self.stop.load(Ordering::Relaxed) {
             let now = elapsed(rt_sys::now_ns());
-            if now >= self.node.poll_timeout() {
+            let deadline = match self.faults.poll_timeout() {
+                Some(t) => t.min(self.node.poll_timeout()),
+                None => self.node.poll_timeout(),
+            };
+            if now >= deadline {
                 let out = self.node.on_tick(now);
-                self.send(&out);
+                self.send(now, &out);
             }
             while let Ok(frame) = self.rx.pop() {
-                let out = self.node.on_frame(elapsed(rt_sys::now_ns()), &frame);
-                self.send(&out);
+                let now = elapsed(rt_sys::now_ns());
+                let out = self.node.on_frame(now, &frame);
+                self.send(now, &out);
             }
-            let due = self.node.poll_timeout().saturating_sub(now);
+            let due = deadline.saturating_sub(now);
             let wait_ns =
                 Nanos::try_from(due.as_nanos()).map_or(MAX_WAIT_NS, |d| d.min(MAX_WAIT_NS));
             self.bell.wait(rt_sys::now_ns() + wait_ns);
         }
     }
 
-    fn send(&mut self, out: &Output) {
-        if out.is_empty() {
+    fn send(&mut self, now: Duration, out: &Output) {
+        self.wire.clear();
+        self.faults
+            .handle(now, self.node.sim_time_s(), out.frames(), &mut self.wire);
+        if self.wire.is_empty() {
             return;
         }
-        for frame in out.frames() {
+        for frame in self.wire.drain(..) {
             // A full ring is a frame lost on the bus: the controller counts
             // the missing feedback.
             let _ = self.tx.push(frame);
@@ -211,15 +238,28 @@ impl Bus for LoopbackBus {
 
     fn recv_until(&mut self, deadline_ns: Nanos) -> Option<RxFrame> {
         loop {
-            if let Ok(f) = self.from_rig.pop() {
-                let mut data = [0u8; 8];
-                data[..f.data().len()].copy_from_slice(f.data());
-                return Some(RxFrame {
-                    id: f.id(),
-                    len: f.len(),
-                    data,
-                    kind: RxKind::Data,
-                });
+            match self.from_rig.pop() {
+                Ok(WireFrame::Data(f)) => {
+                    let mut data = [0u8; 8];
+                    data[..f.data().len()].copy_from_slice(f.data());
+                    return Some(RxFrame {
+                        id: f.id(),
+                        id_word: u32::from(f.id()),
+                        len: f.len(),
+                        data,
+                        kind: RxKind::Data,
+                    });
+                }
+                Ok(WireFrame::Error(e)) => {
+                    return Some(RxFrame {
+                        id: 0,
+                        id_word: e.id_word(),
+                        len: 8,
+                        data: e.data,
+                        kind: RxKind::Error,
+                    })
+                }
+                Err(_) => {}
             }
             if !self.own_bell.wait(deadline_ns) && self.from_rig.is_empty() {
                 return None;

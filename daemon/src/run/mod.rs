@@ -8,6 +8,7 @@
 //! everything before the socket opens, and computes the schedules.
 
 pub mod bus;
+pub mod bus_watch;
 pub mod config;
 pub mod counters;
 pub mod loopback;

@@ -2,8 +2,8 @@
 //!
 //! It does no allocation, takes no lock, writes no log and makes no systemd
 //! call. It talks to the rest of the daemon through atomics
-//! ([`Shared`]) and two lock-free single-producer rings (records out,
-//! schedules in). Each cycle:
+//! ([`Shared`]) and three lock-free single-producer rings (records and
+//! the bus's reports out, schedules in). Each cycle:
 //!
 //! 1. sleep until `start + k·T` (`clock_nanosleep`, `TIMER_ABSTIME`); take
 //!    the reconfigure ring, the shutdown/reset flags and the NMT master's
@@ -25,7 +25,8 @@ use firmware_model::control::schedule::Schedule;
 use firmware_model::control::supervisor::State;
 use firmware_model::protocol::EmcyCode;
 
-use crate::run::bus::{Bus, RxKind, SendOutcome};
+use crate::run::bus::{Bus, RawErrorFrame, RxKind, SendOutcome};
+use crate::run::bus_watch::BusReporter;
 use crate::run::counters::{BusCounters, LoopCounters};
 use crate::run::rt_sys::{self, Nanos};
 use crate::run::trajectory::{Cursor, Trajectory};
@@ -93,6 +94,10 @@ pub struct Shared {
     /// Set by the NMT master while a node waits for (re-)configuration:
     /// the loop stays in init.
     pub nodes_pending: AtomicBool,
+    /// Set by the supervisor when the CAN controller is bus-on again after
+    /// a bus off: the NMT master re-boots every node (it clears the flag
+    /// after setting `nodes_pending`).
+    pub reboot_nodes: AtomicBool,
     /// The controller's and the bus's counters.
     pub counters: LoopCounters,
     /// Latest measured supply pressure (f64 bits; NaN when none).
@@ -144,7 +149,9 @@ pub fn setup_thread(settings: &RtSettings, shared: &Shared) {
 }
 
 /// Runs the cycle until the controller reaches `stopped` (or
-/// `max_cycles`). Call [`setup_thread`] first on the same thread.
+/// `max_cycles`). Error frames and transmit drops go through `bus_health`
+/// (the policy's fault and EMCY at once; the supervisor logs and counts
+/// them). Call [`setup_thread`] first on the same thread.
 /// `trajectory` (for [`ReferenceSource::External`]) is sampled at the time
 /// since the loop became active, counted in SYNC slots as the controller
 /// counts it for its own references (a slot skipped after an overrun
@@ -158,6 +165,7 @@ pub fn run_loop(
     settings: &RtSettings,
     shared: &Shared,
     records: &mut rtrb::Producer<TimedRecord>,
+    bus_health: &mut BusReporter,
     reconfigure: &mut rtrb::Consumer<Reconfigure>,
     trajectory: Option<&Trajectory>,
 ) {
@@ -193,16 +201,28 @@ pub fn run_loop(
         }
         controller.set_nodes_pending(shared.nodes_pending.load(Ordering::Acquire));
         let sync = controller.begin_cycle(k);
-        if bus.send(&sync) == SendOutcome::Dropped {
+        let sent = bus.send(&sync);
+        if sent == SendOutcome::Dropped {
             bus_counters.tx_dropped += 1;
         }
+        bus_health.sent(sent, controller);
         let sync_sent = rt_sys::now_ns();
         let mut receive_latency_ns = -1i64;
         let rx_deadline = deadline + window_ns;
         while let Some(frame) = bus.recv_until(rx_deadline) {
             match frame.kind {
                 RxKind::Data => controller.on_frame(frame.id, frame.data()),
-                RxKind::Error => bus_counters.bus_errors += 1,
+                RxKind::Error => {
+                    bus_counters.bus_errors += 1;
+                    let raw = RawErrorFrame {
+                        id_word: frame.id_word,
+                        data: frame.data,
+                    };
+                    // A full ring: the supervisor misses it; counted.
+                    if !bus_health.error_frame(raw, controller) {
+                        bus_counters.error_frames_lost += 1;
+                    }
+                }
                 RxKind::Foreign => controller.on_foreign_frame(),
             }
             if controller.feedback_complete() {
@@ -210,10 +230,14 @@ pub fn run_loop(
                 break;
             }
         }
+        bus_counters.rx_overflow = u64::from(bus.rx_dropped());
         let compute_start = rt_sys::now_ns();
         let since_s = active_since.map_or(0.0, |a| (k - a) as f64 * period_s);
         let sample = trajectory.map(|t| t.sample(&mut cursor, since_s));
         let out = controller.end_cycle(overrun, sample);
+        if matches!(out.state, State::Ready | State::Active) {
+            bus_health.running();
+        }
         match (out.state == State::Active, active_since) {
             (true, None) => active_since = Some(k),
             (false, Some(_)) => {
@@ -223,9 +247,11 @@ pub fn run_loop(
             _ => {}
         }
         for frame in out.frames.iter().flatten() {
-            if bus.send(frame) == SendOutcome::Dropped {
+            let sent = bus.send(frame);
+            if sent == SendOutcome::Dropped {
                 bus_counters.tx_dropped += 1;
             }
+            bus_health.sent(sent, controller);
         }
         let end = rt_sys::now_ns();
         let next_deadline = deadline + period_ns;

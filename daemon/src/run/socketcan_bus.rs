@@ -3,10 +3,13 @@
 //! Set up once, before the loop: the socket made first (so that a kernel
 //! without SocketCAN is told apart from a missing interface), then bound;
 //! non-blocking, close-on-exec, kernel receive
-//! filters for exactly the ids servod consumes, error frames on. In the
-//! loop: `write` (ENOBUFS, a full txqueue, is a dropped frame to count, not
-//! a reason to spin) and `read` until `WouldBlock`, then `ppoll` with a
-//! nanosecond timeout (`read_frame_timeout` would round to milliseconds).
+//! filters for exactly the ids servod consumes, error frames of every
+//! class on (`CAN_RAW_ERR_FILTER` = `CAN_ERR_MASK`), `SO_RXQ_OVFL` on. In
+//! the loop: `write` (ENOBUFS, a full txqueue, is a dropped frame to count,
+//! not a reason to spin) and `recvmsg` until `WouldBlock` (the socketcan
+//! crate's read gives no ancillary data; `SO_RXQ_OVFL`'s drop count comes
+//! as one), then `ppoll` with a nanosecond timeout (`read_frame_timeout`
+//! would round to milliseconds).
 
 use std::os::fd::AsRawFd;
 
@@ -21,6 +24,125 @@ use crate::run::rt_sys::{self, Nanos};
 /// A raw CAN socket bound to one interface.
 pub struct SocketCanBus {
     socket: CanSocket,
+    /// The kernel's count of frames dropped from our receive queue, as the
+    /// last `SO_RXQ_OVFL` message said.
+    rx_dropped: u32,
+    iface: String,
+}
+
+/// `struct can_frame` of `linux/can.h` (`CAN_MTU`, 16 bytes).
+#[repr(C)]
+struct RawCanFrame {
+    can_id: u32,
+    len: u8,
+    pad: u8,
+    res0: u8,
+    len8_dlc: u8,
+    data: [u8; 8],
+}
+
+/// Room for the `SO_RXQ_OVFL` control message (a `u32`), aligned for
+/// `cmsghdr`.
+#[repr(C, align(8))]
+struct ControlBuffer([u8; 64]);
+
+const CAN_EFF_FLAG: u32 = 0x8000_0000;
+const CAN_RTR_FLAG: u32 = 0x4000_0000;
+const CAN_ERR_FLAG: u32 = 0x2000_0000;
+
+/// Turns on `SO_RXQ_OVFL`: each frame read after a drop carries the
+/// socket's drop count.
+fn enable_rx_overflow_count(socket: &CanSocket) -> std::io::Result<()> {
+    let one: libc::c_int = 1;
+    // SAFETY: the fd is an open socket owned by `socket`; the option value
+    // points at a live c_int and its length is that of a c_int.
+    let r = unsafe {
+        libc::setsockopt(
+            socket.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_RXQ_OVFL,
+            (&one as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    if r < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// One `recvmsg` of a classic CAN frame; `dropped` takes the drop count of
+/// an `SO_RXQ_OVFL` message. No allocation.
+fn recv_frame(fd: std::os::fd::RawFd, dropped: &mut u32) -> std::io::Result<RxFrame> {
+    let mut frame = RawCanFrame {
+        can_id: 0,
+        len: 0,
+        pad: 0,
+        res0: 0,
+        len8_dlc: 0,
+        data: [0; 8],
+    };
+    let mut control = ControlBuffer([0; 64]);
+    let mut iov = libc::iovec {
+        iov_base: (&mut frame as *mut RawCanFrame).cast(),
+        iov_len: std::mem::size_of::<RawCanFrame>(),
+    };
+    // SAFETY: an all-zero msghdr is valid (no name, no buffers); the
+    // fields set below point at live locals that outlive the call.
+    let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+    msg.msg_iov = &mut iov;
+    msg.msg_iovlen = 1;
+    msg.msg_control = control.0.as_mut_ptr().cast();
+    msg.msg_controllen = control.0.len() as _;
+    // SAFETY: `msg` describes one iovec over `frame` (its exact size) and
+    // the control buffer (its exact size); the kernel writes within them.
+    let n = unsafe { libc::recvmsg(fd, &mut msg, 0) };
+    if n < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    if (n as usize) < std::mem::size_of::<RawCanFrame>() {
+        return Err(std::io::ErrorKind::InvalidData.into());
+    }
+    // SAFETY: `msg` was filled by recvmsg: CMSG_FIRSTHDR/NXTHDR walk the
+    // control messages within `msg_controllen` of `control`, and the data
+    // read is a u32 only where the message is long enough to hold one.
+    unsafe {
+        let mut cmsg = libc::CMSG_FIRSTHDR(&msg);
+        while !cmsg.is_null() {
+            let header = &*cmsg;
+            let wanted = libc::CMSG_LEN(std::mem::size_of::<u32>() as u32) as usize;
+            if header.cmsg_level == libc::SOL_SOCKET
+                && header.cmsg_type == libc::SO_RXQ_OVFL
+                && header.cmsg_len as usize >= wanted
+            {
+                *dropped = std::ptr::read_unaligned(libc::CMSG_DATA(cmsg).cast::<u32>());
+            }
+            cmsg = libc::CMSG_NXTHDR(&msg, cmsg);
+        }
+    }
+    let id_word = frame.can_id;
+    let kind = if id_word & CAN_ERR_FLAG != 0 {
+        RxKind::Error
+    } else if id_word & (CAN_EFF_FLAG | CAN_RTR_FLAG) != 0 {
+        RxKind::Foreign
+    } else {
+        RxKind::Data
+    };
+    let _ = (frame.pad, frame.res0, frame.len8_dlc);
+    let len = frame.len.min(8);
+    let mut data = [0u8; 8];
+    data[..usize::from(len)].copy_from_slice(&frame.data[..usize::from(len)]);
+    Ok(RxFrame {
+        id: if kind == RxKind::Data {
+            (id_word & 0x7FF) as u16
+        } else {
+            0
+        },
+        id_word,
+        len,
+        data,
+        kind,
+    })
 }
 
 impl SocketCanBus {
@@ -47,10 +169,16 @@ impl SocketCanBus {
         socket
             .set_filters(&filters)
             .context("setting CAN receive filters")?;
+        // CAN_ERR_MASK: every class of linux/can/error.h.
         socket
             .set_error_filter_accept_all()
             .context("enabling CAN error frames")?;
-        Ok(SocketCanBus { socket })
+        enable_rx_overflow_count(&socket).context("enabling SO_RXQ_OVFL on the CAN socket")?;
+        Ok(SocketCanBus {
+            socket,
+            rx_dropped: 0,
+            iface: iface.to_owned(),
+        })
     }
 
     /// A socket that receives everything (for injected-frame counting and
@@ -59,7 +187,12 @@ impl SocketCanBus {
         let socket = open_raw(iface)?;
         socket.set_nonblocking(true)?;
         socket.set_error_filter_accept_all()?;
-        Ok(SocketCanBus { socket })
+        enable_rx_overflow_count(&socket)?;
+        Ok(SocketCanBus {
+            socket,
+            rx_dropped: 0,
+            iface: iface.to_owned(),
+        })
     }
 }
 
@@ -126,14 +259,15 @@ impl Bus for SocketCanBus {
 
     fn recv_until(&mut self, deadline_ns: Nanos) -> Option<RxFrame> {
         loop {
-            match self.socket.read_frame() {
-                Ok(frame) => return Some(convert(&frame)),
+            match recv_frame(self.socket.as_raw_fd(), &mut self.rx_dropped) {
+                Ok(frame) => return Some(frame),
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
                     if !rt_sys::wait_readable(self.socket.as_raw_fd(), deadline_ns) {
                         return None;
                     }
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) if e.kind() == std::io::ErrorKind::InvalidData => continue,
                 Err(_) => {
                     // A read error other than "nothing there" (e.g. the
                     // interface went down): wait out the window, the
@@ -144,25 +278,12 @@ impl Bus for SocketCanBus {
             }
         }
     }
-}
 
-fn convert(frame: &CanFrame) -> RxFrame {
-    let mut data = [0u8; 8];
-    let bytes = frame.data();
-    let n = bytes.len().min(8);
-    data[..n].copy_from_slice(&bytes[..n]);
-    let (id, kind) = match frame {
-        CanFrame::Error(_) => (0, RxKind::Error),
-        CanFrame::Remote(_) => (0, RxKind::Foreign),
-        CanFrame::Data(_) => match frame.id() {
-            socketcan::Id::Standard(s) => (s.as_raw(), RxKind::Data),
-            socketcan::Id::Extended(_) => (0, RxKind::Foreign),
-        },
-    };
-    RxFrame {
-        id,
-        len: n as u8,
-        data,
-        kind,
+    fn rx_dropped(&self) -> u32 {
+        self.rx_dropped
+    }
+
+    fn iface(&self) -> &str {
+        &self.iface
     }
 }

@@ -6,6 +6,7 @@ use std::sync::atomic::Ordering;
 use firmware_model::control::schedule::Schedule;
 use serde::Serialize;
 
+use crate::run::bus_watch::BusHealthSummary;
 use crate::run::counters::CounterSnapshot;
 use crate::run::rt::Shared;
 use crate::run::supervise::state_name;
@@ -55,11 +56,19 @@ pub struct Summary {
     pub closed_loop_time_constant_s: f64,
     /// Every counter, by name.
     pub counters: CounterSnapshot,
+    /// The bus's health: state, the policy's fault, a count per class of
+    /// the policy table (docs/reliability.md).
+    pub bus_health: BusHealthSummary,
 }
 
 impl Summary {
     /// The summary of a stopped loop with its last `schedule`.
-    pub fn collect(shared: &Shared, telemetry: &Telemetry, schedule: &Schedule) -> Summary {
+    pub fn collect(
+        shared: &Shared,
+        telemetry: &Telemetry,
+        schedule: &Schedule,
+        bus_health: BusHealthSummary,
+    ) -> Summary {
         let counters = shared.counters.snapshot();
         Summary {
             final_state: state_name(shared.state.load(Ordering::Relaxed)).into(),
@@ -81,6 +90,7 @@ impl Summary {
             dither_m_omega: schedule.m_omega,
             closed_loop_time_constant_s: schedule.closed_loop_time_constant_s,
             counters,
+            bus_health,
         }
     }
 
@@ -120,6 +130,25 @@ impl Summary {
             l.receive_latency_us.max
         );
         line!("  SCHED_FIFO / mlockall  {} / {}", l.sched_fifo, l.mlockall);
+        let b = &self.bus_health;
+        let seen: Vec<String> = b
+            .counts
+            .iter()
+            .filter(|(_, n)| **n > 0)
+            .map(|(class, n)| format!("{class} {n}"))
+            .collect();
+        line!(
+            "  CAN bus                {}{}; {}",
+            b.state,
+            b.fault
+                .as_ref()
+                .map_or(String::new(), |f| format!(" (fault: {f})")),
+            if seen.is_empty() {
+                "no error frames, no drops".to_string()
+            } else {
+                seen.join(", ")
+            }
+        );
         line!(
             "  tracking error         rms {:.3} mm, max {:.3} mm over {} active cycles",
             self.tracking.rms_m * 1e3,

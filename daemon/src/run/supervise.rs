@@ -20,6 +20,7 @@ use tokio::signal::unix::{signal, Signal, SignalKind};
 use tracing::{error, info, warn};
 
 use crate::run::bus::Bus;
+use crate::run::bus_watch::{self, BusReporter, BusWatch};
 use crate::run::config::{self, Loaded};
 use crate::run::reference_arg::{Limits, Reach, ReferenceSpec};
 use crate::run::rt::{self, Reconfigure, RtSettings, Shared, TimedRecord};
@@ -62,6 +63,9 @@ pub fn supervise<B: Bus + Send + 'static>(
         reference,
     } = prepared;
     let reach = reference.reach();
+    let nodes = [loaded.config.nodes.valve(), loaded.config.nodes.sensor()];
+    let (reporter, watch) = bus_watch::channel(loaded.config.can.policy(), &nodes);
+    let watch = watch.on(bus.iface(), loaded.config.canopen.manage);
     let rt = spawn_loop(
         bus,
         controller_for(&loaded, schedule, &reference),
@@ -69,9 +73,11 @@ pub fn supervise<B: Bus + Send + 'static>(
         settings,
         shared.clone(),
         records_tx,
+        reporter,
         reconfigure_rx,
     )?;
     let mut supervisor = Supervisor {
+        bus: watch,
         running: Running {
             control: loaded.config.control,
             schedule,
@@ -110,6 +116,7 @@ fn controller_for(loaded: &Loaded, schedule: Schedule, reference: &ReferenceSpec
     Controller::new(loaded.config.nodes, loaded.config.control, schedule, source)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn spawn_loop<B: Bus + Send + 'static>(
     mut bus: B,
     mut controller: Controller,
@@ -117,6 +124,7 @@ fn spawn_loop<B: Bus + Send + 'static>(
     settings: RtSettings,
     shared: Arc<Shared>,
     mut records: rtrb::Producer<TimedRecord>,
+    mut reporter: BusReporter,
     mut reconfigure: rtrb::Consumer<Reconfigure>,
 ) -> Result<JoinHandle<()>> {
     let trajectory = match reference {
@@ -133,6 +141,7 @@ fn spawn_loop<B: Bus + Send + 'static>(
                 &settings,
                 &shared,
                 &mut records,
+                &mut reporter,
                 &mut reconfigure,
                 trajectory.as_ref(),
             );
@@ -200,6 +209,8 @@ struct Running {
 }
 
 struct Supervisor {
+    /// The error frames and receive drops, classified.
+    bus: BusWatch,
     loaded: Loaded,
     /// How far the running reference goes, for reloads to check.
     reach: Reach,
@@ -238,7 +249,9 @@ impl Supervisor {
             Event::LogCounters => self.log_counters(),
             Event::Reset => {
                 info!("SIGUSR2: operator reset of the fault");
-                self.shared.reset.store(true, Ordering::Relaxed);
+                if self.bus.operator_reset() {
+                    self.shared.reset.store(true, Ordering::Relaxed);
+                }
             }
             Event::Tick => {}
         }
@@ -251,6 +264,10 @@ impl Supervisor {
             report_realtime(&self.shared, &self.settings);
         }
         self.drain_records()?;
+        self.bus.drain(&self.shared);
+        if let Some(why) = self.bus.refusal() {
+            anyhow::bail!("{why}; the loop does not start");
+        }
         self.systemd
             .watchdog(self.shared.heartbeat.load(Ordering::Acquire));
         self.reschedule_on_supply_drift();
@@ -358,12 +375,13 @@ impl Supervisor {
     fn publish_status(&self) {
         let counters = self.shared.counters.snapshot();
         self.systemd.status(&format!(
-            "{}; {} cycles, wake-up p99 {:.0} us, {} overruns, gain {:.3} A/m",
+            "{}; {} cycles, wake-up p99 {:.0} us, {} overruns, gain {:.3} A/m; CAN {}",
             state_name(self.shared.state.load(Ordering::Relaxed)),
             counters.cycles,
             self.telemetry.wakeup().p99,
             counters.overruns,
-            self.running.schedule.gain_a_per_m
+            self.running.schedule.gain_a_per_m,
+            self.bus.state()
         ));
     }
 
@@ -384,10 +402,12 @@ impl Supervisor {
     fn finish(mut self) -> Result<Summary> {
         self.telemetry.drain(|_, _, _| {})?;
         self.telemetry.flush()?;
+        self.bus.drain(&self.shared);
         Ok(Summary::collect(
             &self.shared,
             &self.telemetry,
             &self.running.schedule,
+            self.bus.summary(),
         ))
     }
 }

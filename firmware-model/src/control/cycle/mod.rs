@@ -60,6 +60,7 @@ pub struct Controller {
     shutdown: bool,
     reset: bool,
     node_fault: Option<EmcyCode>,
+    announced: Option<EmcyCode>,
     nodes_pending: bool,
     counters: Counters,
     last_encode_error: Option<EmitError>,
@@ -100,6 +101,7 @@ impl Controller {
             shutdown: false,
             reset: false,
             node_fault: None,
+            announced: None,
             nodes_pending: false,
             counters: Counters {
                 schedules: 1,
@@ -345,7 +347,9 @@ impl Controller {
             }
         };
         push(self.emit_command(decision.control_word, current_a));
-        if let Some(code) = decision.emcy {
+        // The fault's own EMCY first; an announced one waits a cycle then.
+        let emcy = decision.emcy.or_else(|| self.announced.take());
+        if let Some(code) = emcy {
             let register = if code == EmcyCode::NO_ERROR {
                 ErrorRegister(0)
             } else {
@@ -465,6 +469,14 @@ impl Controller {
     /// NMT master, off the real-time path.
     pub fn node_fault(&mut self, code: EmcyCode) {
         self.node_fault = Some(code);
+    }
+
+    /// Sends the controller's EMCY `code` without a fault (the bus's
+    /// health: error passive 0x8120, recovered from bus off 0x8140), at the
+    /// end of this cycle, or of the next when a fault's EMCY goes first.
+    /// A second one before it went out replaces it.
+    pub fn announce(&mut self, code: EmcyCode) {
+        self.announced = Some(code);
     }
 
     /// Whether a CANopen node waits for (re-)configuration by the NMT

@@ -123,3 +123,35 @@ fn due_at_each_multiple_and_once_after_a_gap() {
         assert_eq!(due(tick, &mut next, 4), want, "tick {tick}");
     }
 }
+
+/// The EMCY frames of a cycle's output, by code.
+fn emcy_codes(out: &CycleOutput) -> [Option<u16>; 4] {
+    let codec = Codec::new(NodeIds::DEFAULT);
+    out.frames
+        .map(|f| match f.map(|f| codec.parse(f.id(), f.data())) {
+            Some(Ok(Message::Emcy(e))) => Some(e.error_code.0),
+            _ => None,
+        })
+}
+
+#[test]
+fn an_announced_emcy_goes_out_once_without_a_fault_and_after_a_faults_own() {
+    let mut c = controller(100.0, 100.0);
+    let _ = cycle(&mut c, 0);
+    c.announce(EmcyCode(0x8120));
+    let out = cycle(&mut c, 1);
+    assert_eq!(out.state, State::Ready);
+    assert_eq!(emcy_codes(&out).iter().flatten().count(), 1);
+    assert!(emcy_codes(&out).contains(&Some(0x8120)));
+    assert_eq!(emcy_codes(&cycle(&mut c, 2)), [None; 4]);
+    // A fault in the same cycle: its EMCY first, the announced one next.
+    c.node_fault(EmcyCode(0x8100));
+    c.announce(EmcyCode(0x8140));
+    let out = cycle(&mut c, 3);
+    assert_eq!(out.state, State::Fault);
+    assert!(emcy_codes(&out).contains(&Some(0x8100)));
+    assert!(!emcy_codes(&out).contains(&Some(0x8140)));
+    let out = cycle(&mut c, 4);
+    assert_eq!(out.state, State::Fault);
+    assert!(emcy_codes(&out).contains(&Some(0x8140)));
+}
