@@ -173,10 +173,14 @@ fn firmware_model_never_allocates() {
         "HashMap",
     ];
     let root = workspace_root();
+    let std_only = std_only_modules(&root);
     let mut failures = Vec::new();
     for (path, text) in rust_files(&root, "firmware-model/src") {
-        for (n, line) in code_lines(&text, &["test", "feature = \"toml\""]) {
-            if let Some(word) = HEAP.iter().find(|w| line.contains(*w)) {
+        if std_only.iter().any(|m| path.starts_with(m.as_str())) {
+            continue;
+        }
+        for (n, line) in code_lines(&text, &["test", "feature = \"toml\"", "feature = \"std\""]) {
+            if let Some(word) = HEAP.iter().find(|w| contains_word(line, w)) {
                 failures.push(format!("{path}:{n}: `{word}` in `{}`", line.trim()));
             }
         }
@@ -185,6 +189,46 @@ fn firmware_model_never_allocates() {
         "firmware-model names a heap type outside tests and the toml feature",
         &failures,
     );
+}
+
+/// Whether `line` has `word` where it starts a token (`String` in
+/// `String::new()`, not in `VisibleString`).
+fn contains_word(line: &str, word: &str) -> bool {
+    line.match_indices(word).any(|(i, _)| {
+        i == 0 || {
+            let before = line.as_bytes()[i - 1];
+            !(before.is_ascii_alphanumeric() || before == b'_')
+        }
+    })
+}
+
+/// The files and folders of modules that a `mod.rs`/`lib.rs` declares
+/// under `#[cfg(feature = "std")]` or `"toml"`: the std-only layer (EDS
+/// writer, TOML parsing), where allocating is allowed.
+fn std_only_modules(root: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    for (path, text) in rust_files(root, "firmware-model/src") {
+        let Some(dir) = path
+            .strip_suffix("mod.rs")
+            .or_else(|| path.strip_suffix("lib.rs"))
+        else {
+            continue;
+        };
+        let lines: Vec<&str> = text.lines().map(str::trim).collect();
+        for pair in lines.windows(2) {
+            let gated = pair[0].starts_with("#[cfg(feature = \"std\")]")
+                || pair[0].starts_with("#[cfg(feature = \"toml\")]");
+            let name = pair[1]
+                .strip_prefix("pub mod ")
+                .or_else(|| pair[1].strip_prefix("mod "))
+                .and_then(|rest| rest.strip_suffix(';'));
+            if let (true, Some(name)) = (gated, name) {
+                out.push(format!("{dir}{name}.rs"));
+                out.push(format!("{dir}{name}/"));
+            }
+        }
+    }
+    out
 }
 
 /// The range bounds of the DBC that are specific enough to recognise when
@@ -208,7 +252,10 @@ fn dbc_bounds(root: &Path) -> Vec<f64> {
                 .chars()
                 .filter(char::is_ascii_digit)
                 .count();
-            let specific = significant >= 4 && v.abs() != 65_535.0;
+            // Raw integer maxima (2^n − 1: 255, 65535, 2^40 − 1) are the
+            // width of a field, not a scaled range.
+            let all_ones = v.fract() == 0.0 && v > 0.0 && ((v + 1.0).log2().fract() == 0.0);
+            let specific = significant >= 4 && !all_ones;
             if specific && v != 0.0 && !bounds.contains(&v.abs()) {
                 bounds.push(v.abs());
             }
@@ -400,4 +447,11 @@ fn the_scanner_reads_what_it_checks() {
         .map(|(n, _)| *n)
         .collect();
     assert_eq!(kept, vec![3]);
+    assert!(contains_word("let s = String::new();", "String"));
+    assert!(!contains_word("DataType::VisibleString", "String"));
+    let gated = std_only_modules(&workspace_root());
+    assert!(
+        gated.iter().any(|m| m.ends_with("canopen/eds.rs")),
+        "the std-only EDS writer is recognised: {gated:?}"
+    );
 }
