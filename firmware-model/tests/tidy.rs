@@ -31,7 +31,11 @@ const MATHS_ALLOWED: &[(&str, &str)] = &[
     ),
     (
         "daemon/src/analyze/plot.rs",
-        "tick positions of a logarithmic axis",
+        "log-spaced sample points of the figures' abscissae",
+    ),
+    (
+        "daemon/src/figure.rs",
+        "axis transforms and tick positions of the figures (presentation)",
     ),
     (
         "daemon/src/run/telemetry.rs",
@@ -202,22 +206,30 @@ fn contains_word(line: &str, word: &str) -> bool {
     })
 }
 
-/// The files and folders of modules that a `mod.rs`/`lib.rs` declares
-/// under `#[cfg(feature = "std")]` or `"toml"`: the std-only layer (EDS
-/// writer, TOML parsing), where allocating is allowed.
+/// The files and folders of modules that a source file declares
+/// under `#[cfg(feature = "std")]`, `"toml"` or `#[cfg(test)]`: the
+/// std-only layer (the EDS writer) and test modules in files of their own,
+/// where allocating is allowed.
 fn std_only_modules(root: &Path) -> Vec<String> {
     let mut out = Vec::new();
     for (path, text) in rust_files(root, "firmware-model/src") {
-        let Some(dir) = path
+        // Where the file's child modules live: beside a `mod.rs`/`lib.rs`,
+        // in the folder named after any other file.
+        let dir = match path
             .strip_suffix("mod.rs")
             .or_else(|| path.strip_suffix("lib.rs"))
-        else {
-            continue;
+        {
+            Some(dir) => dir.to_string(),
+            None => match path.strip_suffix(".rs") {
+                Some(stem) => format!("{stem}/"),
+                None => continue,
+            },
         };
         let lines: Vec<&str> = text.lines().map(str::trim).collect();
         for pair in lines.windows(2) {
             let gated = pair[0].starts_with("#[cfg(feature = \"std\")]")
-                || pair[0].starts_with("#[cfg(feature = \"toml\")]");
+                || pair[0].starts_with("#[cfg(feature = \"toml\")]")
+                || pair[0].starts_with("#[cfg(test)]");
             let name = pair[1]
                 .strip_prefix("pub mod ")
                 .or_else(|| pair[1].strip_prefix("mod "))
