@@ -34,8 +34,12 @@ const MATHS_ALLOWED: &[(&str, &str)] = &[
         "log-spaced sample points of the figures' abscissae",
     ),
     (
-        "daemon/src/figure.rs",
+        "daemon/src/figure/axis.rs",
         "axis transforms and tick positions of the figures (presentation)",
+    ),
+    (
+        "daemon/src/figure/stroke.rs",
+        "dash lengths along a drawn line (presentation)",
     ),
     (
         "daemon/src/run/telemetry.rs",

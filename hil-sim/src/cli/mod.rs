@@ -5,10 +5,14 @@ use std::path::PathBuf;
 
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 use firmware_model::plant::Fidelity;
-use firmware_model::readable::Readable;
 use hil_sim::fault_config::{
     Babble, ErrorFrameKind, ErrorInjection, FaultConfig, HeartbeatSilence, SilentNodes,
 };
+
+mod values;
+
+use values::*;
+pub use values::{shown, MAX_DURATION_S, MAX_SYNC_PERIOD_US, MAX_WAIT_MS};
 
 const ABOUT: &str = "The two-stage servo valve and actuator of Sawamura & Hanafusa's Fig. 11 \
 as CANopen nodes on SocketCAN, for hardware-in-the-loop tests of a controller";
@@ -435,181 +439,6 @@ impl From<SilentNodesArg> for SilentNodes {
             SilentNodesArg::Valve => SilentNodes::Valve,
             SilentNodesArg::All => SilentNodes::All,
         }
-    }
-}
-
-fn parse_error_frame_kind(text: &str) -> Result<ErrorFrameKind, String> {
-    ErrorFrameKind::from_name(text).ok_or_else(|| {
-        let names: Vec<&str> = ErrorFrameKind::ALL.iter().map(|k| k.name()).collect();
-        format!("unknown error class `{text}` (one of {})", names.join(", "))
-    })
-}
-
-fn parse_error_injection(text: &str) -> Result<ErrorInjection, String> {
-    text.parse()
-}
-
-fn parse_heartbeat_silence(text: &str) -> Result<HeartbeatSilence, String> {
-    let (node, at) = text
-        .split_once('@')
-        .ok_or_else(|| format!("`{text}`: expected NODE@S, e.g. sensor@2.5"))?;
-    let node = match node {
-        "sensor" => SilentNodes::Sensor,
-        "valve" => SilentNodes::Valve,
-        "all" => SilentNodes::All,
-        _ => {
-            return Err(format!(
-                "`{text}`: the node `{node}` is none of sensor, valve, all"
-            ))
-        }
-    };
-    let at_s = non_negative(at).map_err(|e| format!("`{text}`: {e}"))?;
-    Ok(HeartbeatSilence { at_s, node })
-}
-
-fn parse_babble(text: &str) -> Result<Babble, String> {
-    let (load, rest) = text
-        .split_once('@')
-        .ok_or_else(|| format!("`{text}`: expected LOAD@S[:D], e.g. 0.5@1:0.5"))?;
-    let (at, duration) = match rest.split_once(':') {
-        Some((a, d)) => (a, Some(d)),
-        None => (rest, None),
-    };
-    let bus_load = fraction(load).map_err(|e| format!("`{text}`: the load: {e}"))?;
-    if bus_load == 0.0 {
-        return Err(format!("`{text}`: the load must be > 0"));
-    }
-    let at_s = non_negative(at).map_err(|e| format!("`{text}`: the start: {e}"))?;
-    let mut b = Babble {
-        at_s,
-        bus_load,
-        ..Babble::default()
-    };
-    if let Some(d) = duration {
-        b.duration_s = positive(d).map_err(|e| format!("`{text}`: the duration: {e}"))?;
-        if b.duration_s > Babble::MAX_DURATION_S {
-            return Err(format!(
-                "`{text}`: the duration must be at most {} s",
-                Babble::MAX_DURATION_S
-            ));
-        }
-    }
-    Ok(b)
-}
-
-fn parse_babble_id(text: &str) -> Result<u16, String> {
-    let value = match text.strip_prefix("0x").or_else(|| text.strip_prefix("0X")) {
-        Some(hex) => u16::from_str_radix(hex, 16).ok(),
-        None => text.parse().ok(),
-    };
-    value
-        .filter(|id| *id <= 0x7FF)
-        .ok_or_else(|| format!("`{text}` is no 11-bit CAN id (0..=0x7ff, decimal or 0x hex)"))
-}
-
-/// The longest SYNC period, µs (1 s; a servo loop is far faster).
-pub const MAX_SYNC_PERIOD_US: u64 = 1_000_000;
-/// The longest receive timeout or feedback delay, ms (one hour).
-pub const MAX_WAIT_MS: f64 = hil_sim::fault_config::FaultConfig::MAX_DELAY_S * 1e3;
-/// The longest `--duration-s` (about 32 years; leave it out to run until
-/// a signal).
-pub const MAX_DURATION_S: f64 = 1e9;
-
-/// `text` as a finite number, or a message that says what was typed.
-fn number(text: &str) -> Result<f64, String> {
-    match text.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        Ok(_) => Err("must be a finite number".into()),
-        Err(_) => Err("not a number".into()),
-    }
-}
-
-/// A clap value parser: a finite number > 0.
-fn positive(text: &str) -> Result<f64, String> {
-    let v = number(text)?;
-    if v > 0.0 {
-        Ok(v)
-    } else {
-        Err("must be > 0".into())
-    }
-}
-
-/// A clap value parser: a finite number ≥ 0.
-fn non_negative(text: &str) -> Result<f64, String> {
-    let v = number(text)?;
-    if v >= 0.0 {
-        Ok(v)
-    } else {
-        Err("must be >= 0".into())
-    }
-}
-
-/// A clap value parser: a fraction, 0..=1.
-fn fraction(text: &str) -> Result<f64, String> {
-    let v = number(text)?;
-    if (0.0..=1.0).contains(&v) {
-        Ok(v)
-    } else {
-        Err("must be a fraction, 0..=1".into())
-    }
-}
-
-/// A clap value parser: a finite number in (0, `max`].
-fn positive_up_to(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
-    move |text| {
-        let v = positive(text)?;
-        if v <= max {
-            Ok(v)
-        } else {
-            Err(format!("must be at most {max:e}"))
-        }
-    }
-}
-
-/// A clap value parser: a finite number in [0, `max`].
-fn non_negative_up_to(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
-    move |text| {
-        let v = non_negative(text)?;
-        if v <= max {
-            Ok(v)
-        } else {
-            Err(format!("must be at most {max:e}"))
-        }
-    }
-}
-
-/// A clap value parser: a whole number in `lo..=hi` (which fits `T`).
-fn whole_in<T: TryFrom<u64>>(
-    lo: u64,
-    hi: u64,
-) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync {
-    move |text| {
-        text.trim()
-            .parse::<u64>()
-            .ok()
-            .filter(|v| (lo..=hi).contains(v))
-            .and_then(|v| T::try_from(v).ok())
-            .ok_or_else(|| format!("must be a whole number in {lo}..={hi}"))
-    }
-}
-
-/// A number in a message (see [`Readable`]).
-pub fn shown(value: f64) -> String {
-    Readable(value).to_string()
-}
-
-/// A CANopen node id: decimal or `0x` hex, 1..=127.
-fn parse_node_id(text: &str) -> Result<u8, String> {
-    let t = text.trim();
-    let parsed = match t.strip_prefix("0x").or_else(|| t.strip_prefix("0X")) {
-        Some(hex) => u8::from_str_radix(hex, 16),
-        None => t.parse::<u8>(),
-    };
-    match parsed {
-        Ok(id @ 1..=127) => Ok(id),
-        _ => Err(format!(
-            "`{text}` is not a CANopen node id (1..=127, decimal or 0x hex)"
-        )),
     }
 }
 
