@@ -989,6 +989,12 @@ SCENARIOS = {
     "replay": sc_replay,
 }
 
+# The bus and node health scenarios (docs/reliability.md).
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import evaluate_bus  # noqa: E402
+
+evaluate_bus.register(globals())
+
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)

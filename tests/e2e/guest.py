@@ -76,7 +76,8 @@ class Scenario:
 
     def start_dump(self):
         before = raw_receivers()
-        self.dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=open(self.path("log"), "w"),
+        # Every frame and every error frame (error mask all classes).
+        self.dump = subprocess.Popen(["candump", "-L", "vcan0,0:0,#FFFFFFFF"], stdout=open(self.path("log"), "w"),
                                      stderr=open(self.path("candump.err"), "w"))
         # Record nothing until candump's socket is bound (tests/vm/README.md).
         if not wait_for(lambda: raw_receivers() > before):
@@ -317,6 +318,13 @@ def sc_replay(s):
     write(s.path("canplayer.rc"), rc)
     s.ev("canplayer done")
     s.stop_dump()
+
+
+# The bus and node health scenarios (docs/reliability.md).
+sys.path.insert(0, E2E)
+import guest_bus  # noqa: E402
+
+ALL += guest_bus.register(globals())
 
 
 def main():
