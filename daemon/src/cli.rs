@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
-use crate::{analyze, bench, canopen, check_config, design, plot_record, run};
+use crate::{analyze, bench, canopen, check_config, control, design, plot_record, run};
 
 /// Electro-hydraulic servo control over CAN, after Sawamura & Hanafusa (1961).
 #[derive(Debug, Parser)]
@@ -26,6 +26,9 @@ enum Command {
     /// SIGHUP reloads the config; SIGUSR1 logs the counters; SIGUSR2 resets
     /// a fault.
     Run(run::RunArgs),
+    /// Talk to a running `servod run` over its control socket: status,
+    /// reset a fault, hold, a new reference, start or stop a record.
+    Ctl(control::client::Args),
     /// Validate a configuration and print what servod derives from it
     /// (K_q, K_v, T_v, m Omega, gains, bus load).
     CheckConfig(check_config::Args),
@@ -53,6 +56,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Analyze(args) => analyze::run(args),
         Command::Run(args) => run::run(args),
+        Command::Ctl(args) => control::client::run(args),
         Command::CheckConfig(args) => check_config::run(args),
         Command::Bench(args) => {
             crate::logging::init(false);

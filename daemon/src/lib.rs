@@ -9,6 +9,7 @@ mod bench;
 mod canopen;
 mod check_config;
 pub mod cli;
+pub mod control;
 mod design;
 mod figure;
 mod logging;

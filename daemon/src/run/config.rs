@@ -110,6 +110,16 @@ pub struct ServodConfig {
     pub control: ControlConfig,
     /// The NMT master (boot, configuration, heartbeats of the nodes).
     pub canopen: crate::canopen::config::CanopenConfig,
+    /// The control socket.
+    pub control_socket: ControlSocketConfig,
+}
+
+/// The `[control_socket]` table.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlSocketConfig {
+    /// Where to serve it (`--control-socket` overrides); none: no socket.
+    pub path: Option<PathBuf>,
 }
 
 /// Configuration and rig, validated.
@@ -149,6 +159,14 @@ impl ServodConfig {
             check_cpu("`realtime.cpu`", cpu)?;
         }
         check_iface_name(&self.can.iface).context("`can.iface`")?;
+        if self
+            .control_socket
+            .path
+            .as_ref()
+            .is_some_and(|p| p.as_os_str().is_empty())
+        {
+            bail!("`control_socket.path` is empty: leave the key out for no socket");
+        }
         let bitrate = self.can.bitrate_bps;
         if !(MIN_BITRATE_BPS..=MAX_BITRATE_BPS).contains(&bitrate) {
             bail!(

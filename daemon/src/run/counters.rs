@@ -9,7 +9,7 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use firmware_model::control::cycle::Counters;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Counters the bus adds to the controller's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -40,7 +40,7 @@ macro_rules! counters {
         }
 
         /// A copy of every counter.
-        #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
         pub struct CounterSnapshot {
             $($(#[$cdoc])* pub $c: u64,)*
             $($(#[$bdoc])* pub $b: u64,)*

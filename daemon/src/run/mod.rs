@@ -24,7 +24,7 @@ pub mod telemetry;
 pub mod trajectory;
 
 pub use summary::{LoopFigures, Summary};
-pub use supervise::supervise;
+pub use supervise::{supervise, Operator};
 
 use std::path::PathBuf;
 
@@ -76,6 +76,21 @@ pub struct RunArgs {
     /// Logs to journald instead of stderr (falls back to stderr).
     #[arg(long)]
     pub journald: bool,
+    /// Serve the control socket (JSON lines, see `servod ctl`) at this
+    /// path, mode 0660; overrides the config's `control_socket.path`. The
+    /// systemd unit uses /run/servod/control.sock.
+    #[arg(long, value_name = "PATH")]
+    pub control_socket: Option<PathBuf>,
+    /// Directory for the control socket's `record start` files (default:
+    /// $STATE_DIRECTORY, which systemd's StateDirectory= sets; without
+    /// either, `record start` is refused).
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// Close the loop over an in-process loopback to hil-sim's simulated
+    /// valve and sensor node instead of CAN: servod, its control socket
+    /// and its tools on a machine without a bus. No NMT master.
+    #[arg(long, conflicts_with = "iface")]
+    pub loopback: bool,
 }
 
 /// The schedule for `loaded` at `supply_pressure_pa` (measured) or nominal.
@@ -130,6 +145,8 @@ pub struct Prepared {
     pub schedule: Schedule,
     /// The reference.
     pub reference: ReferenceSpec,
+    /// The reference as given.
+    pub reference_text: String,
 }
 
 /// Loads, validates, schedules.
@@ -142,11 +159,13 @@ pub fn prepare(
     check_bus_load(&loaded)?;
     let schedule = schedule_for(&loaded.rig, &loaded.config.control, None)?;
     let limits = Limits::of(&loaded.config.control, &loaded.rig);
+    let reference_text = reference;
     let reference = reference_arg::parse(reference, &limits)?;
     Ok(Prepared {
         loaded,
         schedule,
         reference,
+        reference_text: reference_text.trim().to_string(),
     })
 }
 
@@ -217,27 +236,58 @@ pub fn run(args: RunArgs) -> Result<()> {
         max_cycles: None,
     };
     check_outputs(&args, &prepared.loaded)?;
+    let operator = Operator {
+        control_socket: args
+            .control_socket
+            .clone()
+            .or_else(|| c.control_socket.path.clone()),
+        state_dir: state_dir(args.state_dir.as_deref())?,
+        bus_name: if args.loopback {
+            "loopback".into()
+        } else {
+            iface.clone()
+        },
+    };
     log_schedule("start", &prepared.schedule);
-    // The nodes booted, checked, configured and started before the first SYNC.
-    let mut master = crate::canopen::master::Master::boot(&iface, &c.canopen, &c.nodes)?;
-    let bus = socketcan_bus::SocketCanBus::open(&iface, &c.nodes)?;
-    info!(iface, loop_hz = c.control.loop_hz, reference = %args.reference, "servod running");
     let shared = std::sync::Arc::new(rt::Shared::default());
-    if let Some(m) = &mut master {
-        m.watch(shared.clone())?;
-    }
-    let summary = supervise(
-        shared,
-        prepared,
-        bus,
-        settings,
-        args.record.as_deref(),
-        args.duration_s,
-    );
-    if let Some(m) = master {
-        m.finish()?;
-    }
-    let summary = summary?;
+    let record = args.record.as_deref();
+    let summary = if args.loopback {
+        let (bus, rig) =
+            loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s())?;
+        info!(loop_hz = c.control.loop_hz, reference = %args.reference, "servod running on the loopback to the simulated rig");
+        let summary = supervise(
+            shared,
+            prepared,
+            bus,
+            settings,
+            record,
+            args.duration_s,
+            operator,
+        );
+        drop(rig);
+        summary?
+    } else {
+        // The nodes booted, checked, configured and started before the first SYNC.
+        let mut master = crate::canopen::master::Master::boot(&iface, &c.canopen, &c.nodes)?;
+        let bus = socketcan_bus::SocketCanBus::open(&iface, &c.nodes)?;
+        info!(iface, loop_hz = c.control.loop_hz, reference = %args.reference, "servod running");
+        if let Some(m) = &mut master {
+            m.watch(shared.clone())?;
+        }
+        let summary = supervise(
+            shared,
+            prepared,
+            bus,
+            settings,
+            record,
+            args.duration_s,
+            operator,
+        );
+        if let Some(m) = master {
+            m.finish()?;
+        }
+        summary?
+    };
     summary.print();
     if let Some(p) = &args.summary_json {
         std::fs::write(p, serde_json::to_string_pretty(&summary)?)
@@ -247,4 +297,32 @@ pub fn run(args: RunArgs) -> Result<()> {
         warn!("servod stopped in fault {:#06x}", summary.fault_code);
     }
     Ok(())
+}
+
+/// Where the control socket's `record start` writes: `--state-dir`, else
+/// the first of systemd's `$STATE_DIRECTORY` (StateDirectory=); it must be
+/// a directory.
+fn state_dir(flag: Option<&std::path::Path>) -> Result<Option<PathBuf>> {
+    let (dir, from) = match flag {
+        Some(d) => (d.to_path_buf(), "--state-dir"),
+        None => match std::env::var_os("STATE_DIRECTORY") {
+            Some(v) if !v.is_empty() => {
+                let first = v
+                    .to_string_lossy()
+                    .split(':')
+                    .next()
+                    .unwrap_or_default()
+                    .to_string();
+                (PathBuf::from(first), "$STATE_DIRECTORY")
+            }
+            _ => return Ok(None),
+        },
+    };
+    if !dir.is_dir() {
+        bail!(
+            "{from} {}: not a directory (the control socket's records go there)",
+            dir.display()
+        );
+    }
+    Ok(Some(dir))
 }

@@ -100,6 +100,37 @@ impl Reach {
 }
 
 impl ReferenceSpec {
+    /// The lowest and highest offsets from the position at activation, m
+    /// (ramps aside; `bus`: none, its setpoints are absolute).
+    pub fn offset_range_m(&self) -> (f64, f64) {
+        match self {
+            ReferenceSpec::Program(r) => offset_range_m(r.parts()),
+            ReferenceSpec::Bus => (0.0, 0.0),
+            ReferenceSpec::Trajectory(t) => t.points().iter().fold((0.0, 0.0), |(lo, hi), p| {
+                (f64::min(lo, p.1), f64::max(hi, p.1))
+            }),
+        }
+    }
+
+    /// Refuses a reference that, started from `position_m` (the control
+    /// socket's references start from the measured position), would take
+    /// the actuator beyond ± `control.position_limit_m` (ramps aside).
+    pub fn check_from(&self, position_m: f64, limits: &Limits) -> Result<()> {
+        let (lowest, highest) = self.offset_range_m();
+        for end in [position_m + lowest, position_m + highest] {
+            if end.abs() > limits.position_limit_m {
+                bail!(
+                    "from the measured position {:.6} m it would reach {:.6} m, beyond \
+                     control.position_limit_m = {} m (a position fault)",
+                    position_m,
+                    end,
+                    limits.position_limit_m
+                );
+            }
+        }
+        Ok(())
+    }
+
     /// How far and how fast this reference goes (`bus`: nowhere; the
     /// setpoints are checked as they arrive).
     pub fn reach(&self) -> Reach {
@@ -253,11 +284,11 @@ fn parse_part(part: &str, limits: &Limits) -> Result<Basic> {
     })
 }
 
-/// The farthest the parts can take the position from where the loop
-/// became active, m (ramps aside): the steps' running sum at its largest
-/// (exact), plus every oscillating part's amplitude (a bound: they may
-/// not peak together).
-fn peak_offset_m(parts: &[Basic]) -> f64 {
+/// The lowest and highest offsets the parts can take the position to from
+/// where the loop became active, m (ramps aside): the steps' running sum
+/// at its extremes (exact), widened by every oscillating part's amplitude
+/// (a bound: they may not peak together). The range holds 0.
+fn offset_range_m(parts: &[Basic]) -> (f64, f64) {
     let mut steps: Vec<(f64, f64)> = parts
         .iter()
         .filter_map(|p| match *p {
@@ -267,12 +298,13 @@ fn peak_offset_m(parts: &[Basic]) -> f64 {
         .collect();
     steps.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut sum = 0.0f64;
-    let mut peak = 0.0f64;
+    let (mut lowest, mut highest) = (0.0f64, 0.0f64);
     for (i, (at_s, a)) in steps.iter().enumerate() {
         sum += a;
         // Steps at the same instant count once, together.
         if steps.get(i + 1).map_or(true, |next| next.0 != *at_s) {
-            peak = peak.max(sum.abs());
+            lowest = lowest.min(sum);
+            highest = highest.max(sum);
         }
     }
     let oscillating: f64 = parts
@@ -284,7 +316,14 @@ fn peak_offset_m(parts: &[Basic]) -> f64 {
             _ => 0.0,
         })
         .sum();
-    peak + oscillating
+    (lowest - oscillating, highest + oscillating)
+}
+
+/// The farthest the parts can take the position from where the loop
+/// became active, m (ramps aside; see [`offset_range_m`]).
+fn peak_offset_m(parts: &[Basic]) -> f64 {
+    let (lowest, highest) = offset_range_m(parts);
+    highest.max(-lowest)
 }
 
 /// Parses `--reference` and checks it against `limits`.
@@ -346,6 +385,28 @@ mod tests {
             parse("hold", &LIMITS).unwrap(),
             ReferenceSpec::Program(_)
         ));
+    }
+
+    #[test]
+    fn a_reference_from_a_position_stays_within_the_limit() {
+        let from = |text: &str, position_m: f64| {
+            parse(text, &LIMITS)
+                .unwrap()
+                .check_from(position_m, &LIMITS)
+                .map_err(|e| e.to_string())
+        };
+        // Steps add up over time: +30 mm then -40 mm from +20 mm reaches
+        // +50 mm (beyond 45) on the way; the same from -10 mm stays within.
+        let e = from("step:0.03+step:-0.04@1", 0.02).unwrap_err();
+        assert!(e.contains("reach 0.050000 m"), "{e}");
+        from("step:0.03+step:-0.04@1", -0.01).unwrap();
+        let e = from("step:0.03+step:-0.04@1", -0.036).unwrap_err();
+        assert!(e.contains("reach -0.046000 m"), "{e}");
+        // Back towards the middle from near the limit is allowed.
+        from("step:-0.04", 0.044).unwrap();
+        let e = from("sine:0.002:5", -0.044).unwrap_err();
+        assert!(e.contains("reach -0.046000 m"), "{e}");
+        from("bus", 0.044).unwrap();
     }
 
     #[test]

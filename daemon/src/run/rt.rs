@@ -20,7 +20,7 @@
 use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU16, AtomicU64, AtomicU8, Ordering};
 
 use firmware_model::control::config::ControlConfig;
-use firmware_model::control::cycle::{Controller, CycleRecord};
+use firmware_model::control::cycle::{Controller, CycleRecord, ReferenceSource};
 use firmware_model::control::schedule::Schedule;
 use firmware_model::control::supervisor::State;
 use firmware_model::protocol::EmcyCode;
@@ -64,13 +64,23 @@ pub struct TimedRecord {
     pub overrun: bool,
 }
 
-/// A new configuration and schedule for the loop.
+/// What the supervisor hands the loop through the reconfigure ring,
+/// computed and checked off the real-time path.
+// The variants differ in size, and stay unboxed: the ring's slots are
+// allocated once, and a box would be freed on the real-time thread.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Reconfigure {
-    /// The control configuration (same loop rate).
-    pub config: ControlConfig,
-    /// The schedule computed for it.
-    pub schedule: Schedule,
+pub enum Reconfigure {
+    /// A new configuration and its schedule (a reload, a supply drift).
+    Control {
+        /// The control configuration (same loop rate).
+        config: ControlConfig,
+        /// The schedule computed for it.
+        schedule: Schedule,
+    },
+    /// A new reference from the control socket, started from the measured
+    /// position ([`Controller::set_reference`]).
+    Reference(ReferenceSource),
 }
 
 /// What the real-time thread and the rest share: atomics only.
@@ -186,7 +196,12 @@ pub fn run_loop(
         rt_sys::sleep_until(deadline);
         let wake = rt_sys::now_ns();
         while let Ok(r) = reconfigure.pop() {
-            controller.reconfigure(r.config, r.schedule);
+            match r {
+                Reconfigure::Control { config, schedule } => {
+                    controller.reconfigure(config, schedule);
+                }
+                Reconfigure::Reference(source) => controller.set_reference(source),
+            }
         }
         if !shutdown_sent && shared.shutdown.load(Ordering::Relaxed) {
             controller.request_shutdown();

@@ -4,7 +4,7 @@
 use std::sync::atomic::Ordering;
 
 use firmware_model::control::schedule::Schedule;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::run::bus_watch::BusHealthSummary;
 use crate::run::counters::CounterSnapshot;
@@ -13,7 +13,7 @@ use crate::run::supervise::state_name;
 use crate::run::telemetry::{Percentiles, Telemetry, Tracking};
 
 /// Loop figures of a run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LoopFigures {
     /// Cycles run.
     pub cycles: u64,
@@ -31,6 +31,22 @@ pub struct LoopFigures {
     pub sched_fifo: bool,
     /// mlockall was in effect.
     pub mlockall: bool,
+}
+
+impl LoopFigures {
+    /// The figures so far (`counters`: a snapshot of `shared`'s).
+    pub fn collect(shared: &Shared, telemetry: &Telemetry, counters: &CounterSnapshot) -> Self {
+        LoopFigures {
+            cycles: counters.cycles,
+            wakeup_latency_us: telemetry.wakeup(),
+            receive_latency_us: telemetry.receive(),
+            compute_us: telemetry.compute(),
+            overruns: counters.overruns,
+            records_lost: shared.records_lost.load(Ordering::Relaxed),
+            sched_fifo: shared.fifo.load(Ordering::Relaxed) == 1,
+            mlockall: shared.mlock.load(Ordering::Relaxed) == 1,
+        }
+    }
 }
 
 /// What `servod run` prints when it ends.
@@ -73,16 +89,7 @@ impl Summary {
         Summary {
             final_state: state_name(shared.state.load(Ordering::Relaxed)).into(),
             fault_code: shared.fault.load(Ordering::Relaxed) as u16,
-            loop_figures: LoopFigures {
-                cycles: counters.cycles,
-                wakeup_latency_us: telemetry.wakeup(),
-                receive_latency_us: telemetry.receive(),
-                compute_us: telemetry.compute(),
-                overruns: counters.overruns,
-                records_lost: shared.records_lost.load(Ordering::Relaxed),
-                sched_fifo: shared.fifo.load(Ordering::Relaxed) == 1,
-                mlockall: shared.mlock.load(Ordering::Relaxed) == 1,
-            },
+            loop_figures: LoopFigures::collect(shared, telemetry, &counters),
             tracking: telemetry.tracking(),
             scheduled_gain_a_per_m: schedule.gain_a_per_m,
             kv_per_s: schedule.kv_per_s,

@@ -2,9 +2,13 @@
 //! tokio runtime, turns signals and a 10 ms tick into work off the
 //! real-time path: reloads, fault resets, state-change logs, the systemd
 //! watchdog and status, re-scheduling on supply drift, and the stop after
-//! `--duration-s`. It talks to the loop through [`Shared`]'s atomics and the
-//! reconfigure ring only.
+//! `--duration-s`, and the control socket's requests ([`answer`]). It
+//! talks to the loop through [`Shared`]'s atomics and the reconfigure ring
+//! only.
 
+mod answer;
+
+use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -19,6 +23,8 @@ use firmware_model::rig_file::RigFile;
 use tokio::signal::unix::{signal, Signal, SignalKind};
 use tracing::{error, info, warn};
 
+use crate::control::server::{Call, ControlSocket};
+use crate::control::subscriptions::Subscriptions;
 use crate::run::bus::Bus;
 use crate::run::bus_watch::{self, BusReporter, BusWatch};
 use crate::run::config::{self, Loaded};
@@ -38,10 +44,22 @@ pub fn state_name(raw: u8) -> &'static str {
     ControllerState::from_raw(raw).map_or("?", ControllerState::name)
 }
 
+/// How an operator reaches the running loop besides signals.
+#[derive(Debug, Clone, Default)]
+pub struct Operator {
+    /// The control socket to serve (none: no socket).
+    pub control_socket: Option<PathBuf>,
+    /// Where the socket's `record start` writes (none: it is refused).
+    pub state_dir: Option<PathBuf>,
+    /// The bus's name in the status (the CAN interface, or `loopback`).
+    pub bus_name: String,
+}
+
 /// Starts the real-time thread on `bus`, supervises it until it stops, and
 /// returns the summary. Shared by `servod run` and `servod bench loop`.
 /// The caller makes the loop's `shared` atomics (servod run's NMT master
-/// writes its node faults there).
+/// writes its node faults there); the `operator`'s control socket is
+/// served while it runs.
 pub fn supervise<B: Bus + Send + 'static>(
     shared: Arc<Shared>,
     prepared: Prepared,
@@ -49,6 +67,7 @@ pub fn supervise<B: Bus + Send + 'static>(
     settings: RtSettings,
     record: Option<&std::path::Path>,
     duration_s: Option<f64>,
+    operator: Operator,
 ) -> Result<Summary> {
     let (records_tx, records_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 16);
     let (reconfigure_tx, reconfigure_rx) = rtrb::RingBuffer::<Reconfigure>::new(8);
@@ -57,10 +76,21 @@ pub fn supervise<B: Bus + Send + 'static>(
         .enable_all()
         .build()
         .context("starting the supervisor runtime")?;
+    // Bound before the loop starts, so that a socket that cannot be served
+    // stops servod before any current flows.
+    let control = {
+        let _runtime = runtime.enter();
+        operator
+            .control_socket
+            .as_deref()
+            .map(ControlSocket::bind)
+            .transpose()?
+    };
     let Prepared {
         loaded,
         schedule,
         reference,
+        reference_text,
     } = prepared;
     let reach = reference.reach();
     let nodes = [loaded.config.nodes.valve(), loaded.config.nodes.sensor()];
@@ -85,6 +115,9 @@ pub fn supervise<B: Bus + Send + 'static>(
         },
         loaded,
         reach,
+        reference_text,
+        operator,
+        subscriptions: Subscriptions::default(),
         shared,
         settings,
         telemetry,
@@ -95,7 +128,7 @@ pub fn supervise<B: Bus + Send + 'static>(
         started: Instant::now(),
         duration_s,
     };
-    let supervised = runtime.block_on(supervisor.run());
+    let supervised = runtime.block_on(supervisor.run(control));
     if supervised.is_err() {
         // The supervisor cannot go on (e.g. the record file's disk is
         // full): the loop still ramps the current down before servod ends.
@@ -214,6 +247,10 @@ struct Supervisor {
     loaded: Loaded,
     /// How far the running reference goes, for reloads to check.
     reach: Reach,
+    /// The running reference as given (`--reference` or the socket).
+    reference_text: String,
+    operator: Operator,
+    subscriptions: Subscriptions,
     running: Running,
     shared: Arc<Shared>,
     settings: RtSettings,
@@ -227,11 +264,15 @@ struct Supervisor {
 }
 
 impl Supervisor {
-    async fn run(&mut self) -> Result<()> {
+    /// Until the loop stops: signals, ticks and the `control` socket's
+    /// requests, each answered at once.
+    async fn run(&mut self, mut control: Option<ControlSocket>) -> Result<()> {
         let mut signals = Signals::install()?;
         loop {
-            let event = signals.next().await;
-            self.handle(event);
+            tokio::select! {
+                event = signals.next() => self.handle(event),
+                Some(call) = next_call(&mut control) => self.answer(call),
+            }
             self.look_at_the_loop()?;
             if self.shared.stopped.load(Ordering::Acquire) {
                 return Ok(());
@@ -249,9 +290,7 @@ impl Supervisor {
             Event::LogCounters => self.log_counters(),
             Event::Reset => {
                 info!("SIGUSR2: operator reset of the fault");
-                if self.bus.operator_reset() {
-                    self.shared.reset.store(true, Ordering::Relaxed);
-                }
+                let _ = self.request_reset();
             }
             Event::Tick => {}
         }
@@ -301,7 +340,7 @@ impl Supervisor {
     fn install(&mut self, config: ControlConfig, schedule: Schedule) -> bool {
         let taken = self
             .reconfigure
-            .push(Reconfigure { config, schedule })
+            .push(Reconfigure::Control { config, schedule })
             .is_ok();
         if !taken {
             warn!("the loop has not taken the earlier configurations yet; this one is dropped");
@@ -353,10 +392,19 @@ impl Supervisor {
         }
     }
 
+    /// The records off the ring: state-change logs, readiness, the
+    /// record file, and the subscriptions' status lines.
     fn drain_records(&mut self) -> Result<()> {
         let shared = &self.shared;
         let systemd = &mut self.systemd;
-        self.telemetry.drain(|old, new, r| {
+        let subscriptions = &mut self.subscriptions;
+        let mut due = Vec::new();
+        self.telemetry.drain(|r, change| {
+            subscriptions.due(r.record.cycle, |i| due.push((i, *r)));
+            let Some(old) = change else {
+                return;
+            };
+            let new = r.record.state;
             let old = old.map_or("-", state_name);
             if new == ControllerState::Fault.raw() {
                 let fault = EmcyCode(shared.fault.load(Ordering::Relaxed) as u16);
@@ -369,20 +417,13 @@ impl Supervisor {
                 systemd.ready("ready: consistent feedback");
             }
         })?;
+        self.send_subscriptions(&due);
         Ok(())
     }
 
+    /// STATUS=: the line `servod ctl status` prints first.
     fn publish_status(&self) {
-        let counters = self.shared.counters.snapshot();
-        self.systemd.status(&format!(
-            "{}; {} cycles, wake-up p99 {:.0} us, {} overruns, gain {:.3} A/m; CAN {}",
-            state_name(self.shared.state.load(Ordering::Relaxed)),
-            counters.cycles,
-            self.telemetry.wakeup().p99,
-            counters.overruns,
-            self.running.schedule.gain_a_per_m,
-            self.bus.state()
-        ));
+        self.systemd.status(&self.status_now().one_line());
     }
 
     fn log_counters(&self) {
@@ -400,7 +441,7 @@ impl Supervisor {
     /// After the loop stopped: the last records, the file flushed, the
     /// summary.
     fn finish(mut self) -> Result<Summary> {
-        self.telemetry.drain(|_, _, _| {})?;
+        self.telemetry.drain(|_, _| {})?;
         self.telemetry.flush()?;
         self.bus.drain(&self.shared);
         Ok(Summary::collect(
@@ -409,6 +450,14 @@ impl Supervisor {
             &self.running.schedule,
             self.bus.summary(),
         ))
+    }
+}
+
+/// The next call of the control socket, if there is one (else never).
+async fn next_call(control: &mut Option<ControlSocket>) -> Option<Call> {
+    match control {
+        Some(socket) => socket.next().await,
+        None => std::future::pending().await,
     }
 }
 

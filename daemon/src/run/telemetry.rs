@@ -4,17 +4,17 @@
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use firmware_model::protocol::ControllerState;
 use hdrhistogram::Histogram;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::run::rt::TimedRecord;
 
 /// Percentiles of one latency, µs.
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct Percentiles {
     /// Median.
     pub p50: f64,
@@ -50,10 +50,47 @@ pub struct Tracking {
     pub samples: u64,
 }
 
+/// A CSV record being written.
+struct CsvRecord {
+    writer: BufWriter<File>,
+    path: PathBuf,
+    rows: u64,
+}
+
+impl CsvRecord {
+    /// Creates `path` (replacing a file there unless `new_only`) with the
+    /// header.
+    fn create(path: &Path, new_only: bool) -> Result<CsvRecord> {
+        let file = if new_only {
+            File::create_new(path)
+        } else {
+            File::create(path)
+        }
+        .with_context(|| format!("creating record file {}", path.display()))?;
+        let mut writer = BufWriter::new(file);
+        writeln!(writer, "{RECORD_HEADER}")
+            .with_context(|| format!("writing record file {}", path.display()))?;
+        Ok(CsvRecord {
+            writer,
+            path: path.to_path_buf(),
+            rows: 0,
+        })
+    }
+}
+
+/// A record file closed by [`Telemetry::stop_record`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ClosedRecord {
+    /// Where it is.
+    pub path: PathBuf,
+    /// Rows written (one per cycle).
+    pub rows: u64,
+}
+
 /// Consumes records.
 pub struct Telemetry {
     records: rtrb::Consumer<TimedRecord>,
-    csv: Option<BufWriter<File>>,
+    csv: Option<CsvRecord>,
     wake: Histogram<u64>,
     receive: Histogram<u64>,
     compute: Histogram<u64>,
@@ -75,17 +112,7 @@ pub const RECORD_HEADER: &str = "time_s,cycle,sync_counter,state,reference_m,pos
 impl Telemetry {
     /// Wraps the ring; `record` is the optional CSV path.
     pub fn new(records: rtrb::Consumer<TimedRecord>, record: Option<&Path>) -> Result<Self> {
-        let csv = match record {
-            Some(p) => {
-                let mut w = BufWriter::new(
-                    File::create(p)
-                        .with_context(|| format!("creating record file {}", p.display()))?,
-                );
-                writeln!(w, "{RECORD_HEADER}")?;
-                Some(w)
-            }
-            None => None,
-        };
+        let csv = record.map(|p| CsvRecord::create(p, false)).transpose()?;
         // Constant bounds (1 ns to 10 s, 3 significant digits): the
         // constructor fails only for low < 1, high < 2 low or more than 5
         // digits, none of which holds.
@@ -108,21 +135,21 @@ impl Telemetry {
         })
     }
 
-    /// Drains every record available; calls `on_state(old, new, record)`
-    /// on each state change.
+    /// Drains every record available; calls `on_record(record, change)`
+    /// on each, `change` being `Some(the state before)` when the state
+    /// changed with this record (`Some(None)` for the first one).
     pub fn drain(
         &mut self,
-        mut on_state: impl FnMut(Option<u8>, u8, &TimedRecord),
+        mut on_record: impl FnMut(&TimedRecord, Option<Option<u8>>),
     ) -> Result<usize> {
         let mut n = 0;
         while let Ok(r) = self.records.pop() {
             n += 1;
             self.consumed += 1;
             let rec = &r.record;
-            if self.last_state != Some(rec.state) {
-                on_state(self.last_state, rec.state, &r);
-                self.last_state = Some(rec.state);
-            }
+            let change = (self.last_state != Some(rec.state)).then_some(self.last_state);
+            self.last_state = Some(rec.state);
+            on_record(&r, change);
             self.wake
                 .saturating_record(r.wakeup_latency_ns.max(1) as u64);
             if r.receive_latency_ns >= 0 {
@@ -139,9 +166,10 @@ impl Telemetry {
                 self.max_abs = self.max_abs.max(e.abs());
                 self.samples += 1;
             }
-            if let Some(w) = self.csv.as_mut() {
+            if let Some(csv) = self.csv.as_mut() {
+                csv.rows += 1;
                 writeln!(
-                    w,
+                    csv.writer,
                     "{:.6},{},{},{},{:.9},{:.9},{:.10},{:.10},{:.9},{},{:.4},{:.3},{:.3},{:.3}",
                     r.time_s,
                     rec.cycle,
@@ -157,7 +185,8 @@ impl Telemetry {
                     r.wakeup_latency_ns as f64 / 1000.0,
                     r.receive_latency_ns as f64 / 1000.0,
                     r.compute_ns as f64 / 1000.0,
-                )?;
+                )
+                .with_context(|| format!("writing record file {}", csv.path.display()))?;
             }
             self.last = Some(r);
         }
@@ -166,10 +195,37 @@ impl Telemetry {
 
     /// Flushes the CSV.
     pub fn flush(&mut self) -> Result<()> {
-        if let Some(w) = self.csv.as_mut() {
-            w.flush().context("flushing the record file")?;
+        if let Some(csv) = self.csv.as_mut() {
+            csv.writer
+                .flush()
+                .with_context(|| format!("flushing record file {}", csv.path.display()))?;
         }
         Ok(())
+    }
+
+    /// Starts a CSV record into `path`, a file that must not exist yet
+    /// (the control socket's `record start`); refused while one is written.
+    pub fn start_record(&mut self, path: &Path) -> Result<()> {
+        if let Some(csv) = &self.csv {
+            anyhow::bail!("already recording into {}", csv.path.display());
+        }
+        self.csv = Some(CsvRecord::create(path, true)?);
+        Ok(())
+    }
+
+    /// Ends the CSV record being written (from `--record` or `record
+    /// start`), flushed; `None` when there is none.
+    pub fn stop_record(&mut self) -> Result<Option<ClosedRecord>> {
+        self.flush()?;
+        Ok(self.csv.take().map(|csv| ClosedRecord {
+            path: csv.path,
+            rows: csv.rows,
+        }))
+    }
+
+    /// The CSV record being written, if any.
+    pub fn recording(&self) -> Option<&Path> {
+        self.csv.as_ref().map(|csv| csv.path.as_path())
     }
 
     /// Wake-up latency (actual − scheduled wake time).

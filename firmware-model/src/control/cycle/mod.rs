@@ -62,6 +62,7 @@ pub struct Controller {
     node_fault: Option<EmcyCode>,
     announced: Option<EmcyCode>,
     nodes_pending: bool,
+    restart_reference: bool,
     counters: Counters,
     last_encode_error: Option<EmitError>,
 }
@@ -103,6 +104,7 @@ impl Controller {
             node_fault: None,
             announced: None,
             nodes_pending: false,
+            restart_reference: false,
             counters: Counters {
                 schedules: 1,
                 ..Counters::default()
@@ -309,7 +311,7 @@ impl Controller {
         if before != State::Stopping && decision.state == State::Stopping {
             self.hold_m = self.last_position_m;
         }
-        if decision.activated {
+        if core::mem::take(&mut self.restart_reference) || decision.activated {
             self.origin_m = self.last_position_m;
             self.active_since = self.tick;
         }
@@ -484,6 +486,17 @@ impl Controller {
     /// active with a device that failed its configuration).
     pub fn set_nodes_pending(&mut self, pending: bool) {
         self.nodes_pending = pending;
+    }
+
+    /// Replaces the reference (an operator's, through servod's control
+    /// socket) and starts it from where the actuator is: from this cycle
+    /// on its time counts from 0 and its offsets from the last measured
+    /// position. In a state that does not follow the reference it waits,
+    /// as the reference given at start does, for the activation, which
+    /// latches the origin again.
+    pub fn set_reference(&mut self, source: ReferenceSource) {
+        self.source = source;
+        self.restart_reference = true;
     }
 
     /// Installs a new gain schedule (computed off the real-time path).

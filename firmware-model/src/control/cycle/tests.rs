@@ -1,7 +1,7 @@
 //! The controller's own encode-error paths and the due-tick rule.
 
 use super::*;
-use crate::control::reference::Reference;
+use crate::control::reference::{Basic, Reference};
 use crate::control::schedule;
 use crate::protocol::MessageKind;
 use crate::protocol::{ActuatorPosition, ValveStatus};
@@ -21,6 +21,11 @@ fn controller(kp: f64, gain_a_per_m: f64) -> Controller {
 
 /// One cycle with complete feedback (valve ready, actuator at 0).
 fn cycle(c: &mut Controller, tick: u64) -> CycleOutput {
+    cycle_at(c, tick, 0.0)
+}
+
+/// One cycle with complete feedback, the actuator at `position_m`.
+fn cycle_at(c: &mut Controller, tick: u64, position_m: f64) -> CycleOutput {
     let codec = Codec::new(NodeIds::DEFAULT);
     let sync = c.begin_cycle(tick);
     let Ok(Message::Sync(sync)) = codec.parse(sync.id(), sync.data()) else {
@@ -34,7 +39,7 @@ fn cycle(c: &mut Controller, tick: u64) -> CycleOutput {
         }
         .into(),
         ActuatorPosition {
-            position_m: 0.0,
+            position_m,
             sync_counter: sync.counter,
         }
         .into(),
@@ -154,4 +159,39 @@ fn an_announced_emcy_goes_out_once_without_a_fault_and_after_a_faults_own() {
     let out = cycle(&mut c, 4);
     assert_eq!(out.state, State::Fault);
     assert!(emcy_codes(&out).contains(&Some(0x8140)));
+}
+
+#[test]
+fn a_new_reference_starts_at_once_from_the_measured_position() {
+    let mut c = controller(1.0, 10.0);
+    let config = ControlConfig::DEFAULT;
+    let mut tick = 0;
+    while c.state() != State::Active {
+        let _ = cycle(&mut c, tick);
+        tick += 1;
+        assert!(tick < 10 * u64::from(config.ready_cycles), "never active");
+    }
+    // The actuator has drifted to 3 mm; the held reference stays at 0.
+    let out = cycle_at(&mut c, tick, 0.003);
+    assert_eq!(out.record.reference_m, 0.0);
+    tick += 1;
+    c.set_reference(ReferenceSource::Program(Reference::single(Basic::Step {
+        amplitude_m: 0.002,
+        at_s: 0.0,
+    })));
+    let out = cycle_at(&mut c, tick, 0.003);
+    assert_eq!(out.record.reference_m, 0.003 + 0.002);
+    tick += 1;
+    // A ramp's time restarts at 0 when it is set, from where the actuator is.
+    let out = cycle_at(&mut c, tick, 0.004);
+    assert_eq!(out.record.reference_m, 0.003 + 0.002);
+    tick += 1;
+    c.set_reference(ReferenceSource::Program(Reference::single(Basic::Ramp {
+        speed_m_s: 0.01,
+        at_s: 0.0,
+    })));
+    let at_set = cycle_at(&mut c, tick, 0.004).record.reference_m;
+    let one_later = cycle_at(&mut c, tick + 1, 0.004).record.reference_m;
+    assert_eq!(at_set, 0.004);
+    assert!((one_later - (0.004 + 0.01 * config.period_s())).abs() < 1e-15);
 }
