@@ -168,15 +168,7 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         receive_deadline_fraction: prepared.loaded.config.realtime.receive_deadline_fraction,
         max_cycles: Some(max_cycles),
     };
-    let summary = run::supervise(
-        Default::default(),
-        prepared,
-        bus,
-        settings,
-        None,
-        None,
-        Default::default(),
-    )?;
+    let summary = run::supervise(Default::default(), prepared, bus, settings, None, None)?;
     drop(rig_thread);
     if a.vs_cyclictest {
         cyclictest.push(run_cyclictest("after", &cyclictest_args)?);

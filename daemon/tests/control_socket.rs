@@ -37,11 +37,13 @@ impl Daemon {
         // not fault the loop.
         control.feedback_timeout_cycles = 100_000;
         control.overrun_fault_count = 100_000;
+        // Nor a simulated rig thread that a loaded machine starves.
+        prepared.loaded.config.can.tx_drop_fault_count = 100_000;
         let c = prepared.loaded.config.clone();
         let (bus, rig) =
             loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s()).unwrap();
         let shared = Arc::new(Shared::default());
-        let operator = Operator {
+        prepared.operator = Operator {
             control_socket: Some(socket.clone()),
             state_dir: with_state_dir.then(|| state_dir.path().to_path_buf()),
             bus_name: "loopback".into(),
@@ -55,8 +57,7 @@ impl Daemon {
         };
         let loop_shared = shared.clone();
         let thread = std::thread::spawn(move || {
-            let summary =
-                servod::run::supervise(loop_shared, prepared, bus, settings, None, None, operator);
+            let summary = servod::run::supervise(loop_shared, prepared, bus, settings, None, None);
             drop(rig);
             summary
         });

@@ -32,7 +32,7 @@ impl Run {
             &config,
             "[realtime]\npriority = 0\nlock_memory = false\n\
              [control]\nfeedback_timeout_cycles = 100000\noverrun_fault_count = 100000\n\
-             overrun_window_cycles = 100000\n",
+             overrun_window_cycles = 100000\n[can]\ntx_drop_fault_count = 100000\n",
         )
         .unwrap();
         let socket = dir.path().join("control.sock");

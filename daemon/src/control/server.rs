@@ -149,19 +149,41 @@ pub struct ControlSocket {
 }
 
 impl ControlSocket {
-    /// Binds `path` (mode 0660) and starts accepting; call inside the
+    /// Binds `path` (mode 0660; the file appears listening) and starts
+    /// accepting; call inside the
     /// supervisor's runtime. A stale socket file (nothing listening) is
     /// replaced; a live one, or any other file, is an error.
     pub fn bind(path: &Path) -> Result<ControlSocket> {
         clear_stale(path)?;
-        let listener = UnixListener::bind(path).with_context(|| {
+        // Bound and given its mode under a temporary name, then renamed
+        // into place: a client that sees the file finds it listening, and
+        // never with another mode.
+        let mut staging = path.as_os_str().to_owned();
+        staging.push(".new");
+        let staging = PathBuf::from(staging);
+        // A staging socket left by a servod that died binding (never any
+        // other file).
+        if std::fs::symlink_metadata(&staging).is_ok_and(|m| m.file_type().is_socket()) {
+            let _ = std::fs::remove_file(&staging);
+        }
+        let listener = UnixListener::bind(&staging).with_context(|| {
             format!(
                 "binding the control socket {} (does its directory exist and is it writable?)",
-                path.display()
+                staging.display()
             )
         })?;
-        std::fs::set_permissions(path, std::fs::Permissions::from_mode(SOCKET_MODE))
-            .with_context(|| format!("setting mode 0660 on {}", path.display()))?;
+        let placed =
+            std::fs::set_permissions(&staging, std::fs::Permissions::from_mode(SOCKET_MODE))
+                .with_context(|| format!("setting mode 0660 on {}", staging.display()))
+                .and_then(|()| {
+                    std::fs::rename(&staging, path).with_context(|| {
+                        format!("renaming {} to {}", staging.display(), path.display())
+                    })
+                });
+        if let Err(e) = placed {
+            let _ = std::fs::remove_file(&staging);
+            return Err(e);
+        }
         let (calls_tx, calls) = mpsc::channel(CALLS_QUEUED);
         let accept = tokio::spawn(accept(listener, calls_tx));
         info!(socket = %path.display(), "control socket listening");

@@ -147,6 +147,9 @@ pub struct Prepared {
     pub reference: ReferenceSpec,
     /// The reference as given.
     pub reference_text: String,
+    /// How an operator reaches the loop besides signals: the control
+    /// socket (none from [`prepare`]; `servod run` sets it from its flags).
+    pub operator: Operator,
 }
 
 /// Loads, validates, schedules.
@@ -166,6 +169,7 @@ pub fn prepare(
         schedule,
         reference,
         reference_text: reference_text.trim().to_string(),
+        operator: Operator::default(),
     })
 }
 
@@ -222,7 +226,7 @@ fn check_outputs(args: &RunArgs, loaded: &Loaded) -> Result<()> {
 /// `servod run`.
 pub fn run(args: RunArgs) -> Result<()> {
     crate::logging::init(args.journald);
-    let prepared = prepare(args.config.as_deref(), args.rig.as_deref(), &args.reference)?;
+    let mut prepared = prepare(args.config.as_deref(), args.rig.as_deref(), &args.reference)?;
     let c = &prepared.loaded.config;
     let iface = match &args.iface {
         Some(name) => config::check_iface_name(name).context("--iface")?,
@@ -236,7 +240,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         max_cycles: None,
     };
     check_outputs(&args, &prepared.loaded)?;
-    let operator = Operator {
+    prepared.operator = Operator {
         control_socket: args
             .control_socket
             .clone()
@@ -255,15 +259,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         let (bus, rig) =
             loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s())?;
         info!(loop_hz = c.control.loop_hz, reference = %args.reference, "servod running on the loopback to the simulated rig");
-        let summary = supervise(
-            shared,
-            prepared,
-            bus,
-            settings,
-            record,
-            args.duration_s,
-            operator,
-        );
+        let summary = supervise(shared, prepared, bus, settings, record, args.duration_s);
         drop(rig);
         summary?
     } else {
@@ -274,15 +270,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         if let Some(m) = &mut master {
             m.watch(shared.clone())?;
         }
-        let summary = supervise(
-            shared,
-            prepared,
-            bus,
-            settings,
-            record,
-            args.duration_s,
-            operator,
-        );
+        let summary = supervise(shared, prepared, bus, settings, record, args.duration_s);
         if let Some(m) = master {
             m.finish()?;
         }

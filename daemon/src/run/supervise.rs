@@ -58,7 +58,7 @@ pub struct Operator {
 /// Starts the real-time thread on `bus`, supervises it until it stops, and
 /// returns the summary. Shared by `servod run` and `servod bench loop`.
 /// The caller makes the loop's `shared` atomics (servod run's NMT master
-/// writes its node faults there); the `operator`'s control socket is
+/// writes its node faults there); `prepared.operator`'s control socket is
 /// served while it runs.
 pub fn supervise<B: Bus + Send + 'static>(
     shared: Arc<Shared>,
@@ -67,7 +67,6 @@ pub fn supervise<B: Bus + Send + 'static>(
     settings: RtSettings,
     record: Option<&std::path::Path>,
     duration_s: Option<f64>,
-    operator: Operator,
 ) -> Result<Summary> {
     let (records_tx, records_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 16);
     let (reconfigure_tx, reconfigure_rx) = rtrb::RingBuffer::<Reconfigure>::new(8);
@@ -80,7 +79,8 @@ pub fn supervise<B: Bus + Send + 'static>(
     // stops servod before any current flows.
     let control = {
         let _runtime = runtime.enter();
-        operator
+        prepared
+            .operator
             .control_socket
             .as_deref()
             .map(ControlSocket::bind)
@@ -91,6 +91,7 @@ pub fn supervise<B: Bus + Send + 'static>(
         schedule,
         reference,
         reference_text,
+        operator,
     } = prepared;
     let reach = reference.reach();
     let nodes = [loaded.config.nodes.valve(), loaded.config.nodes.sensor()];
