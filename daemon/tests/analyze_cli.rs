@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{fails_with, json, servod};
+use common::{fails_with, json, servod, words};
 
 #[test]
 fn trapezoid_json() {
@@ -22,7 +22,7 @@ fn step_json() {
 
 #[test]
 fn ramp_json() {
-    let v = json(&["analyze", "ramp", "--m-nu", "0.1,1,10", "--json"]);
+    let v = json(&words("analyze ramp --m-nu 0.1,1,10 --json"));
     let points = v["points"].as_array().unwrap();
     assert_eq!(points.len(), 3);
     assert_eq!(points[1]["m_nu"].as_f64().unwrap(), 1.0);
@@ -32,13 +32,9 @@ fn ramp_json() {
 
 #[test]
 fn freq_response_json() {
-    let v = json(&[
-        "analyze",
-        "freq-response",
-        "--m-omega",
-        "0.1,0.3,1,3,10",
-        "--json",
-    ]);
+    let v = json(&words(
+        "analyze freq-response --m-omega 0.1,0.3,1,3,10 --json",
+    ));
     let points = v["points"].as_array().unwrap();
     assert_eq!(points.len(), 5);
     for p in points {

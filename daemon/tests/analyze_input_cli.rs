@@ -6,7 +6,7 @@ mod common;
 
 use std::path::PathBuf;
 
-use common::{fails_with, json, servod};
+use common::{fails_with, json, servod, words};
 
 /// The Fig. 11 specification of the README's design examples.
 const SPEC: [&str; 10] = [
@@ -62,7 +62,7 @@ fn stderr_of_success(args: &[&str]) -> String {
 
 #[test]
 fn dither_at_a_huge_m_omega_is_refused_not_nan() {
-    fails_with(&["analyze", "dither", "--m-omega", "1e300"], "--m-omega");
+    fails_with(&words("analyze dither --m-omega 1e300"), "--m-omega");
     fails_with(
         &["analyze", "dither", "--m-omega", "1e300"],
         "1e300: m Omega must lie in [1e-12, 1e12]",
@@ -75,16 +75,7 @@ fn dither_at_a_huge_m_omega_is_refused_not_nan() {
 
 #[test]
 fn static_load_at_a_huge_m_omega_is_refused_not_nan() {
-    let args = [
-        "analyze",
-        "static-load",
-        "--m-omega",
-        "1e300",
-        "--offset-ratio",
-        "0.1",
-        "--load-ratio",
-        "0.1",
-    ];
+    let args = words("analyze static-load --m-omega 1e300 --offset-ratio 0.1 --load-ratio 0.1");
     fails_with(&args, "--m-omega");
     fails_with(&args, "1e300: m Omega must lie in");
 }
@@ -121,13 +112,9 @@ fn response_beyond_double_precision_is_an_error_naming_the_time() {
 fn freq_response_keeps_its_asymptote_at_large_m_omega() {
     // m dq/dτ → 1 wherever η ≠ 0: q = θ/mΩ on (0, π), a sawtooth whose
     // fundamental is √(4 + 16/π²)/mΩ at −atan(2/π).
-    let v = json(&[
-        "analyze",
-        "freq-response",
-        "--m-omega",
-        "1e7,1e9,1e12",
-        "--json",
-    ]);
+    let v = json(&words(
+        "analyze freq-response --m-omega 1e7,1e9,1e12 --json",
+    ));
     let pi = std::f64::consts::PI;
     for p in v["points"].as_array().unwrap() {
         let m = p["m_omega"].as_f64().unwrap();
@@ -152,7 +139,7 @@ fn freq_response_keeps_its_asymptote_at_large_m_omega() {
 fn dither_alpha_and_beta_keep_their_asymptotes_at_large_m_omega() {
     // q = θ/mΩ over halves of length π ± 2θ_s r: α mΩ = 2θ_s/(y_m/y0),
     // β mΩ = π/2.
-    let v = json(&["analyze", "dither", "--m-omega", "1e7,1e12", "--json"]);
+    let v = json(&words("analyze dither --m-omega 1e7,1e12 --json"));
     let theta_s = v["theta_s_deg"].as_f64().unwrap().to_radians();
     let ratio = v["y_m_over_y0"].as_f64().unwrap();
     for p in v["points"].as_array().unwrap() {
@@ -187,14 +174,8 @@ fn a_tiny_m_omega_is_named_as_typed() {
 
 #[test]
 fn a_tiny_dither_amplitude_is_named_as_typed() {
-    let args = [
-        "analyze",
-        "transfer-function",
-        "--dither-amplitude-m",
-        "1e-300",
-        "--dither-frequency-hz",
-        "100",
-    ];
+    let args =
+        words("analyze transfer-function --dither-amplitude-m 1e-300 --dither-frequency-hz 100");
     fails_with(
         &args,
         "--dither-amplitude-m 1e-300 with --dither-frequency-hz 100 gives m Omega = ",
@@ -204,12 +185,9 @@ fn a_tiny_dither_amplitude_is_named_as_typed() {
 
 #[test]
 fn a_discharge_coefficient_above_one_names_the_flag() {
-    let args = design_args(&[
-        "--piston-area-m2",
-        "1.374e-4",
-        "--discharge-coefficient",
-        "1.5",
-    ]);
+    let args = design_args(&words(
+        "--piston-area-m2 1.374e-4 --discharge-coefficient 1.5",
+    ));
     fails_with(&args, "--discharge-coefficient");
     fails_with(&args, "1.5 must be in (0, 1]");
     fails_without(&args, &["design input"]);
@@ -219,15 +197,9 @@ fn a_discharge_coefficient_above_one_names_the_flag() {
 
 #[test]
 fn negative_load_and_offset_ratios_are_accepted_in_lists() {
-    let v = json(&[
-        "analyze",
-        "static-load",
-        "--offset-ratio",
-        "-0.4,0,0.4",
-        "--load-ratio",
-        "-0.5,0,0.5",
-        "--json",
-    ]);
+    let v = json(&words(
+        "analyze static-load --offset-ratio -0.4,0,0.4 --load-ratio -0.5,0,0.5 --json",
+    ));
     let points = v["points"].as_array().unwrap();
     assert_eq!(points.len(), 9);
     // q_T is odd in (y_d, λ) together.
@@ -318,48 +290,28 @@ fn an_initial_velocity_is_checked_where_it_enters() {
     let (_dir, path) = csv("0,0\n0.001,0.0003\n");
     let input = path.to_str().unwrap();
     fails_with(
-        &[
-            "analyze",
-            "response",
-            "--input",
-            input,
-            "--initial-velocity-m-s",
-            "-1e400",
-        ],
+        &words(&format!(
+            "analyze response --input {input} --initial-velocity-m-s -1e400"
+        )),
         "-1e400 is not a finite number",
     );
     fails_with(
-        &[
-            "analyze",
-            "response",
-            "--input",
-            input,
-            "--initial-velocity-m-s",
-            "0.1",
-        ],
+        &words(&format!(
+            "analyze response --input {input} --initial-velocity-m-s 0.1"
+        )),
         "--initial-velocity-m-s 0.1: with the first spool sample at 0 m the piston starts at rest",
     );
     let (_dir2, opened) = csv("0,0.0002\n0.001,0.0003\n");
     let opened = opened.to_str().unwrap();
     fails_with(
-        &[
-            "analyze",
-            "response",
-            "--input",
-            opened,
-            "--initial-velocity-m-s",
-            "-0.01",
-        ],
+        &words(&format!(
+            "analyze response --input {opened} --initial-velocity-m-s -0.01"
+        )),
         "cannot move against the opened orifice",
     );
-    let text = stdout_of(&[
-        "analyze",
-        "response",
-        "--input",
-        opened,
-        "--initial-velocity-m-s",
-        "0.01",
-    ]);
+    let text = stdout_of(&words(&format!(
+        "analyze response --input {opened} --initial-velocity-m-s 0.01"
+    )));
     assert!(
         text.contains("\n0,0.0002,1.000000000e-2,0.000000000e0\n"),
         "{text}"
@@ -406,7 +358,7 @@ fn a_step_beyond_the_stroke_is_refused_as_in_response() {
         &["analyze", "response", "--input", path.to_str().unwrap()],
         "spool_m = 0.01 lies beyond the stoppers at ±0.0006 m (spool_stroke_m of the rig)",
     );
-    let v = json(&["analyze", "step", "--spool-step-m", "0.0006", "--json"]);
+    let v = json(&words("analyze step --spool-step-m 0.0006 --json"));
     assert_eq!(v["spool_step_m"].as_f64().unwrap(), 0.0006);
 }
 
@@ -476,26 +428,14 @@ fn a_design_beyond_double_precision_names_the_quantity() {
 
 #[test]
 fn tiny_ratios_print_in_scientific_notation() {
-    let text = stdout_of(&[
-        "analyze",
-        "static-load",
-        "--offset-ratio",
-        "1e-300,0.2",
-        "--load-ratio",
-        "1e-300,-0.5",
-    ]);
+    let text = stdout_of(&words(
+        "analyze static-load --offset-ratio 1e-300,0.2 --load-ratio 1e-300,-0.5",
+    ));
     assert!(
         text.contains("1e-300") && !text.contains("0000000000"),
         "{text}"
     );
-    let text = stdout_of(&[
-        "analyze",
-        "dither",
-        "--m-omega",
-        "1",
-        "--offset-ratio",
-        "1e-300",
-    ]);
+    let text = stdout_of(&words("analyze dither --m-omega 1 --offset-ratio 1e-300"));
     assert!(text.contains("y_d/y_m = 1e-300,"), "{text}");
 }
 

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{json, servod, stdout_of};
+use common::{json, servod, stdout_of, words};
 
 /// The number after "at most " in the summary line.
 fn at_most_hz(stdout: &str) -> String {
@@ -29,7 +29,7 @@ fn the_highest_loop_rate_is_floored() {
     let out = stdout_of(&["analyze", "bus-load"]);
     assert_eq!(at_most_hz(&out), "1044", "{out}");
     // 0.7 · 125 000.5 / 670 = 130.6.
-    let out = stdout_of(&["analyze", "bus-load", "--bitrate", "125000.5"]);
+    let out = stdout_of(&words("analyze bus-load --bitrate 125000.5"));
     assert_eq!(at_most_hz(&out), "130", "{out}");
     let v = json(&["analyze", "bus-load", "--json"]);
     assert_eq!(v["max_loop_hz"], 1044.0);
@@ -73,11 +73,11 @@ fn the_advertised_rate_is_accepted_and_one_more_is_refused() {
 
 #[test]
 fn huge_values_print_in_scientific_notation() {
-    let out = stdout_of(&["analyze", "bus-load", "--loop-hz", "1e300"]);
+    let out = stdout_of(&words("analyze bus-load --loop-hz 1e300"));
     assert!(out.contains("at 1e300 Hz"), "{out}");
     assert!(out.contains("OVER THE LIMIT"), "{out}");
     assert!(longest_digit_run(&out) < 20, "{out}");
-    let out = stdout_of(&["analyze", "bus-load", "--bitrate", "1e300"]);
+    let out = stdout_of(&words("analyze bus-load --bitrate 1e300"));
     assert!(out.contains("1e300 bit/s"), "{out}");
     assert!(longest_digit_run(&out) < 20, "{out}");
     let err = servod()

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{fails_with, servod};
+use common::{fails_with, servod, stderr_of_failure, words};
 
 #[test]
 fn bad_node_ids_and_objects_name_the_value_and_the_range() {
@@ -64,13 +64,7 @@ fn a_value_that_does_not_fit_its_type_never_reaches_the_bus() {
 
 #[test]
 fn without_socketcan_or_the_interface_the_tools_say_which() {
-    let out = servod()
-        .args(["canopen", "scan", "--iface", "vcan0", "--listen-ms", "10"])
-        .assert()
-        .failure()
-        .get_output()
-        .clone();
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stderr = stderr_of_failure(&words("canopen scan --iface vcan0 --listen-ms 10"));
     // This machine's kernel either lacks SocketCAN, or has it without a
     // vcan0 here: each is named, with what to do.
     assert!(

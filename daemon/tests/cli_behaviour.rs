@@ -5,7 +5,7 @@ mod common;
 
 use std::os::unix::process::ExitStatusExt;
 
-use common::{fails_with, servod};
+use common::{fails_with, servod, stderr_of_failure};
 
 /// `servod … | head -1`: the reader going away is not an error. The
 /// process ends as `cat` does (SIGPIPE, or exit 0), silently: no panic
@@ -101,14 +101,7 @@ fn a_node_id_in_the_config_gets_canopens_range() {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("servod.toml");
     std::fs::write(&config, "[nodes]\nvalve = 300\n").unwrap();
-    let out = servod()
-        .args(["check-config", "--config"])
-        .arg(&config)
-        .assert()
-        .failure()
-        .get_output()
-        .clone();
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stderr = stderr_of_failure(&["check-config", "--config", config.to_str().unwrap()]);
     assert!(
         stderr.contains("node id 300 is outside 1..=127"),
         "{stderr}"

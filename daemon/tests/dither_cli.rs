@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{fails_with, json, servod};
+use common::{fails_with, json, servod, words};
 use serde_json::Value;
 
 fn num(v: &Value, key: &str) -> f64 {
@@ -15,15 +15,9 @@ fn num(v: &Value, key: &str) -> f64 {
 
 #[test]
 fn dither_json_has_alpha_beta_zeta_and_q_t() {
-    let v = json(&[
-        "analyze",
-        "dither",
-        "--m-omega",
-        "0.1,1,3,10",
-        "--offset-ratio",
-        "0.1",
-        "--json",
-    ]);
+    let v = json(&words(
+        "analyze dither --m-omega 0.1,1,3,10 --offset-ratio 0.1 --json",
+    ));
     let points = v["points"].as_array().unwrap();
     assert_eq!(points.len(), 4);
     assert_eq!(num(&points[0], "m_omega"), 0.1);
@@ -42,17 +36,7 @@ fn dither_json_has_alpha_beta_zeta_and_q_t() {
 
 #[test]
 fn static_load_json_has_the_grid() {
-    let v = json(&[
-        "analyze",
-        "static-load",
-        "--m-omega",
-        "5",
-        "--offset-ratio",
-        "0,0.2,0.4",
-        "--load-ratio",
-        "0,0.2,0.4,0.6",
-        "--json",
-    ]);
+    let v = json(&words("analyze static-load --m-omega 5 --offset-ratio 0,0.2,0.4 --load-ratio 0,0.2,0.4,0.6 --json"));
     let points = v["points"].as_array().unwrap();
     assert_eq!(points.len(), 12);
     for p in points {
@@ -72,15 +56,9 @@ fn transfer_function_json_without_and_with_dither() {
     assert_eq!(num(&v, "equation"), 33.0);
     assert!((num(&v, "gain_per_s") - 372.733).abs() < 1e-3);
     assert!(v["m_omega"].is_null());
-    let v = json(&[
-        "analyze",
-        "transfer-function",
-        "--dither-amplitude-m",
-        "1e-4",
-        "--dither-frequency-hz",
-        "200",
-        "--json",
-    ]);
+    let v = json(&words(
+        "analyze transfer-function --dither-amplitude-m 1e-4 --dither-frequency-hz 200 --json",
+    ));
     assert_eq!(num(&v, "equation"), 49.0);
     let m_omega = num(&v, "m_omega");
     assert!(m_omega > 3.0 && m_omega < 3.3, "{m_omega}");
@@ -111,45 +89,13 @@ fn transfer_function_json_without_and_with_dither() {
 #[test]
 fn design_json_reproduces_the_fig11_rig() {
     // v_m and omega_m of the Fig. 11 rig (K_v y_a and 1/T_v of Eq. 33).
-    let v = json(&[
-        "design",
-        "--max-speed-m-s",
-        "0.22364",
-        "--max-spool-m",
-        "0.6e-3",
-        "--bandwidth-rad-s",
-        "199.81",
-        "--load-mass-kg",
-        "10",
-        "--friction-n",
-        "58.84",
-        "--piston-area-m2",
-        "1.374e-4",
-        "--json",
-    ]);
+    let v = json(&words("design --max-speed-m-s 0.22364 --max-spool-m 0.6e-3 --bandwidth-rad-s 199.81 --load-mass-kg 10 --friction-n 58.84 --piston-area-m2 1.374e-4 --json"));
     assert!((num(&v, "orifice_width_m") / 2.0e-3 - 1.0).abs() < 1e-4);
     assert!((num(&v, "supply_pressure_pa") / 1.96133e6 - 1.0).abs() < 1e-4);
     assert!((num(&v, "check_max_speed_m_s") / 0.22364 - 1.0).abs() < 1e-9);
     assert!((num(&v, "check_bandwidth_rad_s") / 199.81 - 1.0).abs() < 1e-9);
     assert!(v["dither"].is_null());
-    let v = json(&[
-        "design",
-        "--max-speed-m-s",
-        "0.2",
-        "--max-spool-m",
-        "0.6e-3",
-        "--bandwidth-rad-s",
-        "200",
-        "--load-mass-kg",
-        "10",
-        "--friction-n",
-        "58.84",
-        "--supply-pressure-pa",
-        "2e6",
-        "--dither-m-omega",
-        "10",
-        "--json",
-    ]);
+    let v = json(&words("design --max-speed-m-s 0.2 --max-spool-m 0.6e-3 --bandwidth-rad-s 200 --load-mass-kg 10 --friction-n 58.84 --supply-pressure-pa 2e6 --dither-m-omega 10 --json"));
     let d = &v["dither"];
     assert_eq!(num(d, "m_omega"), 10.0);
     assert!(num(d, "frequency_hz") > 0.0);
@@ -184,17 +130,9 @@ fn bad_values_are_named() {
         ],
         "-1 must be a finite number with |lambda| < 1",
     );
-    let base = [
-        "design",
-        "--max-spool-m",
-        "0.6e-3",
-        "--bandwidth-rad-s",
-        "200",
-        "--load-mass-kg",
-        "10",
-        "--piston-area-m2",
-        "1e-4",
-    ];
+    let base = words(
+        "design --max-spool-m 0.6e-3 --bandwidth-rad-s 200 --load-mass-kg 10 --piston-area-m2 1e-4",
+    );
     let mut args = base.to_vec();
     args.extend(["--max-speed-m-s", "-1", "--friction-n", "50"]);
     fails_with(&args, "-1 must be a finite number > 0");
@@ -202,24 +140,14 @@ fn bad_values_are_named() {
     args.extend(["--max-speed-m-s", "0.2", "--friction-n", "-5"]);
     fails_with(&args, "-5 must be a finite number >= 0");
     let mut args = base.to_vec();
-    args.extend([
-        "--max-speed-m-s",
-        "0.2",
-        "--friction-n",
-        "50",
-        "--supply-pressure-pa",
-        "2e6",
-    ]);
+    args.extend(words(
+        "--max-speed-m-s 0.2 --friction-n 50 --supply-pressure-pa 2e6",
+    ));
     fails_with(&args, "cannot be used with");
     let mut args = base.to_vec();
-    args.extend([
-        "--max-speed-m-s",
-        "0.2",
-        "--friction-n",
-        "50",
-        "--discharge-coefficient",
-        "1.5",
-    ]);
+    args.extend(words(
+        "--max-speed-m-s 0.2 --friction-n 50 --discharge-coefficient 1.5",
+    ));
     fails_with(
         &args,
         "'--discharge-coefficient <CQ>': 1.5 must be in (0, 1]",

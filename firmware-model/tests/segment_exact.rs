@@ -47,112 +47,34 @@ fn check(m: f64, load_ratio: f64, line: Line, q0: f64) {
     }
 }
 
+/// `line(eta0, nu, duration)`.
+fn line(eta0: f64, nu: f64, duration: f64) -> Line {
+    Line { eta0, nu, duration }
+}
+
 #[test]
 fn hand_picked_cases_of_every_shape() {
-    // Opening below and above the asymptote (Eq. 5).
-    check(
-        2.0,
-        0.0,
-        Line {
-            eta0: 0.2,
-            nu: 0.5,
-            duration: 3.0,
-        },
-        0.0,
-    );
-    check(
-        2.0,
-        0.0,
-        Line {
-            eta0: 0.2,
-            nu: 0.5,
-            duration: 3.0,
-        },
-        0.4,
-    );
-    // Constant input: tanh and coth branches (Eqs. 8–9).
-    check(
-        0.5,
-        0.0,
-        Line {
-            eta0: 1.0,
-            nu: 0.0,
-            duration: 4.0,
-        },
-        0.1,
-    );
-    check(
-        0.5,
-        0.0,
-        Line {
-            eta0: 1.0,
-            nu: 0.0,
-            duration: 4.0,
-        },
-        1.5,
-    );
-    // Closing to a zero of the input (Eqs. 10–12), slower and faster than Eq. 10.
-    check(
-        3.0,
-        0.0,
-        Line {
-            eta0: 1.0,
-            nu: -0.4,
-            duration: 2.5,
-        },
-        0.6,
-    );
-    check(
-        3.0,
-        0.0,
-        Line {
-            eta0: 1.0,
-            nu: -0.4,
-            duration: 2.5,
-        },
-        0.01,
-    );
-    check(
-        0.3,
-        0.0,
-        Line {
-            eta0: 1.0,
-            nu: -2.0,
-            duration: 0.5,
-        },
-        2.0,
-    );
-    // Negative η and a static load on both sides (Eq. 44).
-    check(
-        1.5,
-        0.4,
-        Line {
-            eta0: -0.3,
-            nu: -0.7,
-            duration: 1.0,
-        },
-        -0.1,
-    );
-    check(
-        1.5,
-        0.4,
-        Line {
-            eta0: 0.3,
-            nu: 0.7,
-            duration: 1.0,
-        },
-        0.1,
-    );
-    check(
-        1.5,
-        -0.6,
-        Line {
-            eta0: -1.0,
-            nu: 0.5,
-            duration: 2.0,
-        },
-        -0.5,
-    );
+    // (m, load ratio, input line, q0)
+    let cases = [
+        // Opening below and above the asymptote (Eq. 5).
+        (2.0, 0.0, line(0.2, 0.5, 3.0), 0.0),
+        (2.0, 0.0, line(0.2, 0.5, 3.0), 0.4),
+        // Constant input: tanh and coth branches (Eqs. 8–9).
+        (0.5, 0.0, line(1.0, 0.0, 4.0), 0.1),
+        (0.5, 0.0, line(1.0, 0.0, 4.0), 1.5),
+        // Closing to a zero of the input (Eqs. 10–12), slower and faster
+        // than Eq. 10.
+        (3.0, 0.0, line(1.0, -0.4, 2.5), 0.6),
+        (3.0, 0.0, line(1.0, -0.4, 2.5), 0.01),
+        (0.3, 0.0, line(1.0, -2.0, 0.5), 2.0),
+        // Negative η and a static load on both sides (Eq. 44).
+        (1.5, 0.4, line(-0.3, -0.7, 1.0), -0.1),
+        (1.5, 0.4, line(0.3, 0.7, 1.0), 0.1),
+        (1.5, -0.6, line(-1.0, 0.5, 2.0), -0.5),
+    ];
+    for (m, load_ratio, input, q0) in cases {
+        check(m, load_ratio, input, q0);
+    }
 }
 
 /// From a closed valve (η₀ = 0) the integrator cannot start (the ODE is

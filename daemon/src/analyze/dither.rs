@@ -93,13 +93,7 @@ pub fn run(args: Args) -> Result<()> {
         constants: d
             .printed_constants()
             .iter()
-            .map(|c| super::Constant {
-                what: c.what,
-                printed: c.printed,
-                computed: c.computed,
-                from_printed_eq23: Some(c.from_printed_eq23),
-                relative_difference: c.relative_difference(),
-            })
+            .map(super::Constant::from)
             .collect(),
     };
     if args.json {

@@ -89,6 +89,30 @@ struct Constant {
     relative_difference: f64,
 }
 
+impl From<&firmware_model::analysis::trapezoid::PrintedConstant> for Constant {
+    fn from(c: &firmware_model::analysis::trapezoid::PrintedConstant) -> Self {
+        Constant {
+            what: c.what,
+            printed: c.printed,
+            computed: c.computed,
+            from_printed_eq23: None,
+            relative_difference: c.relative_difference(),
+        }
+    }
+}
+
+impl From<&firmware_model::analysis::dither::DitherConstant> for Constant {
+    fn from(c: &firmware_model::analysis::dither::DitherConstant) -> Self {
+        Constant {
+            what: c.what,
+            printed: c.printed,
+            computed: c.computed,
+            from_printed_eq23: Some(c.from_printed_eq23),
+            relative_difference: c.relative_difference(),
+        }
+    }
+}
+
 /// Prints the constants as a table (with a column "from printed Eq. 23"
 /// when they carry it).
 fn print_constants(constants: &[Constant]) {

@@ -50,13 +50,7 @@ pub fn run(args: Args) -> Result<()> {
         constants: t
             .printed_constants()
             .iter()
-            .map(|c| super::Constant {
-                what: c.what,
-                printed: c.printed,
-                computed: c.computed,
-                from_printed_eq23: None,
-                relative_difference: c.relative_difference(),
-            })
+            .map(super::Constant::from)
             .collect(),
     };
     if args.json {

@@ -39,6 +39,14 @@ pub fn fails_with(args: &[&str], needle: &str) {
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
 
+/// Runs `servod ARGS`, expects failure without a panic, returns stderr.
+pub fn stderr_of_failure(args: &[&str]) -> String {
+    let out = servod().args(args).assert().failure().get_output().clone();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
 /// Runs `servod ARGS` with its stdout on a socket whose reader has already
 /// gone, as `servod ARGS | head -0` would leave it but without the race
 /// (the first write fails, whatever its size).
@@ -57,4 +65,9 @@ pub fn with_closed_stdout(args: &[&str]) -> std::process::Output {
         .stderr(std::process::Stdio::piped())
         .output()
         .expect("servod runs")
+}
+
+/// A command line as typed, split into its words (`"analyze dither --json"`).
+pub fn words(line: &str) -> Vec<&str> {
+    line.split_whitespace().collect()
 }

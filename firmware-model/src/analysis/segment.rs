@@ -194,33 +194,70 @@ enum Shape {
     /// η ≡ 0: q ≡ 0.
     Closed,
     /// Opening along the straight solution of Eq. 4, q = ν τ₁ w₊.
-    OpeningStraight {
-        nu: f64,
-        tau1_start: f64,
-        w_plus: f64,
-    },
+    /// (`tau1` is τ₁ at the segment start, `w` is w₊.)
+    OpeningStraight { nu: f64, tau1: f64, w: f64 },
     /// Opening, general solution Eq. 5.
-    Opening {
-        nu: f64,
-        tau1_start: f64,
-        w_plus: f64,
-        two_a_phi: f64,
-        phi: f64,
-        u_start: f64,
-    },
+    Opening(Opening),
     /// Constant input, Eqs. 8–9; `s` = √2 q_B/η₀ (< 1 tanh, > 1 coth).
     Constant { eta0: f64, k: f64, s: f64, m: f64 },
     /// Closing along the straight solution of Eq. 10, q = ν τ₂ w.
     ClosingStraight { nu: f64, tau2_start: f64, w: f64 },
     /// Closing, general solution Eq. 11.
-    Closing {
-        nu: f64,
-        tau2_start: f64,
-        a_phi_minus_one: f64,
-        two_a_phi: f64,
-        phi: f64,
-        u_start: f64,
-    },
+    Closing(Closing),
+}
+
+/// Opening, general solution Eq. 5: q = ν τ₁ (w₊ − 2Aφ / (1 + u)), with
+/// u = u₀ (τ₁/τ₁₀)^φ (Eq. 7 times τ₁A^φ).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Opening {
+    nu: f64,
+    tau1_start: f64,
+    w_plus: f64,
+    two_a_phi: f64,
+    phi: f64,
+    u_start: f64,
+}
+
+impl Opening {
+    fn q(&self, tau: f64) -> f64 {
+        let tau1 = self.tau1_start + tau;
+        let u = self.u_start * libm::pow(tau1 / self.tau1_start, self.phi);
+        self.nu * tau1 * (self.w_plus - self.two_a_phi / (1.0 + u))
+    }
+
+    fn displacement(&self, tau: f64) -> f64 {
+        let t0 = self.tau1_start;
+        let j = integral_t_over_one_plus_power(self.u_start, t0, self.phi, t0, t0 + tau);
+        self.nu * (self.w_plus * tau * (t0 + 0.5 * tau) - self.two_a_phi * j)
+    }
+}
+
+/// Closing, general solution Eq. 11: q = ν τ₂ (2Aφ / (1 + u) − (Aφ − 1)),
+/// with u = u₀ (τ₂/τ₂₀)^φ (Eq. 12 times τ₂C^φ).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Closing {
+    nu: f64,
+    tau2_start: f64,
+    a_phi_minus_one: f64,
+    two_a_phi: f64,
+    phi: f64,
+    u_start: f64,
+}
+
+impl Closing {
+    fn q(&self, tau: f64) -> f64 {
+        let tau2 = libm::fmax(self.tau2_start - tau, 0.0);
+        let u = self.u_start * libm::pow(tau2 / self.tau2_start, self.phi);
+        self.nu * tau2 * (self.two_a_phi / (1.0 + u) - self.a_phi_minus_one)
+    }
+
+    fn displacement(&self, tau: f64) -> f64 {
+        let t0 = self.tau2_start;
+        let tau2 = libm::fmax(t0 - tau, 0.0);
+        let j = integral_t_over_one_plus_power(self.u_start, t0, self.phi, tau2, t0);
+        let mean_tau2 = 0.5 * (t0 + tau2);
+        self.nu * (self.two_a_phi * j - self.a_phi_minus_one * (t0 - tau2) * mean_tau2)
+    }
 }
 
 /// The exact solution on one straight input segment: q(τ) and ξ(τ) = ∫₀^τ q.
@@ -328,28 +365,28 @@ impl Segment {
             if eta0 == 0.0 {
                 return Shape::OpeningStraight {
                     nu,
-                    tau1_start,
-                    w_plus,
+                    tau1: tau1_start,
+                    w: w_plus,
                 };
             }
             let w_start = q0 / eta0;
             if w_start == w_plus {
                 return Shape::OpeningStraight {
                     nu,
-                    tau1_start,
-                    w_plus,
+                    tau1: tau1_start,
+                    w: w_plus,
                 };
             }
             // Eq. 7 times τ₁A^φ.
             let u_start = (straight.closing + w_start) / (w_plus - w_start);
-            Shape::Opening {
+            Shape::Opening(Opening {
                 nu,
                 tau1_start,
                 w_plus,
                 two_a_phi: 2.0 * a * phi,
                 phi,
                 u_start,
-            }
+            })
         } else {
             let nu = -nu;
             let tau2_start = eta0 / nu;
@@ -364,14 +401,14 @@ impl Segment {
             }
             // Eq. 12 times τ₂C^φ.
             let u_start = (w_straight - w_start) / (straight.opening + w_start);
-            Shape::Closing {
+            Shape::Closing(Closing {
                 nu,
                 tau2_start,
                 a_phi_minus_one: straight.opening,
                 two_a_phi: 2.0 * a * phi,
                 phi,
                 u_start,
-            }
+            })
         }
     }
 
@@ -409,40 +446,14 @@ impl Segment {
     fn q_frame(&self, tau: f64) -> f64 {
         match self.shape {
             Shape::Closed => 0.0,
-            Shape::OpeningStraight {
-                nu,
-                tau1_start,
-                w_plus,
-            } => nu * (tau1_start + tau) * w_plus,
-            Shape::Opening {
-                nu,
-                tau1_start,
-                w_plus,
-                two_a_phi,
-                phi,
-                u_start,
-            } => {
-                let tau1 = tau1_start + tau;
-                let u = u_start * libm::pow(tau1 / tau1_start, phi);
-                nu * tau1 * (w_plus - two_a_phi / (1.0 + u))
-            }
+            Shape::OpeningStraight { nu, tau1, w } => nu * (tau1 + tau) * w,
+            Shape::Opening(o) => o.q(tau),
             Shape::Constant { eta0, k, s, .. } => {
                 let t = libm::tanh(k * tau);
                 eta0 / SQRT_2 * (t + s) / (1.0 + s * t)
             }
             Shape::ClosingStraight { nu, tau2_start, w } => nu * (tau2_start - tau) * w,
-            Shape::Closing {
-                nu,
-                tau2_start,
-                a_phi_minus_one,
-                two_a_phi,
-                phi,
-                u_start,
-            } => {
-                let tau2 = libm::fmax(tau2_start - tau, 0.0);
-                let u = u_start * libm::pow(tau2 / tau2_start, phi);
-                nu * tau2 * (two_a_phi / (1.0 + u) - a_phi_minus_one)
-            }
+            Shape::Closing(c) => c.q(tau),
         }
     }
 
@@ -450,23 +461,8 @@ impl Segment {
     fn displacement_frame(&self, tau: f64) -> f64 {
         match self.shape {
             Shape::Closed => 0.0,
-            Shape::OpeningStraight {
-                nu,
-                tau1_start,
-                w_plus,
-            } => nu * w_plus * tau * (tau1_start + 0.5 * tau),
-            Shape::Opening {
-                nu,
-                tau1_start,
-                w_plus,
-                two_a_phi,
-                phi,
-                u_start,
-            } => {
-                let tau1 = tau1_start + tau;
-                let j = integral_t_over_one_plus_power(u_start, tau1_start, phi, tau1_start, tau1);
-                nu * (w_plus * tau * (tau1_start + 0.5 * tau) - two_a_phi * j)
-            }
+            Shape::OpeningStraight { nu, tau1, w } => nu * w * tau * (tau1 + 0.5 * tau),
+            Shape::Opening(o) => o.displacement(tau),
             Shape::Constant { eta0, k, s, m } => {
                 // ∫ q dτ = (m η₀²/2) ln(cosh kτ + s sinh kτ), for both branches.
                 let x = k * tau;
@@ -479,19 +475,7 @@ impl Segment {
                 0.5 * m * eta0 * eta0 * log_term
             }
             Shape::ClosingStraight { nu, tau2_start, w } => nu * w * tau * (tau2_start - 0.5 * tau),
-            Shape::Closing {
-                nu,
-                tau2_start,
-                a_phi_minus_one,
-                two_a_phi,
-                phi,
-                u_start,
-            } => {
-                let tau2 = libm::fmax(tau2_start - tau, 0.0);
-                let j = integral_t_over_one_plus_power(u_start, tau2_start, phi, tau2, tau2_start);
-                let travelled = tau2_start - tau2;
-                nu * (two_a_phi * j - a_phi_minus_one * travelled * 0.5 * (tau2_start + tau2))
-            }
+            Shape::Closing(c) => c.displacement(tau),
         }
     }
 }
