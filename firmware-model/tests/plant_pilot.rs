@@ -7,7 +7,7 @@
 use core::f64::consts::SQRT_2;
 
 use firmware_model::analysis::normalize::Normalization;
-use firmware_model::plant::{Inputs, Plant, SensorConfig};
+use firmware_model::plant::{Fidelity, Hydraulics, Inputs, PilotStage, Plant, SensorConfig};
 use firmware_model::rig::Rig;
 use firmware_model::rig_file::RigFile;
 
@@ -199,4 +199,73 @@ fn piston_follows_exact_solution_under_current_pulse() {
     }
     eprintln!("current pulse -> trapezoid -> piston: max rel. velocity error {worst:.3e}");
     assert!(worst < 1e-4, "{worst}");
+}
+
+/// Runs `current(k)` (A, held over 1 ms cycle k) for `cycles` cycles through
+/// the plant, and through a pilot and hydraulics of the same rig that take
+/// every piece of the pilot's path one by one (what the plant did before it
+/// handed over straight runs as one line). Returns the largest relative
+/// differences of (position, velocity) against the scales given, and the
+/// largest |position|.
+fn against_piece_by_piece(
+    fidelity: Fidelity,
+    cycles: usize,
+    current: impl Fn(usize) -> f64,
+) -> (f64, f64, f64) {
+    let mut file = RigFile::FIG11;
+    file.sensors = SensorConfig::IDEAL;
+    file.plant.fidelity = fidelity;
+    let mut plant = Plant::try_from(&file).unwrap();
+    let mut pilot = PilotStage::new(&file.hydraulics, &file.pilot);
+    let mut hydraulics = Hydraulics::new(&file.hydraulics, &file.plant);
+    let h = file.plant.internal_step_s;
+    let steps = (1.0e-3 / h).round() as usize;
+    let (mut dx, mut dv, mut x_max): (f64, f64, f64) = (0.0, 0.0, 0.0);
+    for k in 0..cycles {
+        let i = current(k);
+        let out = plant.step(1.0e-3, &Inputs::current(i));
+        for _ in 0..steps {
+            for (duration, y0, y1, _) in pilot.advance(1.0e-3 / steps as f64, i, true).pieces() {
+                hydraulics.step(duration, y0, y1);
+            }
+        }
+        let s = hydraulics.state();
+        assert_eq!(out.spool_m, pilot.spool_m(), "cycle {k}");
+        dx = dx.max((out.piston_position_m - s.piston_position_m).abs());
+        dv = dv.max((out.piston_velocity_m_s - s.piston_velocity_m_s).abs());
+        x_max = x_max.max(s.piston_position_m.abs());
+    }
+    (dx, dv, x_max)
+}
+
+#[test]
+fn straight_runs_as_one_line_give_the_piece_by_piece_trajectory() {
+    let rated = RigFile::FIG11.pilot.rated_current_a;
+    let stroke = RigFile::FIG11.plant.piston_stroke_m;
+    // ±1.5 × rated at 20 Hz (slewing, resting on the stoppers, the
+    // exponential approach), a square wave of ±2 × rated reversing every
+    // 3 ms, and a constant 2 × rated that drives the piston into its end
+    // stop (where the runs must be cut back to the steps).
+    let sine = |k: usize| 1.5 * rated * (core::f64::consts::TAU * 20.0e-3 * k as f64).sin();
+    let square = |k: usize| if (k / 3) % 2 == 0 { 2.0 } else { -2.0 } * rated;
+    let constant = |_: usize| 2.0 * rated;
+    for (name, cycles, drive) in [
+        ("sine", 200, &sine as &dyn Fn(usize) -> f64),
+        ("square", 60, &square),
+        ("into the stop", 400, &constant),
+    ] {
+        let (dx, dv, x_max) = against_piece_by_piece(Fidelity::Paper, cycles, drive);
+        eprintln!(
+            "paper, {name}: |dx| <= {dx:.2e} m, |dv| <= {dv:.2e} m/s (|x| up to {x_max:.3e} m)"
+        );
+        // Round-off of the exact pieces: 1e-12 of the stroke and of the
+        // speed scale (0.1 m/s).
+        assert!(dx <= 1e-12 * stroke && dv <= 1e-13, "{name}: {dx:e} {dv:e}");
+        if name == "into the stop" {
+            assert_eq!(x_max, stroke, "the piston should reach its end stop");
+        }
+        // The compressible model takes every piece as it did: bit for bit.
+        let (dx, dv, _) = against_piece_by_piece(Fidelity::Compressible, cycles, drive);
+        assert!(dx == 0.0 && dv == 0.0, "compressible {name}: {dx:e} {dv:e}");
+    }
 }

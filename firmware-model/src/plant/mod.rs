@@ -13,7 +13,10 @@
 //! longer than `plant.internal_step_s` (default 10 µs). Within each internal
 //! step the current is held, the pilot is solved exactly
 //! ([`PilotStage::advance`]) and the hydraulics follow its spool path
-//! ([`Hydraulics`]). The sensors are read once at the end of the call.
+//! ([`Hydraulics`]); the `paper` hydraulics, exact on a straight spool
+//! piece of any length, take the pilot's straight runs (slewing, resting)
+//! across steps as one line. The sensors are read once at the end of the
+//! call.
 //!
 //! To drive the hydraulics with a prescribed spool motion, as the paper's
 //! analysis does, set [`Inputs::spool_override_m`], or use [`Hydraulics`]
@@ -32,7 +35,7 @@ pub use config::{
 };
 pub use hydraulics::{
     CompressibleHydraulics, HydraulicState, Hydraulics, PaperHydraulics, MAX_HALVINGS,
-    QUADRATURE_AGREEMENT, STIFFNESS_LIMIT,
+    QUADRATURE_AGREEMENT, SPLIT_AGREEMENT, STIFFNESS_LIMIT,
 };
 pub use pilot::{PilotStage, SpoolPath, SETTLED_FRACTION, SPOOL_PATH_POINTS};
 pub use sensors::{GaussianNoise, Measurements, Sensors, Xoshiro256StarStar};
@@ -109,6 +112,25 @@ pub struct Outputs {
     pub measured: Measurements,
 }
 
+/// Straight spool pieces of the pilot not yet handed to the hydraulics: one
+/// line from `start_m` to `end_m` over `duration_s`.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    duration_s: f64,
+    start_m: f64,
+    end_m: f64,
+}
+
+impl Run {
+    /// Whether the straight piece from `y0` to `y1` continues this line: it
+    /// starts where the run ends and moves the same way (both at rest, or
+    /// both slewing in one direction, i.e. at the same ± v_max).
+    fn continued_by(&self, y0: f64, y1: f64) -> bool {
+        let sign = |d: f64| (d > 0.0) as i8 - (d < 0.0) as i8;
+        y0 == self.end_m && sign(y1 - y0) == sign(self.end_m - self.start_m)
+    }
+}
+
 /// The simulated valve + actuator + sensors.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Plant {
@@ -177,7 +199,10 @@ impl Plant {
 
     /// Advances by `dt_s` with `inputs` held, and reads the sensors. A
     /// non-positive or non-finite `dt_s` advances nothing (the sensors are
-    /// still read). Cost: ⌈dt/h⌉ internal steps.
+    /// still read). Cost: ⌈dt/h⌉ internal steps of the pilot; as many
+    /// hydraulic pieces, except that the `paper` model takes the pilot's
+    /// straight pieces that continue one another (a spool slewing, or at
+    /// rest) as one line.
     pub fn step(&mut self, dt_s: f64, inputs: &Inputs) -> Outputs {
         if dt_s > 0.0 && dt_s.is_finite() {
             let n = hydraulics::step_count(dt_s, self.hydraulics.internal_step_s());
@@ -189,11 +214,50 @@ impl Plant {
                     self.hydraulics.step(dt_s, start, self.pilot.spool_m());
                 }
                 None => {
+                    // The pilot's straight pieces (slewing, at rest) that
+                    // continue one another are handed over as one line when
+                    // the hydraulics are exact on a line of any length (the
+                    // `paper` model); the chords of the exponential approach
+                    // one by one.
+                    let merge = self.hydraulics.exact_on_any_line();
+                    let target_m = self
+                        .pilot
+                        .commanded_spool_m(inputs.current_a, inputs.enabled);
+                    let mut run: Option<Run> = None;
                     for _ in 0..n {
-                        let path = self.pilot.advance(h, inputs.current_a, inputs.enabled);
-                        for (duration, y0, y1) in path.pieces() {
-                            self.hydraulics.advance(duration, y0, y1);
+                        if let Some((y0, y1)) = self.pilot.exponential_step(h, target_m) {
+                            // A chord of the exponential approach: never merged.
+                            if let Some(r) = run.take() {
+                                self.hydraulics.advance(r.duration_s, r.start_m, r.end_m);
+                            }
+                            self.hydraulics.advance(h, y0, y1);
+                            continue;
                         }
+                        let path = self.pilot.advance(h, inputs.current_a, inputs.enabled);
+                        for (duration, y0, y1, straight) in path.pieces() {
+                            let straight = straight && merge;
+                            if let Some(r) = run.as_mut() {
+                                if straight && r.continued_by(y0, y1) {
+                                    r.duration_s += duration;
+                                    r.end_m = y1;
+                                    continue;
+                                }
+                                self.hydraulics.advance(r.duration_s, r.start_m, r.end_m);
+                                run = None;
+                            }
+                            if straight {
+                                run = Some(Run {
+                                    duration_s: duration,
+                                    start_m: y0,
+                                    end_m: y1,
+                                });
+                            } else {
+                                self.hydraulics.advance(duration, y0, y1);
+                            }
+                        }
+                    }
+                    if let Some(r) = run {
+                        self.hydraulics.advance(r.duration_s, r.start_m, r.end_m);
                     }
                 }
             }

@@ -39,12 +39,15 @@ pub const SETTLED_FRACTION: f64 = 1.0e-9;
 
 /// The spool's motion during one step as a polyline: times (from the start
 /// of the step, s) and positions (m). Exact at every point; between points
-/// it is exact for the slewing and resting pieces and the chord of the
-/// exponential otherwise.
+/// it is exact for the slewing and resting pieces (marked straight) and the
+/// chord of the exponential otherwise.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpoolPath {
     time_s: [f64; SPOOL_PATH_POINTS],
     spool_m: [f64; SPOOL_PATH_POINTS],
+    /// Whether the piece ending at point i is an exact straight line of the
+    /// pilot (slewing at ± v_max, or at rest), not a chord.
+    straight: [bool; SPOOL_PATH_POINTS],
     len: usize,
 }
 
@@ -54,14 +57,16 @@ impl SpoolPath {
         SpoolPath {
             time_s: [0.0; SPOOL_PATH_POINTS],
             spool_m: [spool_m; SPOOL_PATH_POINTS],
+            straight: [true; SPOOL_PATH_POINTS],
             len: 1,
         }
     }
 
     /// Appends a point if it lies strictly after the last one (the caller
     /// appends at most [`SPOOL_PATH_POINTS`] − 1 points, so the array
-    /// cannot overflow; a further point replaces the last one).
-    fn push(&mut self, time_s: f64, spool_m: f64) {
+    /// cannot overflow; a further point replaces the last one). `straight`:
+    /// the piece up to it is an exact line (slewing or at rest).
+    fn push(&mut self, time_s: f64, spool_m: f64, straight: bool) {
         let last = self.len - 1;
         if time_s <= self.time_s[last] {
             self.spool_m[last] = spool_m;
@@ -75,12 +80,13 @@ impl SpoolPath {
         };
         self.time_s[index] = time_s;
         self.spool_m[index] = spool_m;
+        self.straight[index] = straight;
     }
 
     /// A straight path from `start_m` to `end_m` over `dt_s`.
     pub fn line(dt_s: f64, start_m: f64, end_m: f64) -> Self {
         let mut path = SpoolPath::start(start_m);
-        path.push(dt_s, end_m);
+        path.push(dt_s, end_m, true);
         if dt_s <= 0.0 {
             path.spool_m[0] = end_m;
         }
@@ -95,13 +101,16 @@ impl SpoolPath {
             .zip(self.spool_m[..self.len].iter().copied())
     }
 
-    /// The straight pieces `(duration_s, start_m, end_m)`, in order.
-    pub fn pieces(&self) -> impl Iterator<Item = (f64, f64, f64)> + '_ {
+    /// The straight pieces `(duration_s, start_m, end_m, straight)`, in
+    /// order; `straight` is true where the piece is the spool's exact path
+    /// (slewing or at rest), false for a chord of the exponential.
+    pub fn pieces(&self) -> impl Iterator<Item = (f64, f64, f64, bool)> + '_ {
         (1..self.len).map(move |i| {
             (
                 self.time_s[i] - self.time_s[i - 1],
                 self.spool_m[i - 1],
                 self.spool_m[i],
+                self.straight[i],
             )
         })
     }
@@ -120,6 +129,10 @@ pub struct PilotStage {
     slew_limit_m_s: f64,
     stroke_m: f64,
     spool_m: f64,
+    /// The last step of a pure exponential approach, s, and
+    /// exp(−step/T) for it: consecutive equal steps share one `exp`.
+    decay_step_s: f64,
+    decay: f64,
 }
 
 impl PilotStage {
@@ -132,7 +145,18 @@ impl PilotStage {
             slew_limit_m_s: config.slew_limit_m_s(),
             stroke_m: rig.spool_stroke_m,
             spool_m: 0.0,
+            decay_step_s: 0.0,
+            decay: 1.0,
         }
+    }
+
+    /// exp(−`dt_s`/T), computed once for a run of equal steps.
+    fn decay_over(&mut self, dt_s: f64) -> f64 {
+        if dt_s != self.decay_step_s {
+            self.decay_step_s = dt_s;
+            self.decay = libm::exp(-dt_s / self.time_constant_s);
+        }
+        self.decay
     }
 
     /// Current-to-position gain K_i, m/A.
@@ -179,6 +203,27 @@ impl PilotStage {
         }
     }
 
+    /// The common step of [`PilotStage::advance`] without building a path:
+    /// when the spool approaches `target_m` (= [`Self::commanded_spool_m`],
+    /// within the stoppers) exponentially over the whole of `dt_s` > 0 (no
+    /// slewing, no stopper), advances exactly as `advance` would and returns
+    /// the chord (start, end); otherwise changes nothing and returns `None`.
+    pub fn exponential_step(&mut self, dt_s: f64, target_m: f64) -> Option<(f64, f64)> {
+        let y0 = self.spool_m;
+        let error0 = target_m - y0;
+        let band = self.slew_limit_m_s * self.time_constant_s;
+        if error0 == 0.0 || error0.abs() > band || target_m.abs() > self.stroke_m {
+            return None;
+        }
+        // `advance`'s target − dir·|error0|·exp(−dt/T), dir·|error0| = error0.
+        let mut end = target_m - error0 * self.decay_over(dt_s);
+        if (end - target_m).abs() <= SETTLED_FRACTION * self.stroke_m {
+            end = target_m;
+        }
+        self.spool_m = end;
+        Some((y0, end))
+    }
+
     /// Advances the spool by `dt_s` (≥ 0) with the current held at
     /// `current_a`, exactly, and returns the path it took.
     pub fn advance(&mut self, dt_s: f64, current_a: f64, enabled: bool) -> SpoolPath {
@@ -190,7 +235,7 @@ impl PilotStage {
         }
         let error0 = target - y0;
         if error0 == 0.0 {
-            path.push(dt_s, y0);
+            path.push(dt_s, y0, true);
             return path;
         }
         let dir = error0.signum();
@@ -225,18 +270,25 @@ impl PilotStage {
             slew_end_s + t * libm::log(error1 / (dir * target - self.stroke_m))
         };
         if slew_end_s > 0.0 && slew_end_s < dt_s && slew_end_s < contact_s {
-            path.push(slew_end_s, free(slew_end_s));
+            path.push(slew_end_s, free(slew_end_s), true);
         }
         if contact_s < dt_s {
-            path.push(contact_s, stop);
-            path.push(dt_s, stop);
+            // Reached slewing (a line) or in the exponential (a chord).
+            path.push(contact_s, stop, contact_s <= slew_end_s);
+            path.push(dt_s, stop, true);
             self.spool_m = stop;
         } else {
-            let mut end = self.clip(free(dt_s));
+            let free_end = if slew_end_s == 0.0 {
+                // The exponential from the start: exp(−dt/T) as in `free`.
+                target - dir * error1 * self.decay_over(dt_s)
+            } else {
+                free(dt_s)
+            };
+            let mut end = self.clip(free_end);
             if (end - target).abs() <= SETTLED_FRACTION * self.stroke_m {
                 end = target;
             }
-            path.push(dt_s, end);
+            path.push(dt_s, end, dt_s <= slew_end_s);
             self.spool_m = end;
         }
         path

@@ -19,7 +19,9 @@ mod paper;
 mod piston;
 
 pub use compressible::CompressibleHydraulics;
-pub use paper::{PaperHydraulics, MAX_HALVINGS, QUADRATURE_AGREEMENT, STIFFNESS_LIMIT};
+pub use paper::{
+    PaperHydraulics, MAX_HALVINGS, QUADRATURE_AGREEMENT, SPLIT_AGREEMENT, STIFFNESS_LIMIT,
+};
 
 use crate::plant::config::{Fidelity, PlantConfig};
 use crate::rig::Rig;
@@ -137,8 +139,20 @@ impl Hydraulics {
         }
     }
 
-    /// One step of length `h` (≤ the internal step) with the spool moving
-    /// linearly from `y0` to `y1`.
+    /// Whether one call of [`Hydraulics::advance`] on a line of any length
+    /// gives what the internal steps on it would, to round-off: true for
+    /// the `paper` model, whose pieces are the exact solutions. (At an end
+    /// stop too: within a piece of one spool sign the piston moves one
+    /// way, and the stop leaves it at the stop with v = 0 at the end of the
+    /// piece whether it arrived in its first step or its last.) Never for
+    /// the compressible model, whose RK4 needs every step.
+    pub(crate) fn exact_on_any_line(&self) -> bool {
+        matches!(self, Hydraulics::Paper(_))
+    }
+
+    /// One step of length `h` (≤ the internal step, or any length where
+    /// [`Hydraulics::exact_on_any_line`]) with the spool moving linearly
+    /// from `y0` to `y1`.
     pub(crate) fn advance(&mut self, h: f64, y0: f64, y1: f64) {
         if h.is_nan() || h <= 0.0 {
             self.piston_mut().spool_m = y1;

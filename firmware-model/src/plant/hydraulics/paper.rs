@@ -33,10 +33,11 @@
 //! displacement is the closed form too for a spool at rest (log-cosh) and
 //! where the piece holds a boundary layer (see [`QUADRATURE_AGREEMENT`];
 //! the exact displacement of Eqs. 5 and 11 is an incomplete beta series,
-//! several times dearer), and otherwise the quadrature exact for quintics
-//! from the closed-form velocity at both ends and the middle and Eq. 43's
-//! acceleration at both ends (a relative error of ~1e-13 on a 10 µs piece;
-//! Simpson's rule on the same values, 1e-9, checks it). Nothing here depends on the stiffness of Eq. 43 near y = 0
+//! several times dearer), and otherwise the two-point Hermite rule exact
+//! for septics from the closed-form velocity at both ends and Eq. 43's
+//! acceleration and its next two derivatives there, checked against the
+//! quintic rule on the same values; it costs no evaluation of the closed
+//! form inside the piece. Nothing here depends on the stiffness of Eq. 43 near y = 0
 //! (∂(dv/dt)/∂v = −4 A_a³ |v| / (M_l K_q² y²): a local time constant of
 //! ≈ 8.8 s/m · |y| for the default rig, 9 ns at 1 nm), so a spool held near
 //! null costs what a moving one does. A closed valve (y = 0) holds the
@@ -65,15 +66,42 @@ pub const STIFFNESS_LIMIT: f64 = 0.1;
 /// backward-Euler step takes over (at most 2⁶ = 64 pieces per step).
 pub const MAX_HALVINGS: u32 = 6;
 
-/// Largest relative difference between Simpson's rule and the five-point
-/// Hermite rule (velocities at both ends and the middle, accelerations at
-/// both ends) for which the Hermite value is taken as a piece's
-/// displacement. On a smooth 10 µs piece Simpson is off by ~1e-9 and the
-/// Hermite rule by ~1e-13; a larger difference means a boundary
+/// Largest relative difference between the two-point quintic Hermite rule
+/// (velocity, acceleration and jerk at both ends) and the septic one (the
+/// third derivative too) for which the septic value is taken as a piece's
+/// displacement. The difference bounds the septic rule's error: by a factor
+/// (hλ)²/252 on a mode relaxing at rate λ over the piece length h, and
+/// about equals it where hλ ≫ 1 (both rules then diverge). Measured
+/// against the closed form on every piece of `hil-sim bench`'s drives, the
+/// accepted displacements are within 2.2e-8 (near null) and 7.8e-10
+/// (moving spool) of it, where the five-point rule that this replaced
+/// (Simpson against a Hermite rule with the velocity in the middle, at
+/// 1e-7) accepted 5.2e-8 and 1.1e-9. A larger difference means a boundary
 /// layer within the piece (the velocity relaxing onto Eq. 4's or Eq. 10's
 /// straight solution faster than the piece is long, as near spool null),
 /// and the displacement is then the closed form.
 pub const QUADRATURE_AGREEMENT: f64 = 1e-7;
+
+/// Largest relative difference of the two rules of [`QUADRATURE_AGREEMENT`]
+/// on a whole piece for which its two halves are tried (the differences
+/// fall with the sixth power of the length) before the closed form.
+pub const SPLIT_AGREEMENT: f64 = 1e-5;
+
+/// ∫₀ʰ v dt by the two-point Hermite rules from the velocities `v0`, `v1`
+/// and their first three derivatives `d0`, `d1` at the ends: (septic,
+/// quintic).
+fn hermite(h: f64, v0: f64, d0: [f64; 3], v1: f64, d1: [f64; 3]) -> (f64, f64) {
+    let [a0, j0, s0] = d0;
+    let [a1, j1, s1] = d1;
+    let (h2, h3) = (h * h, h * h * h);
+    let trapezoid = 0.5 * h * (v0 + v1);
+    let quintic = trapezoid + h2 / 10.0 * (a0 - a1) + h3 / 120.0 * (j0 + j1);
+    let septic = trapezoid
+        + 3.0 * h2 / 28.0 * (a0 - a1)
+        + h3 / 84.0 * (j0 + j1)
+        + h2 * h2 / 1680.0 * (s0 - s1);
+    (septic, quintic)
+}
 
 /// The valve + piston + load of Eq. 1 / Eq. 43 with incompressible oil.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -171,7 +199,17 @@ impl PaperHydraulics {
     pub(super) fn advance_one_sign(&mut self, h: f64, y0: f64, y1: f64) {
         // A closed valve throughout, or a state outside Eq. 3: the old way.
         if (y0 == 0.0 && y1 == 0.0) || !self.exact_segment(h, y0, y1) {
-            self.interval(h, y0, y1, 0);
+            // In internal steps: the piece may be longer (a spool at rest).
+            let n = super::step_count(h, self.piston.internal_step_s);
+            let dy = (y1 - y0) / n as f64;
+            for k in 0..n {
+                let end = if k + 1 == n {
+                    y1
+                } else {
+                    y0 + dy * (k + 1) as f64
+                };
+                self.interval(h / n as f64, y0 + dy * k as f64, end, 0);
+            }
         }
     }
 
@@ -205,18 +243,32 @@ impl PaperHydraulics {
             // acceleration is 0/0.
             segment.displacement_end() * n.y0_m
         } else {
-            // Values at both ends and the middle, accelerations (Eq. 43) at
-            // both ends: exact for quintics, checked against Simpson's rule
-            // on the same three values.
-            let half = 0.5 * h;
+            // Values and the first three derivatives (Eq. 43 and its
+            // derivatives) at both ends: the two-point septic Hermite rule,
+            // checked against the quintic one (two derivatives).
             let v0 = self.piston.v;
-            let v_mid = segment.q(0.5 * duration) * n.velocity_scale_m_s;
-            let slopes = self.free_acceleration(v0, y0) - self.free_acceleration(v1, y1);
-            let hermite =
-                half * (7.0 / 15.0 * (v0 + v1) + 16.0 / 15.0 * v_mid) + half * half / 15.0 * slopes;
-            let simpson = half / 3.0 * (v0 + 4.0 * v_mid + v1);
-            if libm::fabs(hermite - simpson) <= QUADRATURE_AGREEMENT * libm::fabs(hermite) {
-                hermite
+            let y_dot = (y1 - y0) / h;
+            let d0 = self.free_derivatives(v0, y0, y_dot);
+            let d1 = self.free_derivatives(v1, y1, y_dot);
+            let (septic, quintic) = hermite(h, v0, d0, v1, d1);
+            let difference = libm::fabs(septic - quintic);
+            if difference <= QUADRATURE_AGREEMENT * libm::fabs(septic) {
+                septic
+            } else if difference <= SPLIT_AGREEMENT * libm::fabs(septic) {
+                // A mild boundary layer: the same rule on both halves
+                // (one closed-form velocity in the middle), each checked
+                // the same way, is 64 times closer; else the closed form.
+                let v_mid = segment.q(0.5 * duration) * n.velocity_scale_m_s;
+                let d_mid = self.free_derivatives(v_mid, 0.5 * (y0 + y1), y_dot);
+                let (s_a, q_a) = hermite(0.5 * h, v0, d0, v_mid, d_mid);
+                let (s_b, q_b) = hermite(0.5 * h, v_mid, d_mid, v1, d1);
+                let agree =
+                    |s: f64, q: f64| libm::fabs(s - q) <= QUADRATURE_AGREEMENT * libm::fabs(s);
+                if agree(s_a, q_a) && agree(s_b, q_b) {
+                    s_a + s_b
+                } else {
+                    segment.displacement_end() * n.y0_m
+                }
             } else {
                 // A boundary layer within the piece: the incomplete beta
                 // series of Eqs. 5 and 11.
@@ -229,13 +281,25 @@ impl PaperHydraulics {
         true
     }
 
-    /// dv/dt of Eq. 43 for a free piston (no end stop) at velocity v of the
-    /// sign of the spool y ≠ 0: friction folded into Δ as in Eq. 1.
-    fn free_acceleration(&self, v: f64, y: f64) -> f64 {
+    /// dv/dt of Eq. 43 and its next two time derivatives for a free piston
+    /// (no end stop) at velocity v of the sign of the spool y ≠ 0, which
+    /// moves at `y_dot`: friction folded into Δ as in Eq. 1. With
+    /// g = c/y² (c = 2A³/K_q², ġ = −2gẏ/y, g̈ = 6gẏ²/y²) and M a = D − g v|v|:
+    /// M ȧ = 2g|v| (ẏ v/y − a) and
+    /// M ä = −6gẏ² v|v|/y² + 8gẏ |v| a/y − 2g (sgn(v) a² + |v| ȧ).
+    fn free_derivatives(&self, v: f64, y: f64, y_dot: f64) -> [f64; 3] {
         let p = &self.piston;
-        let sign_y = y.signum();
-        let drive = sign_y * (p.area_m2 * p.supply_pa - p.friction_n) - p.static_load_n;
-        (drive - self.drag_coefficient * v * v.abs() / (y * y)) / p.mass_kg
+        let drive = y.signum() * (p.area_m2 * p.supply_pa - p.friction_n) - p.static_load_n;
+        let g = self.drag_coefficient / (y * y);
+        let speed = v.abs();
+        let inv_mass = 1.0 / p.mass_kg;
+        let rate = y_dot / y;
+        let a = (drive - g * v * speed) * inv_mass;
+        let jerk = 2.0 * g * speed * (rate * v - a) * inv_mass;
+        let snap = (-6.0 * g * rate * rate * v * speed + 8.0 * g * rate * speed * a
+            - 2.0 * g * (v.signum() * a * a + speed * jerk))
+            * inv_mass;
+        [a, jerk, snap]
     }
 
     /// dv/dt of Eq. 43 at position x, velocity v, spool y ≠ 0.
