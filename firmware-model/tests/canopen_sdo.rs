@@ -299,6 +299,14 @@ fn interrupted_segmented_upload_times_out_and_the_retry_succeeds() {
     );
 }
 
+/// The abort with which the client ended its transfer.
+fn client_abort<const BUF: usize>(
+    out: firmware_model::canopen::sdo::ClientOutput<BUF>,
+) -> SdoAbort {
+    let completed = out.completed.expect("the transfer ended");
+    completed.result.expect_err("the transfer failed").abort
+}
+
 #[test]
 fn client_rejects_bad_answers() {
     let n = node();
@@ -313,35 +321,23 @@ fn client_rejects_bad_answers() {
         .frame
         .is_some());
     let out = c.on_frame(t0, &seg([0x10, 1, 2, 3, 4, 5, 6, 7]));
-    assert_eq!(
-        out.completed.unwrap().result.unwrap_err().abort,
-        SdoAbort::ToggleBit
-    );
+    assert_eq!(client_abort(out), SdoAbort::ToggleBit);
     assert_eq!(abort_code(out.frame), 0x0503_0000);
     // More data than the size indicated.
     let _ = c.start_upload(t0, n, at(0x1008, 0)).unwrap();
     let _ = c.on_frame(t0, &seg([0x41, 0x08, 0x10, 0, 5, 0, 0, 0]));
     let out = c.on_frame(t0, &seg([0x00, 1, 2, 3, 4, 5, 6, 7]));
-    assert_eq!(
-        out.completed.unwrap().result.unwrap_err().abort,
-        SdoAbort::LengthTooHigh
-    );
+    assert_eq!(client_abort(out), SdoAbort::LengthTooHigh);
     // Less than indicated at the last segment.
     let _ = c.start_upload(t0, n, at(0x1008, 0)).unwrap();
     let _ = c.on_frame(t0, &seg([0x41, 0x08, 0x10, 0, 9, 0, 0, 0]));
     let out = c.on_frame(t0, &seg([0x01, 1, 2, 3, 4, 5, 6, 7]));
-    assert_eq!(
-        out.completed.unwrap().result.unwrap_err().abort,
-        SdoAbort::LengthTooLow
-    );
+    assert_eq!(client_abort(out), SdoAbort::LengthTooLow);
     // More than the client's buffer.
     let mut small = SdoClient::<1, 8>::new(TIMEOUT);
     let _ = small.start_upload(t0, n, at(0x1008, 0)).unwrap();
     let out = small.on_frame(t0, &seg([0x41, 0x08, 0x10, 0, 25, 0, 0, 0]));
-    assert_eq!(
-        out.completed.unwrap().result.unwrap_err().abort,
-        SdoAbort::OutOfMemory
-    );
+    assert_eq!(client_abort(out), SdoAbort::OutOfMemory);
     // A response for another object, a wrong specifier, a short frame.
     for bad in [
         seg([0x43, 0x09, 0x10, 0, 1, 0, 0, 0]),

@@ -30,6 +30,22 @@ fn file_with_slew(slew_m_s: f64) -> RigFile {
     f
 }
 
+/// The Fig. 11 rig with its pilot slewing at `slew_m_s`, in the pair:
+/// (spool stroke y_m, load ratio, rated current, normalization, pair).
+fn slewing(slew_m_s: f64) -> (f64, f64, f64, Normalization, Pair) {
+    let file = file_with_slew(slew_m_s);
+    let rig = file.hydraulics;
+    let n = Normalization::new(&rig, rig.spool_stroke_m);
+    let h = harness(&file);
+    (
+        rig.spool_stroke_m,
+        rig.load_ratio(),
+        file.pilot.rated_current_a,
+        n,
+        h,
+    )
+}
+
 fn harness(file: &RigFile) -> Pair {
     let config = NodeConfig {
         clock: Clock::Sync { period_s: 1e-3 },
@@ -61,12 +77,7 @@ impl Worst {
 
 #[test]
 fn step_through_the_node_matches_segment() {
-    let file = file_with_slew(1.2);
-    let rig = file.hydraulics;
-    let y_m = rig.spool_stroke_m;
-    let n = Normalization::new(&rig, y_m);
-    let mut h = harness(&file);
-    let rated = file.pilot.rated_current_a;
+    let (y_m, load_ratio, rated, n, mut h) = slewing(1.2);
     // The command goes first (it applies from t = 0), then the spool is put
     // at the stopper: a true step, which the pilot then holds.
     h.inject_command(SyncCounter::FIRST, ControlWord::ACTIVE, 2.0 * rated);
@@ -81,7 +92,7 @@ fn step_through_the_node_matches_segment() {
         nu: 0.0,
         duration: tau_end,
     };
-    let exact = Segment::solve(n.m(), rig.load_ratio(), line, 0.0).unwrap();
+    let exact = Segment::solve(n.m(), load_ratio, line, 0.0).unwrap();
     let mut worst = Worst::new();
     for s in &h.samples {
         assert_eq!(s.outputs.spool_m, y_m);
@@ -101,12 +112,8 @@ fn ramp_through_the_node_matches_propagator() {
     // The pilot slews the full stroke in 20 ms: a ramp from rest (Eq. 16),
     // then a plateau (Eqs. 8-9).
     let t_ramp_s = 0.020;
-    let file = file_with_slew(RigFile::FIG11.hydraulics.spool_stroke_m / t_ramp_s);
-    let rig = file.hydraulics;
-    let y_m = rig.spool_stroke_m;
-    let n = Normalization::new(&rig, y_m);
-    let mut h = harness(&file);
-    let rated = file.pilot.rated_current_a;
+    let (y_m, load_ratio, rated, n, mut h) =
+        slewing(RigFile::FIG11.hydraulics.spool_stroke_m / t_ramp_s);
     h.inject_command(SyncCounter::FIRST, ControlWord::ACTIVE, 2.0 * rated);
     let cycles = 60;
     for _ in 0..cycles {
@@ -123,8 +130,7 @@ fn ramp_through_the_node_matches_propagator() {
             eta: 1.0,
         },
     ];
-    let mut exact =
-        Sampler::new(Propagator::new(&breakpoints, n.m(), rig.load_ratio(), 0.0).unwrap());
+    let mut exact = Sampler::new(Propagator::new(&breakpoints, n.m(), load_ratio, 0.0).unwrap());
     let (mut ramp, mut plateau) = (Worst::new(), Worst::new());
     for s in &h.samples {
         let (q, _) = exact.sample(n.tau_from_time(s.time_s)).unwrap().unwrap();
@@ -151,12 +157,8 @@ fn trapezoid_through_the_node_matches_propagator() {
     // ±2 × rated current reversing every 15 ms, the pilot slewing the
     // stroke in 5 ms: a trapezoid through zero, both directions.
     let t_side_s = 0.005;
-    let file = file_with_slew(RigFile::FIG11.hydraulics.spool_stroke_m / t_side_s);
-    let rig = file.hydraulics;
-    let y_m = rig.spool_stroke_m;
-    let n = Normalization::new(&rig, y_m);
-    let mut h = harness(&file);
-    let rated = file.pilot.rated_current_a;
+    let (y_m, load_ratio, rated, n, mut h) =
+        slewing(RigFile::FIG11.hydraulics.spool_stroke_m / t_side_s);
     let current = |k: usize| if (k / 15).is_multiple_of(2) { 2.0 } else { -2.0 } * rated;
     h.inject_command(SyncCounter::FIRST, ControlWord::ACTIVE, current(0));
     let cycles = 75;
@@ -187,8 +189,7 @@ fn trapezoid_through_the_node_matches_propagator() {
         t = switch + 10.0;
         breakpoints.push(Breakpoint { tau: ms(t), eta });
     }
-    let mut exact =
-        Sampler::new(Propagator::new(&breakpoints, n.m(), rig.load_ratio(), 0.0).unwrap());
+    let mut exact = Sampler::new(Propagator::new(&breakpoints, n.m(), load_ratio, 0.0).unwrap());
     let mut worst = Worst::new();
     let mut skipped = 0;
     for s in &h.samples {

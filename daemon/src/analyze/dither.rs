@@ -90,11 +90,7 @@ pub fn run(args: Args) -> Result<()> {
         theta_s_deg: t.ramp_angle_deg(),
         y_m_over_y0: t.height_ratio,
         points,
-        constants: d
-            .printed_constants()
-            .iter()
-            .map(super::Constant::from)
-            .collect(),
+        constants: super::constants(&d.printed_constants()),
     };
     if args.json {
         return print_json(&report);

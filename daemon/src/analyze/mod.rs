@@ -113,6 +113,14 @@ impl From<&firmware_model::analysis::dither::DitherConstant> for Constant {
     }
 }
 
+/// The library's printed constants as the report's rows.
+fn constants<'a, T>(printed: &'a [T]) -> Vec<Constant>
+where
+    &'a T: Into<Constant>,
+{
+    printed.iter().map(Into::into).collect()
+}
+
 /// Prints the constants as a table (with a column "from printed Eq. 23"
 /// when they carry it).
 fn print_constants(constants: &[Constant]) {

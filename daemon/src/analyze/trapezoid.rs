@@ -47,11 +47,7 @@ pub fn run(args: Args) -> Result<()> {
         squared_error_ratio: firmware_model::analysis::trapezoid::squared_error_ratio(
             t.ramp_angle_rad,
         ),
-        constants: t
-            .printed_constants()
-            .iter()
-            .map(super::Constant::from)
-            .collect(),
+        constants: super::constants(&t.printed_constants()),
     };
     if args.json {
         return print_json(&report);

@@ -145,15 +145,20 @@ pub fn sign(cycle: u64, half_period_cycles: u32) -> f64 {
 mod tests {
     use super::*;
 
+    /// The test pilot: 0.06 m/A (Fig. 11), this lag and slew limit.
+    fn pilot(time_constant_s: f64, slew_m_s: f64) -> PilotResponse {
+        PilotResponse {
+            gain_m_per_a: 0.06,
+            time_constant_s,
+            slew_m_s,
+        }
+    }
+
     #[test]
     fn a_slew_limited_pilot_gives_back_its_trapezoid() {
         // τ → 0: pure slew limit; the spool is an exact trapezoid with
         // θ_s = ω H / v.
-        let pilot = PilotResponse {
-            gain_m_per_a: 0.06,
-            time_constant_s: 1e-9,
-            slew_m_s: 0.2,
-        };
+        let pilot = pilot(1e-9, 0.2);
         let t = trapezoid(1.5e-3, 250.0, &pilot);
         let omega = 2.0 * PI * 250.0;
         assert!((t.height_m - 9e-5).abs() < 1e-9, "{t:?}");
@@ -165,11 +170,7 @@ mod tests {
 
     #[test]
     fn the_default_pilot_rounds_the_dither_into_a_19_degree_trapezoid() {
-        let pilot = PilotResponse {
-            gain_m_per_a: 0.06,
-            time_constant_s: 2.5e-4,
-            slew_m_s: 1.2,
-        };
+        let pilot = pilot(2.5e-4, 1.2);
         let t = trapezoid(1.5e-3, 250.0, &pilot);
         assert!((t.ramp_angle_rad.to_degrees() - 19.5).abs() < 0.5, "{t:?}");
         assert!(t.height_m < 9e-5 && t.height_m > 8e-5, "{t:?}");
