@@ -33,6 +33,23 @@ VALVE, SENSOR = 0x10, 0x20
 check = Checks()
 
 
+def wait_for(condition, timeout_s=10.0):
+    """Until condition() holds (True) or timeout_s passed (False): the guest
+    is emulated and the machine busy, so no fixed sleep decides a check."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and not condition():
+        time.sleep(0.02)
+    return condition()
+
+
+def settled(states, to):
+    """Heartbeat states after an NMT command: at most one heartbeat still
+    in the old state (sent before the command was processed), then only
+    `to`, at least two of them."""
+    k = next((i for i, s in enumerate(states) if s == to), None)
+    return k is not None and k <= 1 and states[k:] == [to] * len(states[k:]) and len(states) - k >= 2
+
+
 class Heartbeats:
     """Every heartbeat frame of one node, with the bus timestamp."""
 
@@ -66,7 +83,7 @@ sim = subprocess.Popen(
 
 try:
     # Both nodes boot and report pre-operational (0x7F) in their heartbeats.
-    time.sleep(0.5)
+    wait_for(lambda: all(0x7F in [s for _, s in beats[n].since(0)] for n in (VALVE, SENSOR)))
     for n in (VALVE, SENSOR):
         states = [s for _, s in beats[n].since(0)]
         check(f"node {n:#x}: boot-up then pre-operational heartbeats",
@@ -74,7 +91,7 @@ try:
 
     # Scan: python canopen's scanner uploads 0x1000 from every node id.
     network.scanner.search()
-    time.sleep(0.5)
+    wait_for(lambda: VALVE in network.scanner.nodes and SENSOR in network.scanner.nodes)
     found = sorted(network.scanner.nodes)
     check("scan sees both nodes", VALVE in found and SENSOR in found, found)
 
@@ -98,19 +115,19 @@ try:
     # NMT start: operational heartbeats, the SYNC answered.
     t0 = time.time()
     network.nmt.state = "OPERATIONAL"
-    time.sleep(0.35)
     for n in (VALVE, SENSOR):
+        wait_for(lambda: settled([s for _, s in beats[n].since(t0)], 5))
         states = [s for _, s in beats[n].since(t0)]
-        check(f"node {n:#x}: operational after NMT start", states and set(states) == {5}, states)
+        check(f"node {n:#x}: operational after NMT start", settled(states, 5), states)
     network.send_message(0x080, bytes([2]))
-    time.sleep(0.1)
+    wait_for(lambda: answers, 3.0)
     check("operational: SYNC answered by valve_status", len(answers) == 1, answers)
 
     # 0x1017: written, read back, and the heartbeats at the new period.
     valve.sdo[0x1017].raw = 250
     check("0x1017 read back", valve.sdo[0x1017].raw == 250, valve.sdo[0x1017].raw)
     t0 = time.time()
-    time.sleep(1.4)
+    wait_for(lambda: len(beats[VALVE].since(t0)) >= 6 and len(beats[SENSOR].since(t0)) >= 6)
     times = [t for t, _ in beats[VALVE].since(t0)]
     gaps = [b - a for a, b in zip(times, times[1:])]
     period = statistics.median(gaps) if gaps else None
@@ -124,16 +141,19 @@ try:
     # NMT reset node: boot-up, pre-operational, the default 0x1017 again.
     t0 = time.time()
     valve.nmt.state = "RESET"
-    time.sleep(0.35)
+    wait_for(lambda: [s for _, s in beats[VALVE].since(t0)].count(0x7F) >= 2)
     states = [s for _, s in beats[VALVE].since(t0)]
+    # (One operational heartbeat may have been on its way.)
+    if states[:1] == [5]:
+        states = states[1:]
     check("reset node: boot-up, then pre-operational",
           states[:1] == [0] and states[1:] and set(states[1:]) == {0x7F}, states)
     check("reset node: 0x1017 back to 100 ms", valve.sdo[0x1017].raw == 100, valve.sdo[0x1017].raw)
     t0 = time.time()
     valve.nmt.state = "OPERATIONAL"
-    time.sleep(0.25)
+    wait_for(lambda: settled([s for _, s in beats[VALVE].since(t0)], 5))
     states = [s for _, s in beats[VALVE].since(t0)]
-    check("after reset, NMT start: operational", states and set(states) == {5}, states)
+    check("after reset, NMT start: operational", settled(states, 5), states)
 
     # An object that does not exist.
     try:

@@ -36,10 +36,18 @@ IFACE = "vcan0"
 check = Checks()
 
 
+# The loop at 100 Hz, not the default 1 kHz: the LocalNodes are Python in
+# an emulated guest and see every frame on the bus; at 1 kHz (2000 frames/s
+# of SYNC and commands) they fell seconds behind, and servod's SDO requests
+# of a re-configuration timed out.
 CONFIG = """
 [realtime]
 priority = 0
 lock_memory = false
+[control]
+loop_hz = 100.0
+[control.dither]
+frequency_hz = 25.0
 [canopen]
 manage = true
 [canopen.valve]
@@ -142,10 +150,12 @@ sensor.nmt.stop_heartbeat()
 time.sleep(0.8)
 sensor.sdo[0x1A00][1].raw = 0  # servod writes the mapping again
 boot(sensor)
-ok = wait_for(lambda: sensor.nmt.state == "OPERATIONAL", 4)
+ok = wait_for(lambda: sensor.nmt.state == "OPERATIONAL" and raw(sensor, 0x1A00, 1) == 0x60040020, 20)
 check("sensor re-configured after its boot-up: 0x1A00:01 written again, operational",
       ok and raw(sensor, 0x1A00, 1) == 0x60040020, (hex(raw(sensor, 0x1A00, 1)), sensor.nmt.state))
 out, err = proc.communicate(timeout=30)
+# servod's last NMT commands may still be on their way to the LocalNodes.
+wait_for(lambda: (valve.nmt.state, sensor.nmt.state) == ("STOPPED", "PRE-OPERATIONAL"), 5)
 check("servod run exits 0", proc.returncode == 0, err[-2000:])
 check("servod logs the sensor's heartbeat loss, naming it", "node 32's heartbeat was lost" in err,
       err[-2000:])

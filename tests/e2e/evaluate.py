@@ -22,6 +22,8 @@ import tomllib
 
 import cantools
 
+import canopen_log
+
 # Frame ids of the default node ids (docs/protocol.md).
 SYNC, EMCY_CTRL, EMCY_VALVE, CTRL_STATUS = 0x080, 0x081, 0x090, 0x181
 VALVE_STATUS, POSITION, COMMAND, PRESSURES, SETPOINT = 0x190, 0x1A0, 0x210, 0x290, 0x301
@@ -809,7 +811,9 @@ def sc_bus_setpoint(ctx, name, figs):
             continue
         nxt = sp[n + 1][0] if n + 1 < len(sp) else len(frames)
         last = max((k for k, si in enumerate(row_sync) if si is not None and si < nxt), default=first)
-        seg = [r for r in rows[first + 1:last + 1] if r["state"] == STATE_ACTIVE]
+        # ... up to the row before the last SYNC ahead of the next setpoint
+        # (that row's receive window may already hold the next one).
+        seg = [r for r in rows[first + 1:last] if r["state"] == STATE_ACTIVE]
         wrong = [r["cycle"] for r in seg if abs(r["reference_m"] - target) > 1e-9]
         if wrong:
             errs.append(f"setpoint {target * 1e3:+.1f} mm: reference differs in cycles {wrong[:3]}")
@@ -944,6 +948,21 @@ def sc_restart(ctx, name, figs):
         errs.append(f"hil-sim's record does not go {' > '.join(want_seq)} after the kill")
     if len(act) < 50:
         errs.append("the restarted servod was active for fewer than 50 cycles")
+    # The restarted servod found both nodes operational (the first one was
+    # killed): NMT enter pre-operational, then the whole boot sequence again,
+    # before its first SYNC.
+    _, every, _ = boot_in_front(ctx, name, frames)
+    for role, seqs in every.items():
+        second = [b for b in seqs if b.start > ti]
+        if not second:
+            errs.append(f"the restarted servod did not configure the {role}")
+        elif second[0].preop is None or second[0].arrival != "operational":
+            errs.append(f"the restarted servod's boot of the {role}: arrived {second[0].arrival}, "
+                        f"NMT pre-operational {'sent' if second[0].preop is not None else 'not sent'}")
+        elif second[0].nmt_start > first_sync_after:
+            errs.append(f"the restarted servod sent SYNC before it started the {role}")
+        else:
+            text += f"; again: {second[0].text()}"
     try:
         check_interop(name, rows, frames[first_sync_after:], ctx.dec, figs)
     except Fail as e:
@@ -978,6 +997,132 @@ def sc_replay(ctx, name, figs):
     return verdict(text + ", same frames in the same order", errs)
 
 
+def node_ids(ctx):
+    """[(node id, role)] of the valve and the sensor, as servod-vm.toml has them."""
+    n = ctx.cfg["nodes"]
+    return [(int(n["valve"]), "valve"), (int(n["sensor"]), "sensor")]
+
+
+def eds_paths(ctx):
+    return {r: os.path.join(ctx.repo, f"firmware-model/protocol/{r}.eds") for r in ("valve", "sensor")}
+
+
+def boot_in_front(ctx, name, frames=None):
+    """The boot sequence in front of the scenario's log (canopen_log), or
+    Fail naming the node and the object."""
+    frames = frames if frames is not None else ctx.log(name)
+    try:
+        return canopen_log.first_boot(frames, node_ids(ctx), eds_paths(ctx))
+    except canopen_log.Problem as e:
+        raise Fail(f"CANopen boot: {e}") from e
+
+
+def check_boot(ctx, name, figs):
+    """Every scenario with servod: the decoded log shows each node's
+    boot-up, then servod's SDO configuration (0x1000, 0x1018, the writes,
+    the read-backs) and NMT start, then the first SYNC; the configured
+    values are those of servod-vm.toml."""
+    boots, _, bf = boot_in_front(ctx, name)
+    figs["canopen_boot"] = bf
+    cv = ctx.cfg["canopen"]
+    # servod.example.toml spells out [canopen.valve]; the sensor has the same defaults.
+    hb = lambda role: int(cv.get(role, {}).get("heartbeat_ms", cv["valve"]["heartbeat_ms"]))  # noqa: E731
+    want = {("valve", (0x1017, 0)): hb("valve"),
+            ("sensor", (0x1017, 0)): hb("sensor"),
+            ("valve", (0x1400, 5)): int(cv["valve"].get("command_timeout_ms", ctx.sim_timeout_s * 1e3))}
+    errs = []
+    for (role, addr), v in want.items():
+        got = boots[role].value_of.get(addr)
+        if got != v:
+            errs.append(f"{role} {addr[0]:#06x}:{addr[1]:02x} written {got}, servod-vm.toml says {v}")
+    if want[("valve", (0x1400, 5))] != round(ctx.sim_timeout_s * 1e3):
+        errs.append("the valve's receive timeout servod writes is not hil-sim's --command-timeout-ms")
+    if errs:
+        raise Fail("CANopen boot: " + "; ".join(errs))
+    return canopen_log.boot_text(boots, bf)
+
+
+def sc_node_reset(ctx, name, figs):
+    """The valve reset mid-run (NMT reset node from the guest): servod
+    faults naming it, boots and configures it again, stays in fault until
+    the operator's reset (SIGUSR2), then goes active."""
+    frames = ctx.log(name)
+    s, rows = common(ctx, name, figs)
+    row_sync = check_interop(name, rows, frames, ctx.dec, figs)
+    boots, every, _ = boot_in_front(ctx, name, frames)
+    valve, sensor = node_ids(ctx)[0][0], node_ids(ctx)[1][0]
+    events = read_text(ctx.path(name, "events"))
+    m = re.search(r"SIGUSR2 wall=([0-9.]+)", events)
+    if not m:
+        raise Fail(f"SIGUSR2 was not sent (events: {events.strip().splitlines()[-3:]})")
+    t_usr2 = float(m.group(1))
+    reset = next((i for i, f in enumerate(frames) if f.id == 0x000 and f.data == bytes([0x81, valve])), None)
+    if reset is None:
+        raise Fail("no NMT reset node of the valve in the log")
+    bootup = next((i for i in range(reset, len(frames)) if frames[i].id == 0x700 + valve and frames[i].data == bytes([0])), None)
+    if bootup is None:
+        raise Fail("the valve sent no boot-up after the NMT reset")
+    fault_i = next((i for i in range(bootup, len(frames)) if frames[i].id == CTRL_STATUS
+                    and ctx.dec.decode(frames[i]) and ctx.dec.decode(frames[i])["state"] == STATE_FAULT), None)
+    if fault_i is None:
+        raise Fail("servod did not fault after the valve's boot-up")
+    fault_code = ctx.dec.decode(frames[fault_i])["fault_code"]
+    syncs_to_fault = sum(1 for i in range(bootup, fault_i) if frames[i].id == SYNC)
+    again = [b for b in every["valve"] if b.start > bootup]
+    if not again:
+        raise Fail("the valve was not configured again after its reset (no SDO upload of 0x1000)")
+    rb = again[0]
+    sensor_again = [b for b in every["sensor"] if b.start > reset]
+    log = strip_ansi(read_text(ctx.path(name, "servod.log")))
+    named = f"node {valve} sent a boot-up message while running"
+    errs = []
+    if named not in log:
+        errs.append(f"servod's log does not name the node ('{named}')")
+    if f"re-configuring the valve" not in log:
+        errs.append("servod's log does not say it re-configures the valve")
+    if fault_code != FEEDBACK_TIMEOUT:
+        errs.append(f"controller_status fault code {fault_code:#06x}, expected {FEEDBACK_TIMEOUT:#06x} (node lost)")
+    # The node's reset, not the feedback timeout (50 cycles), faulted the loop.
+    if syncs_to_fault > 10:
+        errs.append(f"the fault came {syncs_to_fault} cycles after the boot-up")
+    if sensor_again:
+        errs.append("the sensor was configured again, though only the valve reset")
+    if frames[rb.nmt_start].t >= t_usr2:
+        errs.append("the valve's NMT start came after SIGUSR2: the re-configuration was not done before the reset")
+    # The record after the NMT reset: fault until SIGUSR2, never ready or
+    # active before the valve's NMT start, active again after the reset.
+    # (Until servod sees the boot-up, the loop runs on: the rows from the
+    # first with the fault on.)
+    after = [(k, r) for k, r in enumerate(rows) if row_sync[k] is not None and row_sync[k] > fault_i]
+    early = [r["cycle"] for k, r in after if r["state"] in (STATE_HOLD, STATE_ACTIVE) and row_sync[k] < rb.nmt_start]
+    if early:
+        errs.append(f"ready/active before the valve was configured again (cycles {early[:3]})")
+    before_usr2 = [(k, r) for k, r in after if frames[row_sync[k]].t < t_usr2]
+    not_fault = [r["cycle"] for k, r in before_usr2 if r["state"] != STATE_FAULT]
+    if not_fault:
+        errs.append(f"left the fault before the operator's reset (cycles {not_fault[:3]})")
+    held = sum(1 for k, r in before_usr2 if row_sync[k] > rb.nmt_start)
+    act = [(k, r) for k, r in after if r["state"] == STATE_ACTIVE]
+    if not act:
+        errs.append("never active again after the reset")
+    elif frames[row_sync[act[0][0]]].t < t_usr2:
+        errs.append("active again before SIGUSR2")
+    if len(act) < 30:
+        errs.append(f"only {len(act)} active cycles after the reset")
+    t = lambda i: frames[i].t  # noqa: E731
+    figs.update(reset_to_fault_ms=(t(fault_i) - t(reset)) * 1e3, cycles_bootup_to_fault=syncs_to_fault,
+                reconfigure_ms=(t(rb.nmt_start) - t(rb.start)) * 1e3, fault_held_after_configured=held,
+                active_after_reset=len(act), fault_code=fault_code)
+    react = (t(row_sync[act[0][0]]) - t_usr2) * 1e3 if act else float("nan")
+    text = (
+        f"NMT reset of the valve: boot-up, controller fault {fault_code:#06x} {syncs_to_fault} cycles later "
+        f"('{named}'), re-configured in {(t(rb.nmt_start) - t(rb.start)) * 1e3:.0f} ms ({rb.text(long=True)}), "
+        f"still in fault for {held} cycles until SIGUSR2, active {react:.0f} ms after it ({len(act)} cycles); "
+        f"sensor {sensor:#04x} not touched"
+    )
+    return verdict(text, errs, interop_text(figs))
+
+
 SCENARIOS = {
     "step": sc_step,
     "sine": sc_sine,
@@ -987,6 +1132,7 @@ SCENARIOS = {
     "shutdown": sc_shutdown,
     "restart": sc_restart,
     "replay": sc_replay,
+    "node-reset": sc_node_reset,
 }
 
 # The bus and node health scenarios (docs/reliability.md).
@@ -1023,6 +1169,8 @@ def main():
                 raise Fail(f"tests/vm/run-on-vcan exited {args.harness_rc} before this scenario ran")
             try:
                 line = SCENARIOS[name](ctx, name, figs)
+                if ctx.exists(name, "servod.log"):
+                    line += "; " + check_boot(ctx, name, figs)
             except Fail as e:
                 # Say so when the guest could not keep real time: hil-sim
                 # (the plant) answering SYNCs a period or more late.

@@ -16,7 +16,12 @@ write costs less than over 9p, and copied when it ends):
   NAME.servod.log   servod's output, NAME.servod.rc its exit status
   NAME.sim.log      hil-sim's log (restart also: NAME.sim.csv, its --record)
   NAME.inject.log   foreign: the injected frames, candump -L format
-  NAME.events       what the script did when (guest uptime, s)
+  NAME.events       what the script did when (guest uptime, s; `wall=` the
+                    wall time of candump's timestamps where a check needs it)
+
+servod is the NMT master (servod-vm.toml `[canopen] manage = true`) and
+hil-sim's nodes boot pre-operational (`--nmt pre-operational`): every
+scenario with servod begins with the boot sequence.
 """
 
 import contextlib
@@ -42,9 +47,12 @@ RIG = os.path.join(E2E, "rig-vm.toml")
 # hil-sim's receive timeout: longer than any stall of the loop in the guest
 # (servod-vm.toml tolerates 500 ms without feedback). evaluate.py reads it.
 SIM_TIMEOUT_MS = 250
-ALL = ["step", "sine", "sensor-loss", "foreign", "bus-setpoint", "shutdown", "restart", "replay"]
-SYNC, CTRL_STATUS, SETPOINT = 0x080, 0x181, 0x301
-STATE_ACTIVE = 3
+ALL = ["step", "sine", "sensor-loss", "foreign", "bus-setpoint", "shutdown", "restart", "replay",
+       "node-reset"]
+NMT, SYNC, CTRL_STATUS, SETPOINT = 0x000, 0x080, 0x181, 0x301
+STATE_ACTIVE, STATE_FAULT = 3, 4
+VALVE = 0x10
+NMT_START, NMT_RESET_NODE = 0x01, 0x81
 # A filter for a bus that only sends: extended id 0, never on the bus (an
 # empty list would mean every frame to python-can).
 SEND_ONLY = [{"can_id": 0, "can_mask": 0x1FFFFFFF, "extended": True}]
@@ -92,9 +100,11 @@ class Scenario:
     def start_sim(self, *opts):
         """hil-sim, ready when its filter for valve_command (0x210) is
         installed. It stands for hardware, so it runs at nice -10: on the
-        guest's one CPU it must not wait behind this script."""
+        guest's one CPU it must not wait behind this script. Its nodes boot
+        pre-operational and wait for servod's NMT start, as CiA 301 devices
+        do."""
         self.sim = subprocess.Popen(
-            [HILSIM, "--iface", "vcan0", "--clock", "wall", "--rig", RIG,
+            [HILSIM, "--iface", "vcan0", "--clock", "wall", "--rig", RIG, "--nmt", "pre-operational",
              "--command-timeout-ms", str(SIM_TIMEOUT_MS), *opts],
             stdout=open(self.path("sim.log"), "w"), stderr=subprocess.STDOUT)
         os.setpriority(os.PRIO_PROCESS, self.sim.pid, -10)
@@ -137,12 +147,18 @@ class Scenario:
         """Until a controller_status (0x181) on the bus says active."""
         with can.Bus(channel="vcan0", interface="socketcan",
                      can_filters=[{"can_id": CTRL_STATUS, "can_mask": 0x7FF, "extended": False}]) as bus:
-            end = time.monotonic() + timeout_s
-            while time.monotonic() < end and self.servod.poll() is None:
-                m = bus.recv(timeout=1.0)
-                if m is not None and m.data[:1] == bytes([STATE_ACTIVE]):
-                    return
-        self.ev("servod not active")
+            if not self.wait_frame(bus, lambda m: m.data[:1] == bytes([STATE_ACTIVE]), timeout_s):
+                self.ev("servod not active")
+
+    def wait_frame(self, bus, pred, timeout_s):
+        """Until a frame on `bus` satisfies pred (False: timeout, or servod
+        exited)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and self.servod.poll() is None:
+            m = bus.recv(timeout=min(1.0, max(0.01, end - time.monotonic())))
+            if m is not None and pred(m):
+                return True
+        return False
 
 
 def receivers(path):
@@ -308,6 +324,39 @@ def sc_restart(s):
         s.ev("restart")
         s.start_servod("--reference", "hold", "--duration-s", "2.5")
         s.wait_servod()
+
+
+def sc_node_reset(s):
+    # The valve reset mid-run by another NMT master (NMT reset node, the
+    # frame any master sends): it sends its boot-up and waits
+    # pre-operational with its power-on values. servod must fault naming it,
+    # boot and configure it again (SDO, read-back, NMT start), and stay in
+    # fault until the operator's reset (SIGUSR2); only then go active.
+    with s.bus("--record", s.path("sim.csv")):
+        s.start_servod("--reference", "hold")
+        s.wait_active()
+        time.sleep(0.5)
+        watch = [{"can_id": CTRL_STATUS, "can_mask": 0x7FF, "extended": False},
+                 {"can_id": NMT, "can_mask": 0x7FF, "extended": False}]
+        with can.Bus(channel="vcan0", interface="socketcan", can_filters=watch) as bus:
+            bus.send(std(NMT, [NMT_RESET_NODE, VALVE]))
+            s.ev(f"NMT reset node {VALVE:#04x} wall={time.time():.6f}")
+            if s.wait_frame(bus, lambda m: m.arbitration_id == CTRL_STATUS and m.data[:1] == bytes([STATE_FAULT]), 5.0):
+                s.ev("servod in fault")
+            else:
+                s.ev("servod did not fault")
+            if s.wait_frame(bus, lambda m: m.arbitration_id == NMT and bytes(m.data) == bytes([NMT_START, VALVE]), 10.0):
+                s.ev(f"NMT start node {VALVE:#04x} (re-configured)")
+            else:
+                s.ev("no NMT start after the reset")
+        # Re-configured, but no operator reset yet: the loop stays in fault.
+        time.sleep(0.6)
+        s.ev(f"SIGUSR2 wall={time.time():.6f}")
+        s.servod.send_signal(signal.SIGUSR2)
+        s.wait_active(timeout_s=10.0)
+        s.ev("active again")
+        time.sleep(0.6)
+        s.stop_servod()
 
 
 def sc_replay(s):

@@ -18,6 +18,7 @@ what hil-sim does not with python-can and tc.
 """
 
 import os
+import re
 import signal
 import subprocess
 import time
@@ -84,14 +85,17 @@ def register(g):
             s.wait_servod()
 
     def sc_heartbeat_loss(s):
-        # servod as NMT master of hil-sim's nodes: the scenario config plus
-        # [canopen] (the valve's command timeout as hil-sim's in the guest).
+        # servod is the NMT master in every scenario (servod-vm.toml); here
+        # the sensor's heartbeat consumer time is servod's default, 300 ms
+        # (the scenario config allows 1 s for the guest's stalls).
         cfg = s.path("toml")
         with open(g["CFG"]) as f:
             text = f.read()
+        text, n = re.subn(r"(\[canopen\.sensor\]\nheartbeat_timeout_ms = )\d+", r"\g<1>300", text)
+        if n != 1:
+            s.ev("servod-vm.toml has no [canopen.sensor] heartbeat_timeout_ms to replace")
         with open(cfg, "w") as f:
-            f.write(text + "\n[canopen]\nmanage = true\n\n[canopen.valve]\ncommand_timeout_ms = "
-                    f"{g['SIM_TIMEOUT_MS']}\n")
+            f.write(text)
         with s.bus("--heartbeat-silence", "sensor@3.0"):
             s.start_servod_with(cfg, "--reference", "hold", "--duration-s", "4.5")
             s.wait_servod()

@@ -36,11 +36,14 @@ use crate::run::rt::Shared;
 const WATCH_TICK: Duration = Duration::from_millis(50);
 
 /// The boot sequence of every node in `configs` at once; the result of
-/// each, in order. `observe` sees every frame received meanwhile.
+/// each, in order, or none when `stop` was set first (looked at every
+/// [`WATCH_TICK`]: servod stopping does not wait for a node's boot
+/// timeout). `observe` sees every frame received meanwhile.
 fn run_boot(
     link: &mut Link,
     configs: &[NodeConfig<'_>],
     observe: &mut dyn FnMut(Duration, &Frame),
+    stop: Option<&AtomicBool>,
 ) -> Result<Vec<Result<Booted, BootError>>> {
     let start = link.now();
     let mut boots: Vec<NodeBoot<'_>> = configs.iter().map(|c| NodeBoot::new(*c, start)).collect();
@@ -49,9 +52,15 @@ fn run_boot(
         if results.iter().all(Option::is_some) {
             return Ok(results.into_iter().flatten().collect());
         }
-        let Some(deadline) = boots.iter().filter_map(NodeBoot::poll_timeout).min() else {
+        let Some(mut deadline) = boots.iter().filter_map(NodeBoot::poll_timeout).min() else {
             bail!("the CANopen boot sequence stopped without a result");
         };
+        if let Some(stop) = stop {
+            if stop.load(Ordering::Relaxed) {
+                return Ok(Vec::new());
+            }
+            deadline = deadline.min(link.now() + WATCH_TICK);
+        }
         match link.recv_until(deadline)? {
             Some(Received::Frame(frame)) => {
                 let now = link.now();
@@ -165,7 +174,7 @@ fn boot(iface: &str, config: &CanopenConfig, plans: &[NodePlan]) -> Result<()> {
         nodes = plans.len(),
         "CANopen: waiting for the nodes' boot-up or heartbeat"
     );
-    let results = run_boot(&mut link, &configs, &mut |_, _| {})?;
+    let results = run_boot(&mut link, &configs, &mut |_, _| {}, None)?;
     let mut failed = Vec::new();
     for (result, plan) in results.iter().zip(plans) {
         match result {
@@ -310,6 +319,12 @@ impl Watcher {
     }
 
     fn on_event(&mut self, event: HeartbeatEvent) {
+        let role = |node: u8| {
+            self.plans
+                .iter()
+                .find(|p| p.node.get() == node)
+                .map_or("node", |p| p.role.key())
+        };
         let input = match event {
             HeartbeatEvent::BootUp { node } => Input::NodeBootUp { node: node.get() },
             HeartbeatEvent::Lost { node, last, .. } => {
@@ -331,7 +346,14 @@ impl Watcher {
             self.shared
                 .node_fault
                 .store(fault.code().0, Ordering::Release);
-            error!("CANopen: {fault}; the loop faults");
+            let who = match input {
+                Input::NodeBootUp { node } | Input::HeartbeatLost { node } => role(node),
+                _ => "bus",
+            };
+            error!(
+                "CANopen: {who}: {fault}; the loop faults (EMCY {:#06x}) and it is re-configured",
+                fault.code().0
+            );
         }
         if reaction.reconfigure_node.is_some() {
             self.shared.nodes_pending.store(true, Ordering::Release);
@@ -345,9 +367,14 @@ impl Watcher {
         let mut seen = Vec::new();
         let config = plan.boot_config(self.sdo_timeout_ms);
         let consumer = &mut self.consumer;
-        let result = run_boot(&mut self.link, &[config], &mut |now, frame| {
-            seen.extend(consumer.on_frame(now, frame));
-        });
+        let result = run_boot(
+            &mut self.link,
+            &[config],
+            &mut |now, frame| {
+                seen.extend(consumer.on_frame(now, frame));
+            },
+            Some(&self.stop),
+        );
         for event in seen {
             // Its own boot-up is the boot sequence's business.
             if event != (HeartbeatEvent::BootUp { node: plan.node }) {
