@@ -128,6 +128,13 @@ def register(g):
             errs.append("not active after the error frame")
         if counts(s).get("error_passive") != 1 or s["bus_health"]["state"] != "error_passive":
             errs.append(f"summary: {s.get('bus_health')}")
+        # The interface as rtnetlink describes it: vcan, said once.
+        log = strip_ansi(read_text(ctx.path(name, "servod.log")))
+        said = log.count("CAN interface vcan0 is a vcan interface: no controller")
+        kind = (s["bus_health"].get("interface") or {}).get("kind")
+        if said != 1 or kind != "vcan":
+            errs.append(f"servod said {said} times that vcan0 has no controller; summary interface kind {kind}")
+        text += f"; link kind {kind} (no controller: said once)"
         return verdict(text, errs, g["timing_text"](figs))
 
     def sc_heartbeat_loss(ctx, name, figs):

@@ -35,6 +35,7 @@ use serde::Serialize;
 use tracing::{error, info, warn};
 
 use crate::run::bus::{RawErrorFrame, SendOutcome};
+use crate::run::can_link::{self, LinkInfo};
 use crate::run::rt::Shared;
 
 /// How many reports the ring holds between two supervisor ticks (10 ms):
@@ -163,6 +164,9 @@ pub struct BusHealthSummary {
     pub counts: BTreeMap<&'static str, u64>,
     /// Error frames that were no error frames (wrong length).
     pub malformed_error_frames: u64,
+    /// The interface as the kernel describes it at the end (rtnetlink;
+    /// none for the loopback bus).
+    pub interface: Option<LinkInfo>,
 }
 
 impl BusWatch {
@@ -272,11 +276,6 @@ impl BusWatch {
         self.refused.as_deref()
     }
 
-    /// The bus state's name.
-    pub fn state(&self) -> &'static str {
-        self.health.state().name()
-    }
-
     /// The figures for the summary.
     pub fn summary(&self) -> BusHealthSummary {
         BusHealthSummary {
@@ -289,6 +288,7 @@ impl BusWatch {
                 .map(|(class, n)| (class.name(), n))
                 .collect(),
             malformed_error_frames: self.malformed,
+            interface: can_link::query(&self.iface).ok(),
         }
     }
 }

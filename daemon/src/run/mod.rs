@@ -9,6 +9,7 @@
 
 pub mod bus;
 pub mod bus_watch;
+pub mod can_link;
 pub mod config;
 pub mod counters;
 pub mod loopback;
@@ -263,6 +264,9 @@ pub fn run(args: RunArgs) -> Result<()> {
         drop(rig);
         summary?
     } else {
+        // The interface as the kernel describes it: a controller at another
+        // bit rate is refused; on vcan there is nothing to check (said once).
+        can_link::check(&iface, c.can.bitrate_bps)?;
         // The nodes booted, checked, configured and started before the first SYNC.
         let mut master = crate::canopen::master::Master::boot(&iface, &c.canopen, &c.nodes)?;
         let bus = socketcan_bus::SocketCanBus::open(&iface, &c.nodes)?;
