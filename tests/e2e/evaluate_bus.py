@@ -93,12 +93,19 @@ def register(g):
         active_again = [i for i, d in after if d["state"] == STATE_ACTIVE]
         if not active_again:
             errs.append("never active again after the reset")
+        # The restart row: every node through the boot sequence again.
+        log = strip_ansi(read_text(ctx.path(name, "servod.log")))
+        rebooted = [r for r in ("valve", "sensor") if f"re-configuring the {r}" in log]
+        if "the NMT master re-boots the nodes" not in log or len(rebooted) != 2:
+            errs.append(f"the NMT master re-booted {rebooted} after the restart, expected valve and sensor")
+        figs["rebooted"] = rebooted
         c = counts(s)
         if (c.get("bus_off"), c.get("restarted")) != (1, 1):
             errs.append(f"summary counts bus_off {c.get('bus_off')}, restarted {c.get('restarted')}")
         if s["fault_code"] != 0:
             errs.append(f"servod ended in fault {s['fault_code']:#06x}")
         figs.update(fault_after_restart_s=held_s, statuses_in_fault=len(stats))
+        text += f"; valve and sensor re-booted by the NMT master" if len(rebooted) == 2 else ""
         text += (f"; in fault {held_s:.2f} s past the restart until SIGUSR2 ({len(stats)} statuses fault 0x8100), "
                  f"active again {(frames[active_again[0]].t - frames[reset].t) * 1e3:.0f} ms after the reset"
                  if active_again else "")
