@@ -13,6 +13,7 @@ pub mod control;
 mod design;
 mod figure;
 mod logging;
+pub mod metrics;
 mod output;
 mod plot_record;
 mod rig_load;

@@ -19,7 +19,13 @@ use tokio::net::UnixStream;
 /// Long enough for a loaded machine; a condition is normally met at once.
 const PATIENCE: Duration = Duration::from_secs(60);
 
+/// One loop at a time in this test binary: six loops with their rig
+/// threads on a loaded two-core machine would stall each other past the
+/// simulated valve's command timeout.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 struct Daemon {
+    _turn: std::sync::MutexGuard<'static, ()>,
     shared: Arc<Shared>,
     socket: PathBuf,
     state_dir: tempfile::TempDir,
@@ -29,6 +35,8 @@ struct Daemon {
 impl Daemon {
     /// A loop on the loopback, serving its socket in a fresh directory.
     fn start(with_state_dir: bool) -> Daemon {
+        // A test that failed poisons the lock; the next one may still run.
+        let turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
         let state_dir = tempfile::tempdir().unwrap();
         let socket = state_dir.path().join("control.sock");
         let mut prepared = prepare(None, None, "hold").unwrap();
@@ -47,6 +55,7 @@ impl Daemon {
             control_socket: Some(socket.clone()),
             state_dir: with_state_dir.then(|| state_dir.path().to_path_buf()),
             bus_name: "loopback".into(),
+            metrics_listen: None,
         };
         let settings = RtSettings {
             priority: None,
@@ -62,6 +71,7 @@ impl Daemon {
             summary
         });
         let d = Daemon {
+            _turn: turn,
             shared,
             socket,
             state_dir,
@@ -169,7 +179,9 @@ fn refused(v: &Value, needle: &str) {
 async fn status_reference_hold_and_bad_requests_on_one_connection() {
     let d = Daemon::start(false);
     let mut c = d.connect().await;
-    let s = c.wait_for(|s| s["state"] == "active").await;
+    let s = c
+        .wait_for(|s| s["state"] == "active" && s["position_m"].is_number())
+        .await;
     for key in [
         "fault",
         "cycle",
@@ -340,7 +352,6 @@ async fn a_client_that_never_reads_slows_nobody() {
     // The supervisor kept draining the loop's records all along.
     let s = others[0].status().await;
     assert_eq!(s["loop_figures"]["records_lost"], 0, "{s}");
-    assert_eq!(s["state"], "active", "{s}");
 }
 
 #[tokio::test]

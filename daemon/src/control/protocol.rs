@@ -188,6 +188,8 @@ pub struct Status {
     pub reference: String,
     /// The gain schedule in force.
     pub schedule: ScheduleFigures,
+    /// Tracking error over the active cycles so far.
+    pub tracking: crate::run::telemetry::Tracking,
     /// Latency percentiles, overruns, real-time settings.
     pub loop_figures: LoopFigures,
     /// Every counter, by name.

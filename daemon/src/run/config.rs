@@ -112,6 +112,17 @@ pub struct ServodConfig {
     pub canopen: crate::canopen::config::CanopenConfig,
     /// The control socket.
     pub control_socket: ControlSocketConfig,
+    /// The Prometheus endpoint.
+    pub metrics: MetricsConfig,
+}
+
+/// The `[metrics]` table.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetricsConfig {
+    /// Serve `/metrics` at this `ADDR:PORT` (`--metrics-listen`
+    /// overrides); none: no endpoint.
+    pub listen: Option<std::net::SocketAddr>,
 }
 
 /// The `[control_socket]` table.

@@ -82,6 +82,11 @@ pub struct RunArgs {
     /// systemd unit uses /run/servod/control.sock.
     #[arg(long, value_name = "PATH")]
     pub control_socket: Option<PathBuf>,
+    /// Serve Prometheus metrics at http://ADDR:PORT/metrics (e.g.
+    /// 127.0.0.1:9464); overrides the config's `metrics.listen`. Off by
+    /// default.
+    #[arg(long, value_name = "ADDR:PORT")]
+    pub metrics_listen: Option<std::net::SocketAddr>,
     /// Directory for the control socket's `record start` files (default:
     /// $STATE_DIRECTORY, which systemd's StateDirectory= sets; without
     /// either, `record start` is refused).
@@ -247,6 +252,7 @@ pub fn run(args: RunArgs) -> Result<()> {
             .clone()
             .or_else(|| c.control_socket.path.clone()),
         state_dir: state_dir(args.state_dir.as_deref())?,
+        metrics_listen: args.metrics_listen.or(c.metrics.listen),
         bus_name: if args.loopback {
             "loopback".into()
         } else {

@@ -25,6 +25,8 @@ use tracing::{error, info, warn};
 
 use crate::control::server::{Call, ControlSocket};
 use crate::control::subscriptions::Subscriptions;
+use crate::metrics::http::MetricsEndpoint;
+use crate::metrics::Metrics;
 use crate::run::bus::Bus;
 use crate::run::bus_watch::{self, BusReporter, BusWatch};
 use crate::run::config::{self, Loaded};
@@ -51,8 +53,11 @@ pub struct Operator {
     pub control_socket: Option<PathBuf>,
     /// Where the socket's `record start` writes (none: it is refused).
     pub state_dir: Option<PathBuf>,
-    /// The bus's name in the status (the CAN interface, or `loopback`).
+    /// The bus's name in the status and the metrics' `iface` label (the
+    /// CAN interface, or `loopback`).
     pub bus_name: String,
+    /// Serve Prometheus metrics at this address (none: no endpoint).
+    pub metrics_listen: Option<std::net::SocketAddr>,
 }
 
 /// Starts the real-time thread on `bus`, supervises it until it stops, and
@@ -77,14 +82,27 @@ pub fn supervise<B: Bus + Send + 'static>(
         .context("starting the supervisor runtime")?;
     // Bound before the loop starts, so that a socket that cannot be served
     // stops servod before any current flows.
-    let control = {
+    let nodes = [
+        prepared.loaded.config.nodes.valve(),
+        prepared.loaded.config.nodes.sensor(),
+    ];
+    let (control, metrics) = {
         let _runtime = runtime.enter();
-        prepared
+        let control = prepared
             .operator
             .control_socket
             .as_deref()
             .map(ControlSocket::bind)
-            .transpose()?
+            .transpose()?;
+        let metrics = prepared
+            .operator
+            .metrics_listen
+            .map(|addr| {
+                let metrics = Metrics::new(&prepared.operator.bus_name, nodes);
+                MetricsEndpoint::bind(addr, metrics.handle()).map(|e| (metrics, e))
+            })
+            .transpose()?;
+        (control, metrics)
     };
     let Prepared {
         loaded,
@@ -94,7 +112,6 @@ pub fn supervise<B: Bus + Send + 'static>(
         operator,
     } = prepared;
     let reach = reference.reach();
-    let nodes = [loaded.config.nodes.valve(), loaded.config.nodes.sensor()];
     let (reporter, watch) = bus_watch::channel(loaded.config.can.policy(), &nodes);
     let watch = watch.on(bus.iface(), loaded.config.canopen.manage);
     let rt = spawn_loop(
@@ -119,6 +136,8 @@ pub fn supervise<B: Bus + Send + 'static>(
         reference_text,
         operator,
         subscriptions: Subscriptions::default(),
+        metrics,
+        last_metrics: Instant::now(),
         shared,
         settings,
         telemetry,
@@ -252,6 +271,9 @@ struct Supervisor {
     reference_text: String,
     operator: Operator,
     subscriptions: Subscriptions,
+    /// The Prometheus registry and its endpoint, when asked for.
+    metrics: Option<(Metrics, MetricsEndpoint)>,
+    last_metrics: Instant,
     running: Running,
     shared: Arc<Shared>,
     settings: RtSettings,
@@ -311,6 +333,7 @@ impl Supervisor {
         self.systemd
             .watchdog(self.shared.heartbeat.load(Ordering::Acquire));
         self.reschedule_on_supply_drift();
+        self.update_metrics();
         if self.last_status.elapsed() >= STATUS_EVERY {
             self.last_status = Instant::now();
             self.publish_status();
@@ -399,9 +422,13 @@ impl Supervisor {
         let shared = &self.shared;
         let systemd = &mut self.systemd;
         let subscriptions = &mut self.subscriptions;
+        let metrics = self.metrics.as_ref().map(|(m, _)| m);
         let mut due = Vec::new();
         self.telemetry.drain(|r, change| {
             subscriptions.due(r.record.cycle, |i| due.push((i, *r)));
+            if let Some(m) = metrics {
+                m.observe(r);
+            }
             let Some(old) = change else {
                 return;
             };

@@ -40,7 +40,7 @@ fn percentiles(h: &Histogram<u64>) -> Percentiles {
 }
 
 /// Tracking error while active, m.
-#[derive(Debug, Clone, Copy, Serialize, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
 pub struct Tracking {
     /// Root mean square of reference − position.
     pub rms_m: f64,

@@ -257,6 +257,7 @@ impl Supervisor {
                 supply_pressure_pa: s.supply_pressure_pa,
                 closed_loop_time_constant_s: s.closed_loop_time_constant_s,
             },
+            tracking: self.telemetry.tracking(),
             loop_figures: figures,
             bus: {
                 let health = self.bus.summary();
@@ -276,6 +277,29 @@ impl Supervisor {
             },
             counters,
             recording: self.telemetry.recording().map(|p| p.display().to_string()),
+        }
+    }
+
+    /// The metrics' gauges and counters from the status, every
+    /// [`Metrics::UPDATE_EVERY`].
+    ///
+    /// [`Metrics::UPDATE_EVERY`]: crate::metrics::Metrics::UPDATE_EVERY
+    pub(super) fn update_metrics(&mut self) {
+        if self.metrics.is_none()
+            || self.last_metrics.elapsed() < crate::metrics::Metrics::UPDATE_EVERY
+        {
+            return;
+        }
+        self.last_metrics = std::time::Instant::now();
+        let status = self.status_now();
+        let state = self
+            .telemetry
+            .last
+            .map_or(self.shared.state.load(Ordering::Relaxed), |r| {
+                r.record.state
+            });
+        if let Some((m, _)) = self.metrics.as_mut() {
+            m.update(&status, state);
         }
     }
 
