@@ -1140,6 +1140,10 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import evaluate_bus  # noqa: E402
 
 evaluate_bus.register(globals())
+# The operator's scenario: control socket, servod ctl, /metrics (issue 15).
+import evaluate_ops  # noqa: E402
+
+evaluate_ops.register(globals())
 
 
 def main():

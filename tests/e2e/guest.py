@@ -374,6 +374,10 @@ sys.path.insert(0, E2E)
 import guest_bus  # noqa: E402
 
 ALL += guest_bus.register(globals())
+# The operator's scenario: control socket, servod ctl, /metrics (issue 15).
+import guest_ops  # noqa: E402
+
+ALL += guest_ops.register(globals())
 
 
 def main():

@@ -1,0 +1,145 @@
+"""The operator's scenario of tests/e2e (docs/e2e.md, issue 15), in the
+guest: registered into tests/e2e/guest.py by `register(globals())`. servod
+runs against hil-sim with its control socket and its metrics endpoint; the
+script speaks the socket's JSON lines itself (a plain Unix socket, not
+servod's client), scrapes /metrics with urllib, runs `servod ctl` once, and
+injects the fault with python-can.
+
+  operate   status; bad requests (not JSON, an unknown command, a bad
+            reference, a reference beyond the limit, a line over 64 KiB on
+            a connection of its own) with the loop active meanwhile; a
+            `reference step:0.002` that the position follows; /metrics;
+            an EMCY from the valve (the loop faults 0xff04); `reset` over
+            the socket, active again; SIGTERM.
+
+What it leaves in $OUT beside the usual NAME.log/csv/json: NAME.ctl.jsonl
+(every request with its response and the guest's uptime), NAME.metrics.txt
+(the scrape, checked on the host with promtool), NAME.ctl-status.txt and
+NAME.ctl-status.rc (`servod ctl status`).
+"""
+
+import json
+import os
+import socket
+import subprocess
+import time
+import urllib.request
+
+import can
+
+SCENARIOS = ["operate"]
+METRICS = "127.0.0.1:9464"
+# An EMCY of the valve (0x080 + 0x10): generic hardware error 0x5000,
+# error register bit 0 (CiA 301 EMCY: code LE, register, 5 bytes).
+VALVE_EMCY = (0x090, [0x00, 0x50, 0x01, 0, 0, 0, 0, 0])
+STATE_ACTIVE, STATE_FAULT = "active", "fault"
+
+
+class Socket:
+    """One connection to servod's control socket; every exchange logged."""
+
+    def __init__(self, path, log, up):
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.sock.settimeout(20.0)
+        self.sock.connect(path)
+        self.buf = b""
+        self.log, self.up = log, up
+
+    def line(self):
+        while b"\n" not in self.buf:
+            chunk = self.sock.recv(65536)
+            if not chunk:
+                return None
+            self.buf += chunk
+        line, self.buf = self.buf.split(b"\n", 1)
+        return json.loads(line)
+
+    def ask(self, raw, tag):
+        """Sends `raw` (bytes, one line without its newline); the answer."""
+        self.sock.sendall(raw + b"\n")
+        answer = self.line()
+        shown = raw.decode("utf-8", "replace")
+        shown = shown if len(shown) < 200 else f"<{len(raw)} bytes>"
+        self.log.write(json.dumps({"t": self.up(), "tag": tag, "request": shown, "response": answer}) + "\n")
+        return answer
+
+    def status(self, tag="status"):
+        return self.ask(b'{"cmd": "status"}', tag)
+
+    def close(self):
+        self.sock.close()
+
+
+def register(g):
+    """Adds sc_operate to tests/e2e/guest.py's globals `g`; returns the
+    scenario names."""
+    up = g["up"]
+
+    def wait_state(conn, state, timeout_s, tag):
+        """Polls the status until it says `state`; the last status."""
+        end = time.monotonic() + timeout_s
+        while True:
+            a = conn.status(tag)
+            st = (a or {}).get("status") or {}
+            if st.get("state") == state or time.monotonic() > end:
+                return a
+            time.sleep(0.2)
+
+    def sc_operate(s):
+        sock_path = s.path("sock")
+        log = open(s.path("ctl.jsonl"), "w", buffering=1)
+        with s.bus():
+            s.start_servod("--reference", "hold", "--control-socket", sock_path, "--metrics-listen", METRICS)
+            s.wait_active()
+            if not g["wait_for"](lambda: os.path.exists(sock_path)):
+                s.ev("no control socket")
+            c = Socket(sock_path, log, up)
+            wait_state(c, STATE_ACTIVE, 20.0, "status-first")
+            s.ev("bad requests")
+            c.ask(b"status please", "bad-not-json")
+            c.ask(b'{"cmd": "launch"}', "bad-unknown-command")
+            c.ask(b'{"cmd": "reference", "spec": "step:abc"}', "bad-reference-value")
+            c.ask(b'{"cmd": "reference", "spec": "step:0.2"}', "bad-reference-limit")
+            c.ask(b'{"cmd": "subscribe", "every_cycles": 0}', "bad-subscribe")
+            long = Socket(sock_path, log, up)
+            long.ask(b" " * (64 * 1024 + 1), "bad-long-line")
+            closed = long.line() is None
+            log.write(json.dumps({"t": up(), "tag": "long-line-closed", "closed": closed}) + "\n")
+            long.close()
+            c.status("status-after-bad")
+            time.sleep(0.5)
+            c.status("status-before-step")
+            s.ev("reference step:0.002")
+            c.ask(b'{"cmd": "reference", "spec": "step:0.002"}', "reference-step")
+            time.sleep(2.0)
+            c.status("status-after-step")
+            # servod's own client, as an operator types it.
+            with open(s.path("ctl-status.txt"), "w") as out:
+                rc = subprocess.call([g["SERVOD"], "ctl", "--socket", sock_path, "status"], stdout=out,
+                                     stderr=subprocess.STDOUT)
+            g["write"](s.path("ctl-status.rc"), rc)
+            try:
+                with urllib.request.urlopen(f"http://{METRICS}/metrics", timeout=20) as r:
+                    body = r.read().decode()
+                    ctype = r.headers.get("Content-Type", "")
+            except OSError as e:
+                body, ctype = "", f"error: {e}"
+            with open(s.path("metrics.txt"), "w") as f:
+                f.write(body)
+            s.ev(f"metrics scraped: {len(body)} bytes, {ctype}")
+            with can.Bus(channel="vcan0", interface="socketcan", can_filters=g["SEND_ONLY"]) as bus:
+                m = g["std"](*VALVE_EMCY)
+                bus.send(m)
+                s.ev(f"injected valve EMCY {g['frame_text'](m)} wall={time.time():.6f}")
+            wait_state(c, STATE_FAULT, 10.0, "status-fault")
+            time.sleep(0.5)
+            c.ask(b'{"cmd": "reset"}', "reset")
+            wait_state(c, STATE_ACTIVE, 20.0, "status-active-again")
+            time.sleep(0.5)
+            c.status("status-last")
+            c.close()
+            s.stop_servod()
+        log.close()
+
+    g.update(sc_operate=sc_operate)
+    return SCENARIOS
