@@ -15,14 +15,16 @@
 //! 3. `Controller::end_cycle`: supervisor, the gain-scheduled law, the
 //!    dither, valve_command (+ controller_status every 10th, heartbeat
 //!    every 100th cycle) encoded by the codec;
-//! 4. one `transfer_function::dither_coefficients` lookup, the run-time
-//!    α/β table that the gain schedule reads.
+//! 4. one `transfer_function::dither_coefficients` lookup, the α/β table
+//!    that the gain scheduler reads; servod runs the scheduler off the
+//!    real-time path (start, reload, supply drift), so the tool counts it
+//!    apart from the cycle.
 //!
 //! Around it the pair runs the far side as hil-sim does: the 1 Mbit/s bus,
 //! `Node::on_frame` (codec, device logic, the plant stepped to the
 //! arrival: `paper` fidelity, wall clock), the fault layer (none
 //! configured). `tools/bench-cycle-cost` counts the controller's part (what
-//! servod runs) and the whole.
+//! servod's real-time thread runs: steps 1–3), the lookup, and the whole.
 //!
 //! The default configuration and the Fig. 11 rig, with the reference of
 //! `servod bench loop` (±2 mm at 5 Hz from 0.1 s). The loop stays active

@@ -201,7 +201,15 @@ impl ControlConfig {
 
     /// Cycles per half period of the dither (≥ 1), valid after `validate`.
     pub fn dither_half_period_cycles(&self) -> u32 {
-        libm::round(self.loop_hz / (2.0 * self.dither.frequency_hz)) as u32
+        // round(x) as u32, x ≥ 0, by truncation (x − trunc(x) is exact):
+        // what libm::round gives, without its cost in every cycle.
+        let x = self.loop_hz / (2.0 * self.dither.frequency_hz);
+        let whole = x as u32;
+        if x - f64::from(whole) >= 0.5 {
+            whole.saturating_add(1)
+        } else {
+            whole
+        }
     }
 }
 
@@ -235,4 +243,29 @@ pub enum ConfigError {
         /// Dither frequency.
         frequency_hz: f64,
     },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dither_half_period_is_the_rounded_ratio() {
+        let mut config = ControlConfig::DEFAULT;
+        for loop_hz in [100.0, 250.0, 500.0, 999.0, 1000.0, 2000.0, 4000.0] {
+            for k in 1..2000 {
+                config.loop_hz = loop_hz;
+                config.dither.frequency_hz = 0.37 * f64::from(k);
+                let x = loop_hz / (2.0 * config.dither.frequency_hz);
+                assert_eq!(
+                    config.dither_half_period_cycles(),
+                    libm::round(x) as u32,
+                    "{x}"
+                );
+            }
+            // Exact halves round up, as libm::round does.
+            config.dither.frequency_hz = loop_hz / 5.0;
+            assert_eq!(config.dither_half_period_cycles(), 3);
+        }
+    }
 }

@@ -75,10 +75,10 @@ impl Basic {
                 }
                 let w = 2.0 * PI * frequency_hz;
                 let phase = w * (t_s - at_s);
-                (
-                    amplitude_m * libm::sin(phase),
-                    amplitude_m * w * libm::cos(phase),
-                )
+                // One argument reduction for both: libm's sincos gives
+                // exactly its sin and cos.
+                let (sin, cos) = libm::sincos(phase);
+                (amplitude_m * sin, amplitude_m * w * cos)
             }
             Basic::Trapezoid {
                 amplitude_m,
@@ -151,6 +151,11 @@ impl Reference {
 
     /// (position offset, velocity) at `t_s` since activation.
     pub fn sample(&self, t_s: f64) -> (f64, f64) {
+        if self.len == 1 {
+            // The common single part: the fold below, unrolled.
+            let (p, v) = self.parts[0].sample(t_s);
+            return (0.0 + p, 0.0 + v);
+        }
         self.parts().iter().fold((0.0, 0.0), |(p, v), b| {
             let (bp, bv) = b.sample(t_s);
             (p + bp, v + bv)
@@ -161,6 +166,22 @@ impl Reference {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sincos_is_sin_and_cos_bit_for_bit() {
+        // The sine reference takes both from libm::sincos (one argument
+        // reduction); it must give what sin and cos give, at every phase
+        // a reference reaches (tiny, around the reduction's thresholds,
+        // and hours of a fast sine).
+        let mut phase = 1e-300;
+        while phase < 1e7 {
+            for x in [phase, -phase, phase * 1.000_000_1] {
+                let (s, c) = libm::sincos(x);
+                assert_eq!((s, c), (libm::sin(x), libm::cos(x)), "{x:e}");
+            }
+            phase *= 1.01;
+        }
+    }
 
     #[test]
     fn step_then_sine_superpose() {

@@ -12,10 +12,12 @@ pub use report::{Counters, CycleOutput, CycleRecord};
 
 use crate::control::supervisor::{Decision, Observations, State, Supervisor};
 use crate::protocol::layout::controller_status::{DITHER_M_OMEGA, SCHEDULED_GAIN};
+use crate::protocol::layout::{actuator_position, valve_pressures, valve_status};
+use crate::protocol::message::saturate;
 use crate::protocol::{
     Codec, ControlWord, ControllerStatus, Emcy, EmcyCode, EmitError, ErrorRegister, Frame,
-    Freshness, FreshnessTracker, Heartbeat, Message, MessageRepr, NmtState, NodeIds, NodeRole,
-    ParseError, StatusWord, SyncCounter, SyncObject, ValveCommand,
+    Freshness, FreshnessTracker, Heartbeat, Message, MessageKind, MessageRepr, NmtState, NodeIds,
+    NodeRole, ParseError, StatusWord, SyncCounter, SyncObject, ValveCommand,
 };
 
 /// Where the reference comes from.
@@ -65,6 +67,7 @@ pub struct Controller {
     restart_reference: bool,
     counters: Counters,
     last_encode_error: Option<EmitError>,
+    feedback_ids: [(u16, MessageKind, NodeRole); 3],
 }
 
 impl Controller {
@@ -110,6 +113,7 @@ impl Controller {
                 ..Counters::default()
             },
             last_encode_error: None,
+            feedback_ids: feedback_ids(&Codec::new(nodes), nodes),
         }
     }
 
@@ -145,7 +149,12 @@ impl Controller {
 
     /// Takes one received frame (any id, any length).
     pub fn on_frame(&mut self, id: u16, data: &[u8]) {
-        let message = match self.codec.parse(id, data) {
+        let known = self.feedback_ids.iter().find(|f| f.0 == id);
+        let parsed = match known {
+            Some(&(_, kind, node)) => Message::parse(kind, node, data),
+            None => self.codec.parse(id, data),
+        };
+        let message = match parsed {
             Ok(m) => m,
             Err(ParseError::UnknownId { .. }) => {
                 self.counters.unknown_id += 1;
@@ -324,7 +333,7 @@ impl Controller {
             return (self.hold_m, 0.0);
         }
         let t = self.tick.saturating_sub(self.active_since) as f64 * self.config.period_s();
-        match self.source {
+        match &self.source {
             ReferenceSource::Program(r) => {
                 let (p, v) = r.sample(t);
                 (self.origin_m + p, v)
@@ -437,8 +446,8 @@ impl Controller {
         ControllerStatus {
             state: self.supervisor.state().wire(),
             fault_code: self.supervisor.fault(),
-            scheduled_gain_a_per_m: SCHEDULED_GAIN.clamp(self.schedule.gain_a_per_m),
-            dither_m_omega: DITHER_M_OMEGA.clamp(self.schedule.m_omega),
+            scheduled_gain_a_per_m: saturate(&SCHEDULED_GAIN, self.schedule.gain_a_per_m),
+            dither_m_omega: saturate(&DITHER_M_OMEGA, self.schedule.m_omega),
             loop_overruns: (self.counters.overruns % 256) as u8,
         }
     }
@@ -540,6 +549,26 @@ impl Controller {
     pub fn config(&self) -> &ControlConfig {
         &self.config
     }
+}
+
+/// The ids of the frames every cycle brings (valve_status,
+/// actuator_position, valve_pressures) with what [`Codec::lookup`] finds
+/// on them, looked up once: [`Controller::on_frame`] parses those without
+/// the codec's search. An id the codec resolves to another message is
+/// left to it (u16::MAX, which no 11-bit id equals).
+fn feedback_ids(codec: &Codec, nodes: NodeIds) -> [(u16, MessageKind, NodeRole); 3] {
+    [
+        (&valve_status::MESSAGE, NodeRole::Valve),
+        (&actuator_position::MESSAGE, NodeRole::Sensor),
+        (&valve_pressures::MESSAGE, NodeRole::Valve),
+    ]
+    .map(|(layout, node)| {
+        let id = layout.id(&nodes, node);
+        match codec.lookup(id) {
+            Some((found, n)) if found.kind == layout.kind && n == node => (id, layout.kind, node),
+            _ => (u16::MAX, layout.kind, node),
+        }
+    })
 }
 
 /// Whether a frame sent every `every` ticks is due at `tick`; moves `next`

@@ -74,8 +74,10 @@ pub trait MessageRepr: Copy + core::fmt::Debug + PartialEq + Into<Message> {
                 actual: data.len(),
             });
         }
+        // The layout's constant length (checked equal above): a copy of a
+        // known size, without a call to memcpy.
         let mut d = [0u8; 8];
-        d[..data.len()].copy_from_slice(data);
+        d[..usize::from(Self::LAYOUT.len)].copy_from_slice(data);
         Self::decode(node, &d)
     }
 }
@@ -94,6 +96,56 @@ pub trait MessageVisitor {
 /// conversion is exact; the fallback is never taken.
 fn narrow<T: TryFrom<i64> + Default>(raw: i64) -> T {
     T::try_from(raw).unwrap_or_default()
+}
+
+/// [`SignalLayout::physical`] in plain arithmetic: the same value for every
+/// signal of the protocol (the test `physical_of_is_the_layouts` checks each
+/// at its range ends and between), but with the exact divisor 1/factor
+/// rounded by an addition instead of `libm::round`, so that for a constant
+/// signal the compiler folds it.
+#[inline(always)]
+fn physical_of(s: &SignalLayout, raw: i64) -> f64 {
+    let inverse = 1.0 / s.factor;
+    // round(inverse) for inverse > 1 (factor < 1, the only case used).
+    let whole = (inverse + 0.5) as u64 as f64;
+    if s.factor < 1.0 && libm::fabs(inverse - whole) <= 1e-6 * whole {
+        raw as f64 / whole + s.offset
+    } else {
+        raw as f64 * s.factor + s.offset
+    }
+}
+
+/// `libm::round` (halves away from zero) for a finite `x`, by truncation:
+/// x − trunc(x) is exact, so the comparison with ½ decides as `round` does.
+/// (The sign of a zero result may differ; the callers cast it to an
+/// integer.)
+#[inline(always)]
+fn round_half_away(x: f64) -> f64 {
+    // 2⁵²: from there on every double is a whole number.
+    if x.is_nan() || libm::fabs(x) >= 4_503_599_627_370_496.0 {
+        return x;
+    }
+    let whole = x as i64 as f64;
+    let fraction = x - whole;
+    if fraction >= 0.5 {
+        whole + 1.0
+    } else if fraction <= -0.5 {
+        whole - 1.0
+    } else {
+        whole
+    }
+}
+
+/// [`SignalLayout::clamp`]: `value` limited to the signal's range in
+/// physical units (NaN stays NaN), with the range ends from
+/// [`physical_of`], so that for a constant signal they fold.
+#[inline(always)]
+pub(crate) fn saturate(s: &SignalLayout, value: f64) -> f64 {
+    if value.is_nan() {
+        value
+    } else {
+        value.clamp(physical_of(s, s.raw_min), physical_of(s, s.raw_max))
+    }
 }
 
 /// Reads the signals of one received payload; errors name the message.
@@ -120,9 +172,14 @@ impl<'a> Reader<'a> {
         self.raw(s).map(narrow)
     }
 
-    /// The physical (SI) value, range-checked.
+    /// The physical (SI) value, range-checked: [`SignalLayout::decode`],
+    /// inlined so that on a signal known at compile time everything but the
+    /// bit extraction, the range check and one multiply or divide folds
+    /// away ([`physical_of`]).
+    #[inline(always)]
     fn physical(&self, s: &SignalLayout) -> Result<f64, ParseError> {
-        s.decode(self.message, self.data)
+        let raw = s.decode_raw(self.message, self.data)?;
+        Ok(physical_of(s, raw))
     }
 
     /// A SYNC counter (1..=240).
@@ -178,9 +235,29 @@ impl<'a> Writer<'a> {
     }
 
     /// The physical value, or why it does not fit (not finite, out of
-    /// range).
+    /// range): [`SignalLayout::encode`], inlined and with its rounding in
+    /// plain arithmetic ([`round_half_away`]), so that for a constant
+    /// signal only the division, the rounding and the range check remain
+    /// (the test `writer_is_the_layouts_encode` compares the two).
+    #[inline(always)]
     fn physical(&mut self, s: &SignalLayout, value: f64) -> Result<(), EmitError> {
-        s.encode(self.message, value, self.data)
+        if !value.is_finite() {
+            return Err(EmitError::NotFinite {
+                message: self.message,
+                signal: s.name,
+            });
+        }
+        let raw = round_half_away((value - s.offset) / s.factor);
+        // Compared as f64 before the cast so that huge values cannot wrap.
+        if raw < s.raw_min as f64 || raw > s.raw_max as f64 {
+            return Err(EmitError::OutOfRange {
+                message: self.message,
+                signal: s.name,
+                value,
+            });
+        }
+        s.insert_raw(raw as i64, self.data);
+        Ok(())
     }
 
     /// A value whose Rust type holds exactly the signal's range (a `u8` in
@@ -282,4 +359,135 @@ messages! {
     Heartbeat(Heartbeat),
     /// EMCY of any node.
     Emcy(Emcy),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct SameAsLayout(usize);
+
+    impl MessageVisitor for SameAsLayout {
+        fn visit<M: MessageRepr>(&mut self) {
+            for s in M::LAYOUT.signals {
+                let (lo, hi) = (s.raw_min, s.raw_max);
+                let mid = lo / 2 + hi / 2;
+                for raw in [
+                    lo,
+                    lo + 1,
+                    mid - 7,
+                    mid,
+                    mid + 13,
+                    hi - 1,
+                    hi,
+                    0,
+                    1,
+                    -1,
+                    12_345,
+                ] {
+                    assert_eq!(
+                        physical_of(s, raw).to_bits(),
+                        s.physical(raw).to_bits(),
+                        "{}.{} raw {raw}",
+                        M::LAYOUT.name,
+                        s.name
+                    );
+                    self.0 += 1;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn round_half_away_is_libm_round() {
+        let mut x: f64 = 1e-3;
+        while x < 1e17 {
+            for v in [
+                x,
+                x + 0.5,
+                x - 0.5,
+                libm::floor(x) + 0.5,
+                0.49999999999999994,
+                2.5,
+            ] {
+                for v in [v, -v] {
+                    assert_eq!(round_half_away(v), libm::round(v), "{v:e}");
+                }
+            }
+            x *= 1.37;
+        }
+    }
+
+    struct EncodeAsLayout(usize);
+
+    impl MessageVisitor for EncodeAsLayout {
+        fn visit<M: MessageRepr>(&mut self) {
+            let name = M::LAYOUT.name;
+            for s in M::LAYOUT.signals {
+                let (lo, hi) = (s.physical(s.raw_min), s.physical(s.raw_max));
+                let span = hi - lo;
+                let mut check = |value: f64| {
+                    let (mut a, mut b) = ([0u8; 8], [0u8; 8]);
+                    let ours = Writer::new(M::LAYOUT, &mut a).physical(s, value);
+                    let theirs = s.encode(name, value, &mut b);
+                    assert_eq!(ours, theirs, "{name}.{} {value:e}", s.name);
+                    assert_eq!(a, b, "{name}.{} {value:e}", s.name);
+                    self.0 += 1;
+                };
+                for value in [f64::NAN, f64::INFINITY, lo - span, hi + span, 1e300, 0.0] {
+                    check(value);
+                }
+                for k in 0..=200 {
+                    // Across the range, on and between the counts.
+                    let value = lo + span * f64::from(k) / 200.0;
+                    check(value);
+                    check(value + 0.5 * s.factor);
+                    check(value - 0.5 * s.factor);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn writer_is_the_layouts_encode() {
+        let mut v = EncodeAsLayout(0);
+        visit_messages(&mut v);
+        assert!(v.0 > 1000, "{} values compared", v.0);
+    }
+
+    struct SaturateAsLayout(usize);
+
+    impl MessageVisitor for SaturateAsLayout {
+        fn visit<M: MessageRepr>(&mut self) {
+            for s in M::LAYOUT.signals {
+                let (lo, hi) = (s.min(), s.max());
+                for v in [
+                    f64::NAN,
+                    f64::NEG_INFINITY,
+                    lo - 1.0,
+                    lo,
+                    0.5 * (lo + hi),
+                    hi,
+                    1e300,
+                ] {
+                    assert_eq!(saturate(s, v).to_bits(), s.clamp(v).to_bits(), "{}", s.name);
+                    self.0 += 1;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn saturate_is_the_layouts_clamp() {
+        let mut v = SaturateAsLayout(0);
+        visit_messages(&mut v);
+        assert!(v.0 > 100, "{} values compared", v.0);
+    }
+
+    #[test]
+    fn physical_of_is_the_layouts() {
+        let mut v = SameAsLayout(0);
+        visit_messages(&mut v);
+        assert!(v.0 > 100, "{} values compared", v.0);
+    }
 }
