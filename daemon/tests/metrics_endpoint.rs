@@ -316,8 +316,10 @@ fn the_dashboard_asks_for_what_servod_serves_in_valid_promql() {
                 .iter()
                 .find_map(|s| name.strip_suffix(s))
                 .unwrap_or(&name);
+            // Heard by the NMT master only, which the loopback has not.
+            let needs_master = family == "servod_node_heartbeat_age_seconds";
             assert!(
-                families.contains(&family),
+                families.contains(&family) || needs_master,
                 "the dashboard asks for {name}, which servod does not serve ({e})"
             );
         }

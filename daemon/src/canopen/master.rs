@@ -281,6 +281,7 @@ impl Watcher {
                 .map_or(now + WATCH_TICK, |t| t.min(now + WATCH_TICK));
             match self.link.recv_until(deadline) {
                 Ok(Some(Received::Frame(frame))) => {
+                    self.shared.node_heartbeats.heard(frame.id());
                     if let Some(event) = self.consumer.on_frame(self.link.now(), &frame) {
                         self.on_event(event);
                     }

@@ -53,6 +53,10 @@ pub struct Metrics {
     counters: BTreeMap<String, Counter>,
     bus_states: Vec<(&'static str, Gauge)>,
     bus_classes: BTreeMap<String, Counter>,
+    /// Heartbeat age per node id.
+    heartbeat_ages: BTreeMap<u8, Gauge>,
+    /// The role of each node id.
+    roles: [(u8, &'static str); 2],
 }
 
 /// The gauges set from a status: name and help.
@@ -139,6 +143,8 @@ impl Metrics {
             counters: BTreeMap::new(),
             bus_states: Vec::new(),
             bus_classes: BTreeMap::new(),
+            heartbeat_ages: BTreeMap::new(),
+            roles: [(nodes[0], "valve"), (nodes[1], "sensor")],
             iface: iface.to_string(),
             recorder,
             handle,
@@ -248,6 +254,28 @@ impl Metrics {
             self.bus_class(class).absolute(*n);
         }
         self.handle.run_upkeep();
+    }
+
+    /// Sets each node's heartbeat age (`ages`: node id, s; the NMT master
+    /// hears them, so none without `[canopen] manage`).
+    pub fn heartbeat_ages(&mut self, ages: &[(u8, f64)]) {
+        for &(node, age_s) in ages {
+            if !self.heartbeat_ages.contains_key(&node) {
+                let role = self
+                    .roles
+                    .iter()
+                    .find(|(n, _)| *n == node)
+                    .map_or("other", |(_, r)| *r);
+                let g = self.gauge(
+                    "servod_node_heartbeat_age_seconds",
+                    "Time since the node's last heartbeat (heard by the NMT master, [canopen] manage = true)"
+                        .to_string(),
+                    &[("node", node.to_string()), ("role", role.to_string())],
+                );
+                self.heartbeat_ages.insert(node, g);
+            }
+            self.heartbeat_ages[&node].set(age_s);
+        }
     }
 
     /// The text exposition of every series.

@@ -92,3 +92,18 @@ fn latencies_fall_into_cumulative_buckets_with_the_iface_label() {
         "{text}"
     );
 }
+
+#[test]
+fn heartbeat_ages_are_labelled_with_node_and_role() {
+    let mut m = Metrics::new("vcan0", [16, 32]);
+    m.heartbeat_ages(&[(16, 0.25), (32, 0.5), (40, 1.0)]);
+    m.heartbeat_ages(&[(16, 0.125)]);
+    let text = m.render();
+    for want in [
+        "servod_node_heartbeat_age_seconds{iface=\"vcan0\",node=\"16\",role=\"valve\"} 0.125",
+        "servod_node_heartbeat_age_seconds{iface=\"vcan0\",node=\"32\",role=\"sensor\"} 0.5",
+        "servod_node_heartbeat_age_seconds{iface=\"vcan0\",node=\"40\",role=\"other\"} 1",
+    ] {
+        assert!(text.lines().any(|l| l == want), "no {want:?} in\n{text}");
+    }
+}

@@ -114,6 +114,8 @@ pub struct Shared {
     pub supply_pressure_bits: AtomicU64,
     /// Records that did not fit the ring (the consumer fell behind).
     pub records_lost: AtomicU64,
+    /// The nodes' last heartbeats (the NMT master's watcher; not this thread).
+    pub node_heartbeats: crate::run::heartbeats::NodeHeartbeats,
     /// 1 if SCHED_FIFO is in effect, 0 if not, −errno if it failed.
     pub fifo: AtomicI32,
     /// 1 if mlockall is in effect, 0 if not requested, −errno if it failed.

@@ -298,8 +298,13 @@ impl Supervisor {
             .map_or(self.shared.state.load(Ordering::Relaxed), |r| {
                 r.record.state
             });
+        let ages = self
+            .shared
+            .node_heartbeats
+            .ages_s(crate::run::rt_sys::now_ns());
         if let Some((m, _)) = self.metrics.as_mut() {
             m.update(&status, state);
+            m.heartbeat_ages(&ages);
         }
     }
 
