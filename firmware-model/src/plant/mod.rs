@@ -131,6 +131,35 @@ impl Run {
     }
 }
 
+/// Hands the piece (duration, start, end) to `hydraulics`, or, when it is
+/// `straight` (to be merged) and continues the pending `run`, adds it to
+/// the run; a piece that does not continue it hands the run over first.
+fn feed(
+    hydraulics: &mut Hydraulics,
+    run: &mut Option<Run>,
+    (duration_s, y0, y1): (f64, f64, f64),
+    straight: bool,
+) {
+    if let Some(r) = run.as_mut() {
+        if straight && r.continued_by(y0, y1) {
+            r.duration_s += duration_s;
+            r.end_m = y1;
+            return;
+        }
+        hydraulics.advance(r.duration_s, r.start_m, r.end_m);
+        *run = None;
+    }
+    if straight {
+        *run = Some(Run {
+            duration_s,
+            start_m: y0,
+            end_m: y1,
+        });
+    } else {
+        hydraulics.advance(duration_s, y0, y1);
+    }
+}
+
 /// The simulated valve + actuator + sensors.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Plant {
@@ -225,35 +254,14 @@ impl Plant {
                         .commanded_spool_m(inputs.current_a, inputs.enabled);
                     let mut run: Option<Run> = None;
                     for _ in 0..n {
-                        if let Some((y0, y1)) = self.pilot.exponential_step(h, target_m) {
-                            // A chord of the exponential approach: never merged.
-                            if let Some(r) = run.take() {
-                                self.hydraulics.advance(r.duration_s, r.start_m, r.end_m);
-                            }
-                            self.hydraulics.advance(h, y0, y1);
+                        let hydraulics = &mut self.hydraulics;
+                        if let Some((y0, y1, straight)) = self.pilot.fast_step(h, target_m) {
+                            feed(hydraulics, &mut run, (h, y0, y1), straight && merge);
                             continue;
                         }
                         let path = self.pilot.advance(h, inputs.current_a, inputs.enabled);
                         for (duration, y0, y1, straight) in path.pieces() {
-                            let straight = straight && merge;
-                            if let Some(r) = run.as_mut() {
-                                if straight && r.continued_by(y0, y1) {
-                                    r.duration_s += duration;
-                                    r.end_m = y1;
-                                    continue;
-                                }
-                                self.hydraulics.advance(r.duration_s, r.start_m, r.end_m);
-                                run = None;
-                            }
-                            if straight {
-                                run = Some(Run {
-                                    duration_s: duration,
-                                    start_m: y0,
-                                    end_m: y1,
-                                });
-                            } else {
-                                self.hydraulics.advance(duration, y0, y1);
-                            }
+                            feed(hydraulics, &mut run, (duration, y0, y1), straight && merge);
                         }
                     }
                     if let Some(r) = run {

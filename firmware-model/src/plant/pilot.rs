@@ -203,16 +203,21 @@ impl PilotStage {
         }
     }
 
-    /// The common step of [`PilotStage::advance`] without building a path:
-    /// when the spool approaches `target_m` (= [`Self::commanded_spool_m`],
-    /// within the stoppers) exponentially over the whole of `dt_s` > 0 (no
-    /// slewing, no stopper), advances exactly as `advance` would and returns
-    /// the chord (start, end); otherwise changes nothing and returns `None`.
-    pub fn exponential_step(&mut self, dt_s: f64, target_m: f64) -> Option<(f64, f64)> {
+    /// The common steps of [`PilotStage::advance`] without building a path:
+    /// when the spool, heading for `target_m` (= [`Self::commanded_spool_m`]),
+    /// rests over the whole of `dt_s` > 0 (on its target, or on the stopper
+    /// with the target beyond it) or approaches the target exponentially
+    /// (no slewing, target within the stoppers), advances exactly as
+    /// `advance` would and returns its one piece (start, end, straight);
+    /// otherwise changes nothing and returns `None`.
+    pub fn fast_step(&mut self, dt_s: f64, target_m: f64) -> Option<(f64, f64, bool)> {
         let y0 = self.spool_m;
         let error0 = target_m - y0;
+        if error0 == 0.0 || (y0.abs() == self.stroke_m && error0 * y0 > 0.0) {
+            return Some((y0, y0, true));
+        }
         let band = self.slew_limit_m_s * self.time_constant_s;
-        if error0 == 0.0 || error0.abs() > band || target_m.abs() > self.stroke_m {
+        if error0.abs() > band || target_m.abs() > self.stroke_m {
             return None;
         }
         // `advance`'s target − dir·|error0|·exp(−dt/T), dir·|error0| = error0.
@@ -221,7 +226,7 @@ impl PilotStage {
             end = target_m;
         }
         self.spool_m = end;
-        Some((y0, end))
+        Some((y0, end, false))
     }
 
     /// Advances the spool by `dt_s` (≥ 0) with the current held at
