@@ -62,7 +62,8 @@ CONTROLLER_LOG=$2
 candump -L 'vcan0,0:0,#FFFFFFFF' >$OUT/bus.log 2>$OUT/candump.err &
 DUMP=$!
 until grep -Eq '^ +vcan0 +[0-9A-Fa-f]+ +[0-9A-Fa-f]+ .* raw$' /proc/net/can/rcvlist_all; do sleep 0.05; done
-RUST_LOG=info "$BIN" --iface vcan0 --clock sync --record $OUT/record.csv \
+# --nmt auto-start: cansend plays a controller that is no NMT master.
+RUST_LOG=info "$BIN" --iface vcan0 --clock sync --nmt auto-start --record $OUT/record.csv \
     --error-frame-at-s 0.0055 >$OUT/hil-sim.log 2>&1 &
 SIM=$!
 # hil-sim is listening once its filter for the valve command is installed.
@@ -105,7 +106,7 @@ wait $DUMP 2>/dev/null
 candump -L vcan0 >$OUT/wall-bus.log 2>>$OUT/candump.err &
 DUMP=$!
 until grep -Eq '^ +vcan0 +[0-9A-Fa-f]+ +[0-9A-Fa-f]+ .* raw$' /proc/net/can/rcvlist_all; do sleep 0.05; done
-RUST_LOG=info "$BIN" --iface vcan0 --clock wall --record $OUT/wall.csv --duration-s 4.5 \
+RUST_LOG=info "$BIN" --iface vcan0 --clock wall --nmt auto-start --record $OUT/wall.csv --duration-s 4.5 \
     --command-timeout-ms 200 --silent-after-s 1.5 --silent-nodes sensor \
     >$OUT/hil-sim-wall.log 2>&1 &
 SIM=$!

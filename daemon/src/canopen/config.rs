@@ -3,7 +3,10 @@
 //! boot (heartbeat time, extra `index:sub = value` writes), how it watches
 //! the heartbeat and what NMT state it leaves the node in at shutdown.
 //! Defaults match hil-sim's nodes (the tables of
-//! `firmware_model::canopen::devices`).
+//! `firmware_model::canopen::devices`), and managing is on by default:
+//! hil-sim's nodes boot pre-operational and wait for servod's NMT start, as
+//! the bench's CiA 301 devices do, so `servod run` against `hil-sim` works
+//! with no file.
 
 use std::collections::BTreeMap;
 
@@ -22,8 +25,9 @@ use crate::canopen::{parse_address, TypeName};
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CanopenConfig {
-    /// Boot, configure and watch the nodes (NMT master). Off: servod only
-    /// exchanges the PDOs, for a simulator that ignores NMT and SDO.
+    /// Boot, configure and watch the nodes (NMT master; the default). Off:
+    /// servod only exchanges the PDOs, for nodes that start themselves
+    /// (`hil-sim --nmt auto-start`) or ignore NMT and SDO.
     pub manage: bool,
     /// How long a node may take to answer each SDO request, ms.
     pub sdo_timeout_ms: u64,
@@ -36,7 +40,7 @@ pub struct CanopenConfig {
 impl Default for CanopenConfig {
     fn default() -> Self {
         CanopenConfig {
-            manage: false,
+            manage: true,
             sdo_timeout_ms: 500,
             valve: NodeSettings::default(),
             sensor: NodeSettings::default(),
@@ -331,7 +335,7 @@ mod tests {
     #[test]
     fn defaults_are_hil_sims_nodes_and_write_what_the_codec_uses() {
         let c = CanopenConfig::default();
-        assert!(!c.manage);
+        assert!(c.manage);
         let plans = c.plans(0x10, 0x11).unwrap();
         assert_eq!(plans[0].boot_config(200).device_type, 0x0000_0198);
         assert_eq!(plans[1].boot_config(200).device_type, 0x0008_0196);

@@ -234,6 +234,11 @@ fn check_outputs(args: &RunArgs, loaded: &Loaded) -> Result<()> {
 pub fn run(args: RunArgs) -> Result<()> {
     crate::logging::init(args.journald);
     let mut prepared = prepare(args.config.as_deref(), args.rig.as_deref(), &args.reference)?;
+    if args.loopback {
+        // The in-process nodes start themselves: no NMT master (nor a
+        // re-boot of the nodes after a bus-off) on the loopback.
+        prepared.loaded.config.canopen.manage = false;
+    }
     let c = &prepared.loaded.config;
     let iface = match &args.iface {
         Some(name) => config::check_iface_name(name).context("--iface")?,

@@ -199,12 +199,13 @@ pub struct RunArgs {
     /// control word's reset bit R (CiA 408); `auto` = the next command.
     #[arg(long, value_enum, default_value_t = FaultResetArg::Command)]
     pub fault_reset: FaultResetArg,
-    /// After the boot-up messages: `auto-start` = both nodes enter NMT
-    /// operational at once (for a controller that is no NMT master);
-    /// `pre-operational` = they wait, SDO only, for an NMT start, as
-    /// CiA 301 devices do (servod with `[canopen] manage = true`, or any
-    /// CANopen master). After an NMT reset they always wait.
-    #[arg(long, value_enum, default_value_t = NmtArg::AutoStart)]
+    /// After the boot-up messages: `pre-operational` (the default) = they
+    /// wait, SDO only, for an NMT start, as CiA 301 devices do (servod,
+    /// whose `[canopen] manage` is on by default, or any CANopen master);
+    /// `auto-start` = both nodes enter NMT operational at once (for a
+    /// controller that is no NMT master). After an NMT reset they always
+    /// wait.
+    #[arg(long, value_enum, default_value_t = NmtArg::PreOperational)]
     pub nmt: NmtArg,
     /// Heartbeat producer time of both nodes, ms (wall time; 1..=65535,
     /// CiA 301's 16-bit producer heartbeat time).

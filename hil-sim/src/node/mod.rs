@@ -107,8 +107,10 @@ pub const MAX_FRAMES_PER_CALL: usize = 12;
 pub enum NmtStartup {
     /// Enter operational at once, as if an NMT master had started them
     /// (after power-on only; after an NMT reset they wait for a start like
-    /// any CANopen device). For a controller that is no NMT master. The
-    /// default until servod boots its nodes by default.
+    /// any CANopen device). For a controller that is no NMT master: the
+    /// library's default, for the in-process users that have none (servod
+    /// `--loopback`, the benches, the tests). The binary's `--nmt` defaults
+    /// to pre-operational, since servod is the NMT master by default.
     #[default]
     AutoStart,
     /// Stay pre-operational (SDO, no PDOs) until an NMT start, as CiA 301
