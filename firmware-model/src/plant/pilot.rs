@@ -210,7 +210,9 @@ impl PilotStage {
     /// (no slewing, target within the stoppers), advances exactly as
     /// `advance` would and returns its one piece (start, end, straight);
     /// otherwise changes nothing and returns `None`.
-    pub fn fast_step(&mut self, dt_s: f64, target_m: f64) -> Option<(f64, f64, bool)> {
+    pub(crate) fn fast_step(&mut self, dt_s: f64, target_m: f64) -> Option<(f64, f64, bool)> {
+        // Plant::step's internal step: finite and > 0.
+        debug_assert!(dt_s > 0.0 && dt_s.is_finite(), "{dt_s}");
         let y0 = self.spool_m;
         let error0 = target_m - y0;
         if error0 == 0.0 || (y0.abs() == self.stroke_m && error0 * y0 > 0.0) {
