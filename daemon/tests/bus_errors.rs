@@ -452,3 +452,16 @@ fn no_acknowledgement_at_start_refuses_to_run_naming_the_interface() {
         "{e}"
     );
 }
+
+#[test]
+fn the_nmt_masters_node_events_are_counted_in_the_summary() {
+    let (_reporter, mut watch) = bus_watch::channel(PolicyConfig::DEFAULT, &[16, 32]);
+    let shared = Shared::default();
+    shared.node_events[0].store(1, Ordering::Relaxed);
+    shared.node_events[1].store(2, Ordering::Relaxed);
+    watch.drain(&shared);
+    let counts = watch.summary().counts;
+    assert_eq!((counts["node_boot_up"], counts["heartbeat_lost"]), (1, 2));
+    // Only counted: the master's own policy instance reacted to them.
+    assert_eq!(watch.summary().fault, None);
+}

@@ -168,6 +168,8 @@ def register(g):
             errs.append("servod's log does not name node 32")
         if s["fault_code"] != EMCY_HEARTBEAT:
             errs.append(f"summary fault {s['fault_code']:#06x}, expected 0x8130")
+        if counts(s).get("heartbeat_lost") != 1:
+            errs.append(f"summary counts heartbeat_lost {counts(s).get('heartbeat_lost')}, expected 1")
         act = [r for r in rows if r["state"] == STATE_ACTIVE]
         fault = [r["cycle"] for r in rows if r["state"] == STATE_FAULT]
         if len(act) < 50 or not fault or any(r["cycle"] > fault[0] for r in act):

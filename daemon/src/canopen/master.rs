@@ -342,6 +342,8 @@ impl Watcher {
             }
             HeartbeatEvent::Seen { .. } => return,
         };
+        let slot = usize::from(matches!(input, Input::HeartbeatLost { .. }));
+        self.shared.node_events[slot].fetch_add(1, Ordering::Relaxed);
         let reaction = self.health.on_input(Phase::Running, input);
         if let Some(fault) = reaction.fault {
             self.shared

@@ -28,7 +28,8 @@ use std::sync::atomic::Ordering;
 
 use firmware_model::bus_health::error_frame::protocol_location_name;
 use firmware_model::bus_health::{
-    BusEvent, BusHealth, BusState, ErrorFrame, Fault, Input, Phase, PolicyConfig, Reaction, Recover,
+    BusEvent, BusHealth, BusState, Class, ErrorFrame, Fault, Input, Phase, PolicyConfig, Reaction,
+    Recover,
 };
 use firmware_model::control::cycle::Controller;
 use serde::Serialize;
@@ -76,6 +77,7 @@ pub fn channel(policy: PolicyConfig, nodes: &[u8]) -> (BusReporter, BusWatch) {
         refused: None,
         managed_nodes: false,
         iface: String::from("the bus"),
+        node_events: [0; 2],
     };
     (reporter, watch)
 }
@@ -151,6 +153,9 @@ pub struct BusWatch {
     refused: Option<String>,
     managed_nodes: bool,
     iface: String,
+    /// The NMT master's boot-ups and heartbeat losses (its own policy
+    /// instance reacts to them; counted here for the summary).
+    node_events: [u64; 2],
 }
 
 /// The bus's health in the summary.
@@ -207,6 +212,9 @@ impl BusWatch {
             self.apply(shared, Phase::Running, Input::RxOverflow { dropped }, None);
         }
         self.recover_automatically(shared);
+        for (seen, count) in self.node_events.iter_mut().zip(&shared.node_events) {
+            *seen = count.load(Ordering::Relaxed);
+        }
     }
 
     fn apply(&mut self, shared: &Shared, phase: Phase, input: Input, frame: Option<&ErrorFrame>) {
@@ -278,15 +286,22 @@ impl BusWatch {
 
     /// The figures for the summary.
     pub fn summary(&self) -> BusHealthSummary {
+        let mut counts: BTreeMap<&'static str, u64> = self
+            .health
+            .counts()
+            .iter()
+            .map(|(class, n)| (class.name(), n))
+            .collect();
+        for (class, n) in [Class::NodeBootUp, Class::HeartbeatLost]
+            .iter()
+            .zip(self.node_events)
+        {
+            *counts.entry(class.name()).or_insert(0) += n;
+        }
         BusHealthSummary {
             state: self.health.state().name().to_string(),
             fault: self.health.fault().map(|f| f.to_string()),
-            counts: self
-                .health
-                .counts()
-                .iter()
-                .map(|(class, n)| (class.name(), n))
-                .collect(),
+            counts,
             malformed_error_frames: self.malformed,
             interface: can_link::query(&self.iface).ok(),
         }

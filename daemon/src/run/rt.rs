@@ -108,6 +108,10 @@ pub struct Shared {
     /// a bus off: the NMT master re-boots every node (it clears the flag
     /// after setting `nodes_pending`).
     pub reboot_nodes: AtomicBool,
+    /// Counted by the NMT master: boot-up messages and heartbeat losses of
+    /// its nodes while running (the policy's `node_boot_up` and
+    /// `heartbeat_lost`, for the supervisor's counts).
+    pub node_events: [AtomicU64; 2],
     /// The controller's and the bus's counters.
     pub counters: LoopCounters,
     /// Latest measured supply pressure (f64 bits; NaN when none).
