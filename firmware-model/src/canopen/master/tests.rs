@@ -438,6 +438,60 @@ fn a_malformed_sdo_response_is_an_error_naming_the_object() {
     assert!(sim.nmt_frames().is_empty());
 }
 
+/// The valve answers the upload of 0x1000 segmented (`initiate`, the
+/// first byte of its answer) and then `segment` (its answer to the
+/// master's first segment request); the boot error.
+fn segmented_device_type(initiate: [u8; 8], segment: [u8; 8]) -> (BootError, Vec<[u8; 2]>) {
+    let writes = valve_writes();
+    let mut sim = Sim::new(config(&writes), vec![valve_station(VALVE, 1)]);
+    let mut answered = 0;
+    sim.mangle = Box::new(move |_, f| {
+        if f.id() != 0x590 {
+            return Some(*f);
+        }
+        answered += 1;
+        match answered {
+            1 => Frame::new(f.id(), &initiate),
+            2 => Frame::new(f.id(), &segment),
+            _ => Some(*f),
+        }
+    });
+    (boot_error(sim.run(MS * 1000)), sim.nmt_frames())
+}
+
+#[test]
+fn a_segmented_answer_with_a_wrong_toggle_or_too_long_names_node_object_and_code() {
+    // 0x1000 announced as 4 bytes, segmented; the first segment has the
+    // toggle bit 1 where 0 is due (0x17: toggle, 3 bytes unused, last).
+    let init_4 = [0x41, 0x00, 0x10, 0x00, 4, 0, 0, 0];
+    let bad_toggle = [0x17, 0x98, 0x01, 0x00, 0x00, 0, 0, 0];
+    // More in the last segment than the 2 bytes announced (0x07: toggle 0,
+    // 3 bytes unused, last: 4 bytes).
+    let init_2 = [0x41, 0x00, 0x10, 0x00, 2, 0, 0, 0];
+    let four_bytes = [0x07, 0x98, 0x01, 0x00, 0x00, 0, 0, 0];
+    // 20 bytes announced for a transfer of at most BOOT_SDO_BYTES.
+    let init_20 = [0x41, 0x00, 0x10, 0x00, 20, 0, 0, 0];
+    let cases = [
+        (init_4, bad_toggle, 0x0503_0000, "toggle bit"),
+        (init_2, four_bytes, 0x0607_0012, "too high"),
+        (init_20, bad_toggle, 0x0504_0005, "memory"),
+    ];
+    for (initiate, segment, code, meaning) in cases {
+        let (e, nmt) = segmented_device_type(initiate, segment);
+        let BootError::Sdo(sdo) = e else {
+            panic!("{e:?}")
+        };
+        assert_eq!(sdo.node, node(VALVE));
+        assert_eq!(sdo.address, at(0x1000, 0));
+        assert_eq!(sdo.abort.code(), code, "{e}");
+        let text = e.to_string();
+        for needle in ["node 0x10", "0x1000:00", &format!("{code:#010x}"), meaning] {
+            assert!(text.contains(needle), "no {needle:?} in {text}");
+        }
+        assert!(nmt.is_empty(), "a node that failed is not started: {nmt:?}");
+    }
+}
+
 #[test]
 fn two_devices_on_one_node_id_are_found_out() {
     let writes = valve_writes();
