@@ -353,7 +353,7 @@ impl Dither {
         let fall = |t: f64| response.fall.q(t);
         let last = width * (panels - 1) as f64;
         let integral = self.rule.integrate_panels(0.0, last, panels - 1, fall)
-            + self.rule.integrate_graded_to_end(last, side, fall);
+            + self.rule.integrate_graded_to_end(last, side, 40, fall);
         Ok(integral / (2.0 * PI))
     }
 

@@ -14,7 +14,7 @@ use thiserror::Error;
 use crate::analysis::pulse::{
     m_omega_in_range, HalfWave, HalfWaveResponse, MAX_M_OMEGA, MIN_M_OMEGA,
 };
-use crate::analysis::quadrature::GaussLegendre;
+use crate::analysis::quadrature::{GaussLegendre, Two};
 use crate::analysis::segment::SegmentError;
 use crate::analysis::trapezoid::Trapezoid;
 
@@ -82,8 +82,12 @@ impl FrequencyResponse {
     /// so the fundamental's coefficients are (2/π)∫₀^π q (sin θ, cos θ) dθ.
     pub fn point(&self, m_omega: f64) -> Result<FrequencyPoint, FrequencyResponseError> {
         let response = self.half_period(m_omega)?;
-        let a1 = 2.0 / PI * response.integrate_weighted(&self.rule, libm::sin);
-        let b1 = 2.0 / PI * response.integrate_weighted(&self.rule, libm::cos);
+        // One pass: q once per node, both weights (sin θ, cos θ) at once.
+        let Two(sin_part, cos_part) = response.integrate_weighted(&self.rule, |t| {
+            let (sin, cos) = libm::sincos(t);
+            Two(sin, cos)
+        });
+        let (a1, b1) = (2.0 / PI * sin_part, 2.0 / PI * cos_part);
         Ok(FrequencyPoint {
             m_omega,
             gain: libm::hypot(a1, b1),
@@ -92,19 +96,50 @@ impl FrequencyResponse {
     }
 
     /// The mΩ at which q₁ has fallen 3 dB below its low-frequency limit
-    /// 1/√2, i.e. q₁ = 1/2, found by bisection on log mΩ.
+    /// 1/√2, i.e. q₁ = 1/2: q₁ falls monotonically with mΩ, so the root
+    /// of q₁ − 1/2 in log mΩ over [0.1, 100] is found by the Illinois
+    /// variant of false position (about a dozen points, where bisection to
+    /// the same precision takes 60).
     pub fn minus_3db_m_omega(&self) -> Result<f64, FrequencyResponseError> {
         let target = FRAC_1_SQRT_2 * FRAC_1_SQRT_2;
+        let f = |x: f64| -> Result<f64, FrequencyResponseError> {
+            Ok(self.point(libm::exp(x))?.gain - target)
+        };
         let (mut lo, mut hi) = (libm::log(0.1), libm::log(100.0));
-        for _ in 0..60 {
-            let mid = 0.5 * (lo + hi);
-            if self.point(libm::exp(mid))?.gain > target {
-                lo = mid;
+        let (mut f_lo, mut f_hi) = (f(lo)?, f(hi)?);
+        let mut last_side = 0i8;
+        for _ in 0..100 {
+            let x = hi - f_hi * (hi - lo) / (f_hi - f_lo);
+            if !(x > lo && x < hi) || hi - lo <= 1e-15 * libm::fabs(hi) {
+                break;
+            }
+            let fx = f(x)?;
+            if fx == 0.0 {
+                return Ok(libm::exp(x));
+            }
+            if (fx > 0.0) == (f_lo > 0.0) {
+                lo = x;
+                f_lo = fx;
+                if last_side == -1 {
+                    f_hi *= 0.5;
+                }
+                last_side = -1;
             } else {
-                hi = mid;
+                hi = x;
+                f_hi = fx;
+                if last_side == 1 {
+                    f_lo *= 0.5;
+                }
+                last_side = 1;
             }
         }
-        Ok(libm::exp(0.5 * (lo + hi)))
+        // The end of the bracket with the smaller residual.
+        let x = if libm::fabs(f(lo)?) <= libm::fabs(f(hi)?) {
+            lo
+        } else {
+            hi
+        };
+        Ok(libm::exp(x))
     }
 }
 
@@ -164,7 +199,7 @@ mod tests {
             let f = |g: fn(f64) -> f64| {
                 fine.integrate_panels(0.0, b1, 64, |t| response.rise.q(t) * g(t))
                     + fine.integrate_panels(b1, b2, 256, |t| response.top.q(t - b1) * g(t))
-                    + fine.integrate_graded_to_end(b2, b3, |t| response.fall.q(t - b2) * g(t))
+                    + fine.integrate_graded_to_end(b2, b3, 40, |t| response.fall.q(t - b2) * g(t))
             };
             let (a1, b1c) = (2.0 / PI * f(libm::sin), 2.0 / PI * f(libm::cos));
             assert!((libm::hypot(a1, b1c) - p.gain).abs() < 1e-12 * p.gain);

@@ -9,7 +9,7 @@
 //! Time is measured in θ = Ωτ. With that time base Eq. 3 holds with m
 //! replaced by mΩ, which is why every result depends on mΩ alone.
 
-use crate::analysis::quadrature::GaussLegendre;
+use crate::analysis::quadrature::{GaussLegendre, Integrand};
 
 /// The smallest mΩ at which the half-wave analyses (the frequency response
 /// of Fig. 5 and the dither of Figs. 7–10) are computed; see
@@ -35,6 +35,20 @@ pub fn m_omega_in_range(m_omega: f64) -> bool {
     (MIN_M_OMEGA..=MAX_M_OMEGA).contains(&m_omega)
 }
 use crate::analysis::segment::{Line, Segment, SegmentError};
+
+/// Panels of the rise. From q = 0 at η = 0 the response is the straight
+/// solution of Eq. 4, linear in θ, so one 12-point panel integrates
+/// q·sin θ and q·cos θ to round-off.
+const RISE_PANELS: usize = 1;
+
+/// Panels of the flat top: its tanh transient (Eqs. 8–9) is analytic, and
+/// four panels reach round-off over Fig. 5's range (checked against 16
+/// panels: 1e-15 relative, `docs/performance.md` section 4).
+const TOP_PANELS: usize = 4;
+
+/// Geometric levels towards the end of the closing side (down to 2⁻¹⁰ of
+/// it); 40 levels gave the same Fig. 5 to 1e-15.
+const FALL_LEVELS: u32 = 10;
 
 /// One half wave: η rises at `slope` (per unit θ) from 0 to `peak`, stays
 /// there for `plateau_rad`, and falls back to 0 at the same slope
@@ -143,17 +157,21 @@ impl HalfWaveResponse {
         ]
     }
 
-    /// ∫ q(θ) g(θ) dθ over the half wave by Gauss–Legendre quadrature,
-    /// graded towards the end of the closing side where q ∝ τ₂(1 + cτ₂^φ).
-    pub fn integrate_weighted(
+    /// ∫ q(θ) g(θ) dθ over the half wave by 12-point Gauss–Legendre
+    /// quadrature: one panel on the rise, [`TOP_PANELS`] on the top,
+    /// [`FALL_LEVELS`] panels graded towards the end of the closing side
+    /// where q ∝ τ₂(1 + cτ₂^φ). `g` may return several weights at once
+    /// ([`crate::analysis::quadrature::Two`]): q is evaluated once per node.
+    pub(crate) fn integrate_weighted<T: Integrand>(
         &self,
         rule: &GaussLegendre<12>,
-        mut g: impl FnMut(f64) -> f64,
-    ) -> f64 {
+        mut g: impl FnMut(f64) -> T,
+    ) -> T {
         let [_, b1, b2, b3] = self.boundaries_rad();
-        let rise = rule.integrate_panels(0.0, b1, 4, |t| self.rise.q(t) * g(t));
-        let top = rule.integrate_panels(b1, b2, 16, |t| self.top.q(t - b1) * g(t));
-        let fall = rule.integrate_graded_to_end(b2, b3, |t| self.fall.q(t - b2) * g(t));
+        let rise = rule.integrate_panels(0.0, b1, RISE_PANELS, |t| g(t) * self.rise.q(t));
+        let top = rule.integrate_panels(b1, b2, TOP_PANELS, |t| g(t) * self.top.q(t - b1));
+        let fall =
+            rule.integrate_graded_to_end(b2, b3, FALL_LEVELS, |t| g(t) * self.fall.q(t - b2));
         rise + top + fall
     }
 }

@@ -89,6 +89,8 @@ pub struct Propagator<'a> {
     tau: f64,
     q: f64,
     xi: f64,
+    /// Whether ξ is accumulated (see [`Propagator::velocity_only`]).
+    track_xi: bool,
 }
 
 impl<'a> Propagator<'a> {
@@ -122,7 +124,18 @@ impl<'a> Propagator<'a> {
             tau: breakpoints[0].tau,
             q: q0,
             xi: 0.0,
+            track_xi: true,
         })
+    }
+
+    /// The same walk without the piston displacement: each piece's
+    /// `xi_start` is NaN, and the closed-form displacement (the dearer half
+    /// of a segment's solution) is never evaluated. For callers that need
+    /// only the velocities, such as a search for a periodic steady state.
+    pub fn velocity_only(mut self) -> Self {
+        self.track_xi = false;
+        self.xi = f64::NAN;
+        self
     }
 
     /// The next solved piece, or `None` after the last breakpoint.
@@ -169,7 +182,9 @@ impl<'a> Propagator<'a> {
             segment,
         };
         self.q = if reaches_zero { 0.0 } else { segment.q_end() };
-        self.xi += segment.displacement_end();
+        if self.track_xi {
+            self.xi += segment.displacement_end();
+        }
         self.tau = piece_end;
         if !reaches_zero {
             self.index += 1;

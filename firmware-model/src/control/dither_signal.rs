@@ -48,17 +48,23 @@ pub struct PilotResponse {
 }
 
 impl PilotResponse {
+    /// When the slewing after a jump from `start` to `target` ends (0 when
+    /// it never slews), s, and the error left then, m.
+    fn slew_end(&self, start: f64, target: f64) -> (f64, f64) {
+        let e0 = libm::fabs(target - start);
+        let band = self.slew_m_s * self.time_constant_s;
+        if e0 > band {
+            ((e0 - band) / self.slew_m_s, band)
+        } else {
+            (0.0, e0)
+        }
+    }
+
     /// y(t) after the target jumps to `target` from `start`: slewing while
     /// the error exceeds v·τ, then exponential.
     fn response(&self, start: f64, target: f64, t: f64) -> f64 {
-        let e0 = target - start;
-        let dir = if e0 >= 0.0 { 1.0 } else { -1.0 };
-        let band = self.slew_m_s * self.time_constant_s;
-        let (slew_end, e1) = if libm::fabs(e0) > band {
-            ((libm::fabs(e0) - band) / self.slew_m_s, band)
-        } else {
-            (0.0, libm::fabs(e0))
-        };
+        let dir = if target >= start { 1.0 } else { -1.0 };
+        let (slew_end, e1) = self.slew_end(start, target);
         if t <= slew_end {
             start + dir * self.slew_m_s * t
         } else {
@@ -79,10 +85,20 @@ pub fn trapezoid(amplitude_a: f64, frequency_hz: f64, pilot: &PilotResponse) -> 
     }
     let wave = |phase: f64| pilot.response(start, target, phase / omega);
     let rule = GaussLegendre::<12>::new();
-    // ∫ over [0, π] split at the trapezoid's corner 2θ.
+    // ∫ over [0, π] split where the integrand has a corner: the wave's, where
+    // its slewing ends, and the trapezoid's at 2θ; each piece is smooth, so
+    // a few panels reach round-off.
+    let kink = libm::fmin(omega * pilot.slew_end(start, target).0, PI);
     let integral = |theta: f64, f: &dyn Fn(f64) -> f64| {
         let corner = libm::fmin(2.0 * theta, PI);
-        rule.integrate_panels(0.0, corner, 8, f) + rule.integrate_panels(corner, PI, 8, f)
+        let (first, second) = if kink < corner {
+            (kink, corner)
+        } else {
+            (corner, kink)
+        };
+        rule.integrate_panels(0.0, first, 4, f)
+            + rule.integrate_panels(first, second, 4, f)
+            + rule.integrate_panels(second, PI, 4, f)
     };
     let shape = |theta: f64, phase: f64| {
         if phase < 2.0 * theta {
@@ -91,23 +107,22 @@ pub fn trapezoid(amplitude_a: f64, frequency_hz: f64, pilot: &PilotResponse) -> 
             1.0
         }
     };
-    // Least-squares H for a given θ, and the error left.
+    // Least-squares H for a given θ: H = ∫ w s / ∫ s², with ∫₀^π s² dp =
+    // π − 4θ/3 in closed form (s is −1 + p/θ up to 2θ, then 1). The error
+    // left, ∫ w² − (∫ w s)²/∫ s², is least where (∫ w s)²/∫ s² is
+    // greatest, ∫ w² being the same for every θ: one integral per θ.
     let fit = |theta: f64| {
         let ws = integral(theta, &|p| wave(p) * shape(theta, p));
-        let ss = integral(theta, &|p| shape(theta, p) * shape(theta, p));
-        let h = ws / ss;
-        let err = integral(theta, &|p| {
-            let d = wave(p) - h * shape(theta, p);
-            d * d
-        });
-        (h, err)
+        let ss = PI - 4.0 * libm::fmin(theta, FRAC_PI_2) / 3.0;
+        (ws / ss, -ws * ws / ss)
     };
-    // Golden-section search on θ in (0, π/2].
+    // Golden-section search on θ in (0, π/2], to 1e-9 rad (the least
+    // squares' minimum is flat: θ is set by the data to about 1e-8).
     let (mut a, mut b) = (1e-4, FRAC_PI_2);
     let g = 0.5 * (libm::sqrt(5.0) - 1.0);
     let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
     let (mut fc, mut fd) = (fit(c).1, fit(d).1);
-    for _ in 0..80 {
+    while b - a > 1e-9 {
         if fc < fd {
             b = d;
             d = c;

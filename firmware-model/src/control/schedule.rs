@@ -99,8 +99,45 @@ pub const SPOOL_LIMIT_FRACTION: f64 = 0.98;
 /// Points of [`Schedule::steady_velocity_m_s`].
 pub const STEADY_MAP_POINTS: usize = 17;
 
-/// Most dither periods iterated to reach the periodic steady state.
-const MAP_MAX_PERIODS: usize = 2000;
+/// Most periods evaluated in search of the periodic steady state.
+const MAP_MAX_PERIODS: usize = 60;
+
+/// The periodic steady state of a period map `(q, mean?) ↦ (q_end, mean)`: the
+/// fixed point q* = q_end(q*), solved directly by the secant method on
+/// q_end(q) − q (from q = 0 and one step of the map), and the mean velocity
+/// of the period that starts there. Where the spool crosses zero in each
+/// period the valve closes and q_end does not depend on q: the second
+/// evaluation is already the fixed point. Where it does not cross, q_end is
+/// a smooth contraction whose rate may be close to 1 (the mass's lag spans
+/// many dither periods): iterating the map would take hundreds of periods,
+/// the secant a handful. None when a period cannot be solved or no fixed
+/// point is found.
+fn periodic_mean(period: impl Fn(f64, bool) -> Option<(f64, f64)>) -> Option<f64> {
+    let settled = |a: f64, b: f64| libm::fabs(a - b) <= 1e-13 * libm::fmax(libm::fabs(b), 1e-9);
+    let end = |q: f64| period(q, false).map(|(q_end, _)| q_end);
+    let (x0, f0) = (0.0, end(0.0)?);
+    let f1 = end(f0)?;
+    if settled(f1, f0) {
+        // The period from f0 ends at f0: it is the periodic one.
+        return Some(period(f0, true)?.1);
+    }
+    let (mut x0, mut x1) = (x0, f0);
+    let (mut g0, mut g1) = (f0 - x0, f1 - x1);
+    for _ in 0..MAP_MAX_PERIODS {
+        let x2 = if g1 != g0 {
+            x1 - g1 * (x1 - x0) / (g1 - g0)
+        } else {
+            x1 + g1
+        };
+        let f2 = end(x2)?;
+        if settled(f2, x2) {
+            return Some(period(x2, true)?.1);
+        }
+        (x0, g0) = (x1, g1);
+        (x1, g1) = (x2, f2 - x2);
+    }
+    None
+}
 
 /// The valve's static map with the dither: the average piston velocity over
 /// one period of the periodic response to the spool motion y_d + trapezoid
@@ -152,33 +189,26 @@ pub fn steady_velocity_map(
                 eta: offset - 1.0,
             },
         ];
-        // The periodic steady state: iterate q at the period's start until it
-        // repeats (the mass's lag may span many dither periods).
-        let mut q = 0.0;
-        for _ in 0..MAP_MAX_PERIODS {
-            let Ok(propagator) = Propagator::new(&bps, n.m(), rig.load_ratio(), q) else {
-                break;
-            };
+        // One period from the velocity q at its start: q at its end and,
+        // when asked (the displacements cost most), the mean velocity over
+        // it; None where a segment cannot be solved.
+        let period = |q: f64, mean: bool| -> Option<(f64, f64)> {
+            let mut propagator = Propagator::new(&bps, n.m(), rig.load_ratio(), q).ok()?;
+            if !mean {
+                propagator = propagator.velocity_only();
+            }
             let (mut q_end, mut xi) = (q, 0.0);
-            let mut ok = true;
             for piece in propagator {
-                match piece {
-                    Ok(p) => {
-                        q_end = p.segment.q_end();
-                        xi = p.xi_start + p.segment.displacement_end();
-                    }
-                    Err(_) => ok = false,
+                let p = piece.ok()?;
+                q_end = p.segment.q_end();
+                if mean {
+                    xi = p.xi_start + p.segment.displacement_end();
                 }
             }
-            if !ok {
-                break;
-            }
-            *slot = n.velocity_from_q(xi / period_tau);
-            let settled = libm::fabs(q_end - q) <= 1e-12 * libm::fmax(libm::fabs(q_end), 1e-9);
-            q = q_end;
-            if settled {
-                break;
-            }
+            Some((q_end, xi / period_tau))
+        };
+        if let Some(mean_q) = periodic_mean(period) {
+            *slot = n.velocity_from_q(mean_q);
         }
     }
     map
