@@ -304,3 +304,24 @@ def boot_text(boots, figs):
     return ("boot in front: " + ", ".join(b.text() for b in boots.values())
             + f" ({figs['sdo_transfers']} SDO transfers in {figs['boot_s'] * 1e3:.0f} ms, EDS-checked by python "
             f"canopen), NMT start, SYNC {figs['first_sync_after_start_ms']:.0f} ms later")
+
+
+def shutdown_nmt(frames, nodes, command=0x80):
+    """servod's NMT commands of its shutdown (`on_shutdown`, default enter
+    pre-operational = 0x80): after the last valve_command (`after`, a log
+    index) each node gets `command`, and its next heartbeat says the state.
+    Returns {role: (log index of the command, the heartbeat state after)}."""
+    want = {0x80: 0x7F, 0x02: 0x04}[command]
+    out = {}
+    for node, role in nodes:
+        cmd = [i for i, c in nmt_frames(frames, node) if c == command]
+        if not cmd:
+            raise Problem(f"no NMT {NMT_NAMES[command]} to the {role} {node:#04x} at the shutdown")
+        after = [s for i, s in heartbeats(frames, node) if i > cmd[-1]]
+        if not after:
+            raise Problem(f"no heartbeat of the {role} {node:#04x} after the shutdown's NMT command")
+        if after[-1] != want:
+            raise Problem(f"the {role} {node:#04x} ended {STATE_NAMES.get(after[-1], after[-1])}, "
+                          f"not {STATE_NAMES[want]}")
+        out[role] = (cmd[-1], after[-1])
+    return out

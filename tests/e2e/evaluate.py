@@ -888,6 +888,17 @@ def sc_shutdown(ctx, name, figs):
         f"last command control word {last_cmd['control_word']:#06x} at {last_cmd['current_setpoint']:.6f} A, "
         f"valve {valve_end}, no valve EMCY"
     )
+    # Then servod's NMT commands of the shutdown ([canopen.*] on_shutdown,
+    # default pre-operational), after the last command.
+    try:
+        left = canopen_log.shutdown_nmt(frames, node_ids(ctx))
+        last_cmd_i = max(i for i, f in enumerate(frames) if f.id == COMMAND)
+        early = [r for r, (i, _) in left.items() if i < last_cmd_i]
+        if early:
+            errs.append(f"NMT pre-operational to the {early} before the last valve_command")
+        text += ", then NMT enter pre-operational: both nodes' heartbeats say pre-operational"
+    except canopen_log.Problem as e:
+        errs.append(str(e))
     return verdict(text, errs, interop_text(figs))
 
 
