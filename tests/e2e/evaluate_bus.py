@@ -12,6 +12,8 @@ EMCY_BUS_OFF, EMCY_OVERRUN, EMCY_PASSIVE, EMCY_HEARTBEAT, EMCY_RECOVERED = 0x810
 SENSOR_HEARTBEAT, BABBLE_ID = 0x720, 0x001
 # Wire time of an 8-byte classic frame, worst-case stuffing (bits).
 BITS_8_BYTES = 135
+# rx-overflow's flood (tests/e2e/guest_bus.py).
+FLOOD_FRAMES = 1000
 
 
 def register(g):
@@ -235,10 +237,38 @@ def register(g):
             errs.append(f"bus_health counts tx_dropped {counts(s).get('tx_dropped')}")
         return verdict(text, errs)
 
+    def sc_rx_overflow(ctx, name, figs):
+        frames = ctx.log(name)
+        s, rows = common(ctx, name, figs)
+        events = read_text(ctx.path(name, "events"))
+        log = strip_ansi(read_text(ctx.path(name, "servod.log")))
+        errs = []
+        if f"cangen {FLOOD_FRAMES} frames of 2A0: rc 0" not in events:
+            raise Fail(f"cangen did not write the flood: {events.strip().splitlines()[-4:]}")
+        c = s["counters"]
+        dropped, unknown = c["rx_overflow"], c["unknown_id"]
+        classified = counts(s).get("rx_overflow", 0)
+        figs.update(rx_overflow=dropped, unknown_id=unknown)
+        text = (f"{FLOOD_FRAMES} frames of 0x2A0 while servod was stopped: the kernel dropped {dropped} "
+                f"from its full receive queue (SO_RXQ_OVFL), {unknown} read (unknown_id); "
+                f"final state {s['final_state']}, fault {s['fault_code']:#06x}")
+        if dropped == 0:
+            errs.append("no drop counted (SO_RXQ_OVFL)")
+        if classified != dropped:
+            errs.append(f"bus_health counts rx_overflow {classified}, counters {dropped}")
+        # Every flooded frame was either read or dropped (a few of hil-sim's
+        # heartbeats are dropped with them).
+        if not (FLOOD_FRAMES <= dropped + unknown <= FLOOD_FRAMES + 50):
+            errs.append(f"read {unknown} + dropped {dropped} is not the {FLOOD_FRAMES} sent")
+        if "the kernel dropped frames from servod's full receive queue" not in log:
+            errs.append("servod did not log the drops")
+        return verdict(text, errs)
+
     g["SCENARIOS"].update({
         "bus-off": sc_bus_off,
         "error-passive": sc_error_passive,
         "heartbeat-loss": sc_heartbeat_loss,
         "babble": sc_babble,
         "enobufs": sc_enobufs,
+        "rx-overflow": sc_rx_overflow,
     })

@@ -15,6 +15,9 @@ what hil-sim does not with python-can and tc.
                   --babble) while servod follows a sine.
   enobufs         every transmit on vcan0 refused for 150 ms (tc qdisc pfifo
                   limit 0: the kernel answers ENOBUFS) while servod is active.
+  rx-overflow     servod stopped (SIGSTOP) while cangen writes 1000 frames of
+                  0x2A0 (inside its kernel filter), then continued (SIGCONT):
+                  its socket's receive queue overflows (SO_RXQ_OVFL).
 """
 
 import os
@@ -28,7 +31,9 @@ import can
 # linux/can.h, linux/can/error.h (the kernel's values, not firmware-model's).
 CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, CAN_ERR_CNT = 0x040, 0x100, 0x200
 STATE_FAULT = 4
-SCENARIOS = ["bus-off", "error-passive", "heartbeat-loss", "babble", "enobufs"]
+SCENARIOS = ["bus-off", "error-passive", "heartbeat-loss", "babble", "enobufs", "rx-overflow"]
+# rx-overflow: frames of an id in servod's filter, as fast as cangen writes them.
+FLOOD_ID, FLOOD_FRAMES = "2A0", 1000
 
 
 def error_frame(classes, data):
@@ -120,6 +125,20 @@ def register(g):
             time.sleep(0.5)
             s.stop_servod()
 
+    def sc_rx_overflow(s):
+        with s.bus():
+            s.start_servod("--reference", "hold", "--duration-s", "4")
+            s.wait_active()
+            time.sleep(0.3)
+            s.servod.send_signal(signal.SIGSTOP)
+            s.ev("SIGSTOP")
+            rc = subprocess.call(["cangen", "vcan0", "-g", "0", "-I", FLOOD_ID, "-L", "8", "-D", "i",
+                                  "-n", str(FLOOD_FRAMES)])
+            s.ev(f"cangen {FLOOD_FRAMES} frames of {FLOOD_ID}: rc {rc}")
+            s.servod.send_signal(signal.SIGCONT)
+            s.ev("SIGCONT")
+            s.wait_servod()
+
     def start_servod_with(s, cfg, *opts):
         s.servod = subprocess.Popen(
             [g["SERVOD"], "run", "--iface", "vcan0", "--config", cfg, "--rig", g["RIG"],
@@ -129,5 +148,6 @@ def register(g):
 
     g["Scenario"].start_servod_with = start_servod_with
     g.update(sc_bus_off=sc_bus_off, sc_error_passive=sc_error_passive,
-             sc_heartbeat_loss=sc_heartbeat_loss, sc_babble=sc_babble, sc_enobufs=sc_enobufs)
+             sc_heartbeat_loss=sc_heartbeat_loss, sc_babble=sc_babble, sc_enobufs=sc_enobufs,
+             sc_rx_overflow=sc_rx_overflow)
     return SCENARIOS

@@ -188,10 +188,13 @@ pub const POLICY: [Row; CLASS_COUNT] = [
         fault: Trigger::InARow,
         ..row("tx_dropped", "a single one counted; `can.tx_drop_fault_count` in a row: fault")
     },
-    row(
-        "rx_overflow",
-        "counted; a fault only when feedback is lost as a result (the feedback timeout)",
-    ),
+    Row {
+        log: true,
+        ..row(
+            "rx_overflow",
+            "counted, logged the first time; a fault only when feedback is lost as a result (the feedback timeout)",
+        )
+    },
     Row {
         log: true,
         emcy: Some(EMCY_HEARTBEAT),
