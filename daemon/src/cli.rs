@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
-use crate::{analyze, bench, canopen, check_config, control, design, plot_record, run};
+use crate::{analyze, bench, canopen, check_config, control, design, plot_record, run, top};
 
 /// Electro-hydraulic servo control over CAN, after Sawamura & Hanafusa (1961).
 #[derive(Debug, Parser)]
@@ -29,6 +29,10 @@ enum Command {
     /// Talk to a running `servod run` over its control socket: status,
     /// reset a fault, hold, a new reference, start or stop a record.
     Ctl(control::client::Args),
+    /// A live view of a running `servod run` over its control socket:
+    /// state, traces, latencies, counters, schedule (keys: r reset, h
+    /// hold, q quit).
+    Top(top::Args),
     /// Validate a configuration and print what servod derives from it
     /// (K_q, K_v, T_v, m Omega, gains, bus load).
     CheckConfig(check_config::Args),
@@ -57,6 +61,7 @@ pub fn main() -> ExitCode {
         Command::Analyze(args) => analyze::run(args),
         Command::Run(args) => run::run(args),
         Command::Ctl(args) => control::client::run(args),
+        Command::Top(args) => top::run(args),
         Command::CheckConfig(args) => check_config::run(args),
         Command::Bench(args) => {
             crate::logging::init(false);

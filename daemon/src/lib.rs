@@ -18,3 +18,4 @@ mod output;
 mod plot_record;
 mod rig_load;
 pub mod run;
+mod top;

@@ -137,7 +137,7 @@ fn exchange(socket: &Path, request: &Request) -> Result<String> {
 }
 
 /// Connects, naming the likely cause of each failure.
-fn connect(socket: &Path) -> Result<UnixStream> {
+pub(crate) fn connect(socket: &Path) -> Result<UnixStream> {
     UnixStream::connect(socket).map_err(|e| {
         let p = socket.display();
         let why = match e.kind() {

@@ -184,6 +184,9 @@ pub struct Status {
     pub reference_m: f64,
     /// Commanded current, A.
     pub current_a: f64,
+    /// The same without the dither's square wave (the control law's), A.
+    #[serde(default)]
+    pub current_without_dither_a: f64,
     /// The reference in force, as given (`--reference` or the socket).
     pub reference: String,
     /// The gain schedule in force.

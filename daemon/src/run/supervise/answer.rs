@@ -247,6 +247,9 @@ impl Supervisor {
                 .filter(|p| p.is_finite()),
             reference_m: record.map_or(0.0, |r| r.record.reference_m),
             current_a: record.map_or(0.0, |r| r.record.current_a),
+            current_without_dither_a: record.map_or(0.0, |r| {
+                r.record.current_a - r.record.dither_sign * self.running.control.dither.amplitude_a
+            }),
             reference: self.reference_text.clone(),
             schedule: ScheduleFigures {
                 gain_a_per_m: s.gain_a_per_m,
