@@ -236,9 +236,10 @@ impl BusWatch {
         if reaction.reboot_nodes {
             info!(
                 "CAN: the controller is bus-on again; {}",
-                match (self.managed_nodes, self.policy.recover) {
-                    (true, _) => "the NMT master re-boots the nodes",
-                    (false, _) => "no NMT master: the nodes are not re-booted",
+                if self.managed_nodes {
+                    "the NMT master re-boots the nodes"
+                } else {
+                    "no NMT master: the nodes are not re-booted"
                 }
             );
             if self.managed_nodes {
