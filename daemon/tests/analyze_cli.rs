@@ -57,26 +57,25 @@ fn tables_are_printed_by_default() {
 
 #[test]
 fn bad_lists_name_the_value() {
-    fails_with(
-        &["analyze", "freq-response", "--m-omega", "-1"],
-        "-1: m Omega must lie in [1e-12, 1e12]",
-    );
-    fails_with(
-        &["analyze", "freq-response", "--m-omega", ""],
-        "'' is not a number",
-    );
-    fails_with(
-        &["analyze", "freq-response", "--m-omega", "1,abc"],
-        "'abc' is not a number",
-    );
-    fails_with(
-        &["analyze", "ramp", "--m-nu", "0"],
-        "0 must be a finite number > 0",
-    );
-    fails_with(
-        &["analyze", "freq-response", "--m-omega", "NaN"],
-        "NaN: m Omega must lie in [1e-12, 1e12]",
-    );
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &["freq-response", "--m-omega", "-1"],
+            "-1: m Omega must lie in [1e-12, 1e12]",
+        ),
+        (&["freq-response", "--m-omega", ""], "'' is not a number"),
+        (
+            &["freq-response", "--m-omega", "1,abc"],
+            "'abc' is not a number",
+        ),
+        (&["ramp", "--m-nu", "0"], "0 must be a finite number > 0"),
+        (
+            &["freq-response", "--m-omega", "NaN"],
+            "NaN: m Omega must lie in [1e-12, 1e12]",
+        ),
+    ];
+    for (args, needle) in cases {
+        fails_with(&[&["analyze"], args].concat(), needle);
+    }
 }
 
 #[test]
@@ -111,21 +110,21 @@ fn response_from_csv_starts_from_rest_and_moves_forward() {
 fn response_rejects_bad_csv_with_the_line() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("bad.csv");
-    std::fs::write(&input, "time_s,spool_m\n0,0\n0.001,zero\n").unwrap();
-    fails_with(
-        &["analyze", "response", "--input", input.to_str().unwrap()],
-        "line 3: spool_m 'zero' is not a number",
-    );
-    std::fs::write(&input, "0,0\n0.002,0.0001\n0.001,0.0001\n").unwrap();
-    fails_with(
-        &["analyze", "response", "--input", input.to_str().unwrap()],
-        "line 3: time_s = 0.001 does not increase",
-    );
-    std::fs::write(&input, "0,0\n0.001,0.01\n").unwrap();
-    fails_with(
-        &["analyze", "response", "--input", input.to_str().unwrap()],
-        "beyond the stoppers",
-    );
+    let path = input.to_str().unwrap();
+    for (text, needle) in [
+        (
+            "time_s,spool_m\n0,0\n0.001,zero\n",
+            "line 3: spool_m 'zero' is not a number",
+        ),
+        (
+            "0,0\n0.002,0.0001\n0.001,0.0001\n",
+            "line 3: time_s = 0.001 does not increase",
+        ),
+        ("0,0\n0.001,0.01\n", "beyond the stoppers"),
+    ] {
+        std::fs::write(&input, text).unwrap();
+        fails_with(&["analyze", "response", "--input", path], needle);
+    }
     fails_with(
         &["analyze", "response", "--input", "/nonexistent.csv"],
         "/nonexistent.csv",

@@ -113,18 +113,20 @@ pub fn run(args: Args) -> Result<()> {
         "alpha y_d/y0",
     ]);
     for p in &report.points {
-        table.row(vec![
-            sig(p.m_omega, 4),
-            format!("{:.6}", p.alpha),
-            format!("{:.6}", p.beta),
-            format!("{:.6}", p.zeta_a),
-            format!("{:.6}", p.zeta_b),
-            format!("{:.6}", p.zeta_c),
-            format!("{:.6}", p.zeta),
-            format!("{:.6}", p.zeta_negative_half),
-            format!("{:.6}", p.q_t),
-            format!("{:.6}", p.q_t_linear),
-        ]);
+        let values = [
+            p.alpha,
+            p.beta,
+            p.zeta_a,
+            p.zeta_b,
+            p.zeta_c,
+            p.zeta,
+            p.zeta_negative_half,
+            p.q_t,
+            p.q_t_linear,
+        ];
+        let mut row = vec![sig(p.m_omega, 4)];
+        row.extend(values.iter().map(|v| format!("{v:.6}")));
+        table.row(row);
     }
     table.print();
     println!(
