@@ -14,6 +14,7 @@
 //!
 //! The real-time thread sees only the two atomics of [`Shared`].
 
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -24,6 +25,8 @@ use firmware_model::bus_health::{BusEvent, BusHealth, Input, Phase, PolicyConfig
 use firmware_model::canopen::heartbeat::{Consumer, HeartbeatEvent};
 use firmware_model::canopen::master::{BootError, BootOutput, Booted, NodeBoot, NodeConfig};
 use firmware_model::canopen::nmt::{NmtCommand, NmtFrame, NmtTarget};
+use firmware_model::canopen::od::ObjectAddress;
+use firmware_model::canopen::sdo::{SdoAbort, Side};
 use firmware_model::canopen::{function_code, Frame};
 use firmware_model::protocol::NodeIds;
 use tracing::{error, info, warn};
@@ -38,15 +41,27 @@ const WATCH_TICK: Duration = Duration::from_millis(50);
 /// The boot sequence of every node in `configs` at once; the result of
 /// each, in order, or none when `stop` was set first (looked at every
 /// [`WATCH_TICK`]: servod stopping does not wait for a node's boot
-/// timeout). `observe` sees every frame received meanwhile.
+/// timeout). `observe` sees every frame received meanwhile. `late`: the
+/// object whose request of an earlier attempt timed out (its answer may
+/// still come, and is no second device).
 fn run_boot(
     link: &mut Link,
     configs: &[NodeConfig<'_>],
     observe: &mut dyn FnMut(Duration, &Frame),
     stop: Option<&AtomicBool>,
+    late: Option<ObjectAddress>,
 ) -> Result<Vec<Result<Booted, BootError>>> {
     let start = link.now();
-    let mut boots: Vec<NodeBoot<'_>> = configs.iter().map(|c| NodeBoot::new(*c, start)).collect();
+    let mut boots: Vec<NodeBoot<'_>> = configs
+        .iter()
+        .map(|c| {
+            let mut b = NodeBoot::new(*c, start);
+            if let Some(a) = late {
+                b.expect_late_answer(a);
+            }
+            b
+        })
+        .collect();
     let mut results: Vec<Option<Result<Booted, BootError>>> = vec![None; boots.len()];
     loop {
         if results.iter().all(Option::is_some) {
@@ -174,7 +189,7 @@ fn boot(iface: &str, config: &CanopenConfig, plans: &[NodePlan]) -> Result<()> {
         nodes = plans.len(),
         "CANopen: waiting for the nodes' boot-up or heartbeat"
     );
-    let results = run_boot(&mut link, &configs, &mut |_, _| {}, None)?;
+    let results = run_boot(&mut link, &configs, &mut |_, _| {}, None, None)?;
     let mut failed = Vec::new();
     for (result, plan) in results.iter().zip(plans) {
         match result {
@@ -244,6 +259,7 @@ impl Watch {
             sdo_timeout_ms: config.sdo_timeout_ms,
             shared,
             stop: stop.clone(),
+            late: HashMap::new(),
         };
         let thread = std::thread::Builder::new()
             .name("servod-canopen".into())
@@ -269,6 +285,9 @@ struct Watcher {
     sdo_timeout_ms: u64,
     shared: Arc<Shared>,
     stop: Arc<AtomicBool>,
+    /// Per node id: the object whose request timed out in the last
+    /// attempt (see `run_boot`).
+    late: HashMap<u8, ObjectAddress>,
 }
 
 impl Watcher {
@@ -377,6 +396,7 @@ impl Watcher {
                 seen.extend(consumer.on_frame(now, frame));
             },
             Some(&self.stop),
+            self.late.remove(&plan.node.get()),
         );
         for event in seen {
             // Its own boot-up is the boot sequence's business.
@@ -400,6 +420,12 @@ impl Watcher {
                 }
             }
             Ok(Some(Err(e))) => {
+                if let BootError::Sdo(sdo) = e {
+                    if sdo.abort == SdoAbort::Timeout && sdo.by == Side::Client {
+                        // A slow device may still answer it, after listen().
+                        self.late.insert(plan.node.get(), sdo.address);
+                    }
+                }
                 error!("CANopen: {e}; the loop stays in init, trying again");
                 self.listen();
             }

@@ -77,6 +77,9 @@ pub struct NodeBoot<'a> {
     /// requests sent before the node reset may still come (a repeated
     /// object then is no second device).
     after_restart: bool,
+    /// An object whose request of an earlier attempt timed out: one
+    /// answer to it may still come, and is no second device.
+    late: Option<ObjectAddress>,
 }
 
 impl<'a> NodeBoot<'a> {
@@ -96,7 +99,16 @@ impl<'a> NodeBoot<'a> {
             last_done: None,
             restarts: 0,
             after_restart: false,
+            late: None,
         }
+    }
+
+    /// Before a new attempt after one whose request for `address` timed
+    /// out ([`SdoAbort::Timeout`]): that request's answer may still come
+    /// (a slow device), once, and is then not taken for a second device
+    /// answering the node id ([`BootError::AnsweredTwice`]).
+    pub fn expect_late_answer(&mut self, address: ObjectAddress) {
+        self.late = Some(address);
     }
 
     /// The node.
@@ -228,6 +240,12 @@ impl<'a> NodeBoot<'a> {
             );
             let address = sdo::address_of(&d);
             if named && address != current {
+                if self.late == Some(address) {
+                    // The earlier attempt's answer, or this attempt's
+                    // after the earlier one was taken for it.
+                    self.late = None;
+                    return BootOutput::NONE;
+                }
                 // A second answer to the request before this one: a
                 // second device on the node id.
                 if Some(address) == self.last_done && !self.after_restart {

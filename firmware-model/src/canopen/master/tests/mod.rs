@@ -587,3 +587,5 @@ fn pdo_configuration_is_the_tables_and_restores_its_defaults() {
         .collect();
     assert_eq!(invalidated, vec![0x1400, 0x1800, 0x1801]);
 }
+
+mod late_answer;
