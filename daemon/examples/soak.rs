@@ -65,19 +65,15 @@ impl Draws {
     }
 }
 
-/// The kinds drawn for an episode (bus off comes with its restart).
-const KINDS: [ErrorFrameKind; 10] = [
-    ErrorFrameKind::Warning,
-    ErrorFrameKind::ErrorPassive,
-    ErrorFrameKind::BusOff,
-    ErrorFrameKind::NoAck,
-    ErrorFrameKind::Protocol,
-    ErrorFrameKind::LostArbitration,
-    ErrorFrameKind::TxTimeout,
-    ErrorFrameKind::RxOverflow,
-    ErrorFrameKind::TxOverflow,
-    ErrorFrameKind::BusOff,
-];
+/// The kinds drawn for an episode: every class but those that only follow
+/// another (error active after a warning or error passive, restarted after
+/// a bus off), in the docs' order.
+fn episode_kinds() -> Vec<ErrorFrameKind> {
+    ErrorFrameKind::ALL
+        .into_iter()
+        .filter(|k| !matches!(k, ErrorFrameKind::ErrorActive | ErrorFrameKind::Restarted))
+        .collect()
+}
 
 /// The fault schedule of `seconds` of simulated time: an episode every
 /// 2-4 s, every kind once in a shuffled order first, then drawn (bus off
@@ -90,8 +86,11 @@ fn schedule(draws: &mut Draws, seconds: f64) -> (FaultConfig, BTreeMap<&'static 
     let mut t = 2.0;
     let babble_at = draws.uniform(0.3, 0.7) * seconds;
     let babble_s = draws.uniform(0.2, 1.0);
-    // The first episodes: each kind once (KINDS without its second bus off).
-    let mut first: Vec<ErrorFrameKind> = KINDS[..KINDS.len() - 1].to_vec();
+    // The first episodes: each kind once; then drawn with bus off twice
+    // as likely as the others.
+    let mut first = episode_kinds();
+    let mut drawn = first.clone();
+    drawn.push(ErrorFrameKind::BusOff);
     for i in (1..first.len()).rev() {
         first.swap(i, (draws.next() % (i as u64 + 1)) as usize);
     }
@@ -103,7 +102,7 @@ fn schedule(draws: &mut Draws, seconds: f64) -> (FaultConfig, BTreeMap<&'static 
         }
         let kind = first
             .pop()
-            .unwrap_or_else(|| KINDS[(draws.next() % KINDS.len() as u64) as usize]);
+            .unwrap_or_else(|| drawn[(draws.next() % drawn.len() as u64) as usize]);
         frames.push(ErrorInjection::new(t, kind));
         *injected.entry(kind.name()).or_insert(0) += 1;
         let follow = match kind {

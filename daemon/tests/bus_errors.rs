@@ -37,19 +37,12 @@ fn every_error_class_is_classified_and_counted() {
     let c = prepared.loaded.config.clone();
     let period_s = c.control.period_s();
     // One frame of each class, at plant times well inside the run.
-    let kinds = [
-        ErrorFrameKind::Warning,
-        ErrorFrameKind::ErrorPassive,
-        ErrorFrameKind::ErrorActive,
-        ErrorFrameKind::NoAck,
-        ErrorFrameKind::Protocol,
-        ErrorFrameKind::LostArbitration,
-        ErrorFrameKind::TxTimeout,
-        ErrorFrameKind::RxOverflow,
-        ErrorFrameKind::TxOverflow,
-        ErrorFrameKind::BusOff,
-        ErrorFrameKind::Restarted,
-    ];
+    // Every class, bus off and its restart last.
+    let kinds: Vec<ErrorFrameKind> = ErrorFrameKind::ALL
+        .into_iter()
+        .filter(|k| !matches!(k, ErrorFrameKind::BusOff | ErrorFrameKind::Restarted))
+        .chain([ErrorFrameKind::BusOff, ErrorFrameKind::Restarted])
+        .collect();
     let faults = FaultConfig {
         error_frames: kinds
             .iter()
