@@ -14,6 +14,7 @@ pub mod config;
 pub mod counters;
 pub mod heartbeats;
 pub mod loopback;
+pub mod mcap_record;
 pub mod outputs;
 pub mod reference_arg;
 pub mod rt;

@@ -7,6 +7,7 @@
 //! only.
 
 mod answer;
+mod describe;
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -75,7 +76,8 @@ pub fn supervise<B: Bus + Send + 'static>(
 ) -> Result<Summary> {
     let (records_tx, records_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 16);
     let (reconfigure_tx, reconfigure_rx) = rtrb::RingBuffer::<Reconfigure>::new(8);
-    let telemetry = Telemetry::new(records_rx, record)?;
+    let mut telemetry = Telemetry::new(records_rx, record)?;
+    describe::describe_run(&mut telemetry, &prepared)?;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -470,7 +472,8 @@ impl Supervisor {
     /// summary.
     fn finish(mut self) -> Result<Summary> {
         self.telemetry.drain(|_, _| {})?;
-        self.telemetry.flush()?;
+        // Closes the record (an MCAP file gets its summary and index).
+        self.telemetry.stop_record()?;
         self.bus.drain(&self.shared);
         Ok(Summary::collect(
             &self.shared,

@@ -11,6 +11,7 @@ use firmware_model::protocol::ControllerState;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
+use crate::run::mcap_record::McapRecord;
 use crate::run::rt::TimedRecord;
 
 /// Percentiles of one latency, µs.
@@ -91,6 +92,8 @@ pub struct ClosedRecord {
 pub struct Telemetry {
     records: rtrb::Consumer<TimedRecord>,
     csv: Option<CsvRecord>,
+    /// `--record FILE.mcap` instead of CSV.
+    mcap: Option<McapRecord>,
     wake: Histogram<u64>,
     receive: Histogram<u64>,
     compute: Histogram<u64>,
@@ -110,9 +113,14 @@ pub struct Telemetry {
 pub const RECORD_HEADER: &str = "time_s,cycle,sync_counter,state,reference_m,position_m,spool_m,spool_demand_m,current_a,dither_sign,gain_a_per_m,wakeup_latency_us,receive_latency_us,compute_us";
 
 impl Telemetry {
-    /// Wraps the ring; `record` is the optional CSV path.
+    /// Wraps the ring; `record` is the optional record path (MCAP when
+    /// it ends in `.mcap`, else CSV).
     pub fn new(records: rtrb::Consumer<TimedRecord>, record: Option<&Path>) -> Result<Self> {
-        let csv = record.map(|p| CsvRecord::create(p, false)).transpose()?;
+        let (mcap, csv) = match record {
+            Some(p) if McapRecord::is_mcap(p) => (Some(McapRecord::create(p)?), None),
+            Some(p) => (None, Some(CsvRecord::create(p, false)?)),
+            None => (None, None),
+        };
         // Constant bounds (1 ns to 10 s, 3 significant digits): the
         // constructor fails only for low < 1, high < 2 low or more than 5
         // digits, none of which holds.
@@ -122,6 +130,7 @@ impl Telemetry {
         Ok(Telemetry {
             records,
             csv,
+            mcap,
             wake: hist(),
             receive: hist(),
             compute: hist(),
@@ -166,6 +175,9 @@ impl Telemetry {
                 self.max_abs = self.max_abs.max(e.abs());
                 self.samples += 1;
             }
+            if let Some(m) = self.mcap.as_mut() {
+                m.write(&r)?;
+            }
             if let Some(csv) = self.csv.as_mut() {
                 csv.rows += 1;
                 writeln!(
@@ -206,8 +218,8 @@ impl Telemetry {
     /// Starts a CSV record into `path`, a file that must not exist yet
     /// (the control socket's `record start`); refused while one is written.
     pub fn start_record(&mut self, path: &Path) -> Result<()> {
-        if let Some(csv) = &self.csv {
-            anyhow::bail!("already recording into {}", csv.path.display());
+        if let Some(p) = self.recording() {
+            anyhow::bail!("already recording into {}", p.display());
         }
         self.csv = Some(CsvRecord::create(path, true)?);
         Ok(())
@@ -217,15 +229,34 @@ impl Telemetry {
     /// start`), flushed; `None` when there is none.
     pub fn stop_record(&mut self) -> Result<Option<ClosedRecord>> {
         self.flush()?;
+        if let Some(m) = self.mcap.take() {
+            let (path, rows) = m.finish()?;
+            return Ok(Some(ClosedRecord { path, rows }));
+        }
         Ok(self.csv.take().map(|csv| ClosedRecord {
             path: csv.path,
             rows: csv.rows,
         }))
     }
 
-    /// The CSV record being written, if any.
+    /// The record being written, if any.
     pub fn recording(&self) -> Option<&Path> {
-        self.csv.as_ref().map(|csv| csv.path.as_path())
+        self.csv
+            .as_ref()
+            .map(|csv| csv.path.as_path())
+            .or_else(|| self.mcap.as_ref().map(McapRecord::path))
+    }
+
+    /// A metadata record in the MCAP record, if one is written.
+    pub fn mcap_metadata(
+        &mut self,
+        name: &str,
+        entries: std::collections::BTreeMap<String, String>,
+    ) -> Result<()> {
+        match self.mcap.as_mut() {
+            Some(m) => m.metadata(name, entries),
+            None => Ok(()),
+        }
     }
 
     /// Wake-up latency (actual − scheduled wake time).

@@ -1,0 +1,181 @@
+//! `--record FILE.mcap`: the per-cycle records in an MCAP file (indexed,
+//! zstd-compressed chunks), which Foxglove and PlotJuggler open: channel
+//! `/servod/cycle` with a JSON schema, one message per cycle carrying every
+//! field of the CSV record, log time the cycle's scheduled time on the
+//! wall clock (ns since the Unix epoch); metadata records `servod.config`
+//! (the configuration file as given), `servod.schedule` and
+//! `servod.reference`. Written by the supervisor, never the loop.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+
+use crate::run::rt::TimedRecord;
+
+/// The per-cycle channel's topic.
+pub const CYCLE_TOPIC: &str = "/servod/cycle";
+
+/// The JSON schema of a cycle message: the CSV record's columns.
+const CYCLE_SCHEMA: &str = r#"{
+  "title": "servod.Cycle",
+  "description": "One control cycle of servod run, as a row of its CSV record",
+  "type": "object",
+  "properties": {
+    "time_s": {"type": "number", "description": "scheduled time since the loop started, s"},
+    "cycle": {"type": "integer"},
+    "sync_counter": {"type": "integer"},
+    "state": {"type": "integer", "description": "controller_status.state"},
+    "reference_m": {"type": "number"},
+    "position_m": {"type": ["number", "null"], "description": "null: no position that cycle"},
+    "spool_m": {"type": ["number", "null"]},
+    "spool_demand_m": {"type": "number"},
+    "current_a": {"type": "number"},
+    "dither_sign": {"type": "number"},
+    "gain_a_per_m": {"type": "number"},
+    "wakeup_latency_us": {"type": "number"},
+    "receive_latency_us": {"type": "number", "description": "negative: no feedback"},
+    "compute_us": {"type": "number"}
+  },
+  "required": ["time_s", "cycle", "sync_counter", "state", "reference_m", "position_m", "spool_m",
+               "spool_demand_m", "current_a", "dither_sign", "gain_a_per_m", "wakeup_latency_us",
+               "receive_latency_us", "compute_us"]
+}"#;
+
+/// One message (serde_json writes NaN as null).
+#[derive(Serialize)]
+struct Cycle {
+    time_s: f64,
+    cycle: u64,
+    sync_counter: u8,
+    state: u8,
+    reference_m: f64,
+    position_m: f64,
+    spool_m: f64,
+    spool_demand_m: f64,
+    current_a: f64,
+    dither_sign: f64,
+    gain_a_per_m: f64,
+    wakeup_latency_us: f64,
+    receive_latency_us: f64,
+    compute_us: f64,
+}
+
+/// An MCAP record being written.
+pub struct McapRecord {
+    writer: mcap::Writer<BufWriter<File>>,
+    channel: u16,
+    sequence: u32,
+    /// Wall clock of the loop's time 0, ns since the epoch.
+    epoch_ns: u64,
+    path: PathBuf,
+    rows: u64,
+}
+
+impl McapRecord {
+    /// Creates `path` (replacing a file there) with its channel and schema.
+    pub fn create(path: &Path) -> Result<McapRecord> {
+        let context = || format!("creating record file {}", path.display());
+        let file = File::create(path).with_context(context)?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .library(concat!("servod ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .with_context(context)?;
+        let schema = writer
+            .add_schema("servod.Cycle", "jsonschema", CYCLE_SCHEMA.as_bytes())
+            .with_context(context)?;
+        let channel = writer
+            .add_channel(schema, CYCLE_TOPIC, "json", &BTreeMap::new())
+            .with_context(context)?;
+        let epoch_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        Ok(McapRecord {
+            writer,
+            channel,
+            sequence: 0,
+            epoch_ns,
+            path: path.to_path_buf(),
+            rows: 0,
+        })
+    }
+
+    /// Adds a metadata record `name` (e.g. `servod.config`).
+    pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<()> {
+        self.writer
+            .write_metadata(&mcap::records::Metadata {
+                name: name.to_string(),
+                metadata: entries,
+            })
+            .with_context(|| format!("writing record file {}", self.path.display()))
+    }
+
+    /// Writes one cycle.
+    pub fn write(&mut self, r: &TimedRecord) -> Result<()> {
+        let rec = &r.record;
+        let message = Cycle {
+            time_s: r.time_s,
+            cycle: rec.cycle,
+            sync_counter: rec.sync_counter,
+            state: rec.state,
+            reference_m: rec.reference_m,
+            position_m: rec.position_m,
+            spool_m: rec.spool_m,
+            spool_demand_m: rec.spool_demand_m,
+            current_a: rec.current_a,
+            dither_sign: rec.dither_sign,
+            gain_a_per_m: rec.gain_a_per_m,
+            wakeup_latency_us: r.wakeup_latency_ns as f64 / 1000.0,
+            receive_latency_us: r.receive_latency_ns as f64 / 1000.0,
+            compute_us: r.compute_ns as f64 / 1000.0,
+        };
+        // Numbers only: serde_json cannot fail on them.
+        let data = serde_json::to_vec(&message).expect("a cycle serializes");
+        let log_time = self.epoch_ns + (r.time_s.max(0.0) * 1e9) as u64;
+        self.sequence = self.sequence.wrapping_add(1);
+        self.writer
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: self.channel,
+                    sequence: self.sequence,
+                    log_time,
+                    publish_time: log_time,
+                },
+                &data,
+            )
+            .with_context(|| format!("writing record file {}", self.path.display()))?;
+        self.rows += 1;
+        Ok(())
+    }
+
+    /// Ends the current chunk, so that what is written is on disk.
+    pub fn flush(&mut self) -> Result<()> {
+        self.writer
+            .flush()
+            .with_context(|| format!("flushing record file {}", self.path.display()))
+    }
+
+    /// Writes the summary and index and closes the file; the rows written.
+    pub fn finish(mut self) -> Result<(PathBuf, u64)> {
+        self.writer
+            .finish()
+            .with_context(|| format!("finishing record file {}", self.path.display()))?;
+        Ok((self.path, self.rows))
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Whether `path` names an MCAP record (by its extension).
+    pub fn is_mcap(path: &Path) -> bool {
+        path.extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+    }
+}

@@ -1,0 +1,58 @@
+//! `servod run --record FILE.mcap`, read back with the python `mcap`
+//! package (daemon/tests/mcap_check.py), not with servod's own code: an
+//! indexed file in zstd chunks, the per-cycle channel with its JSON schema
+//! and every cycle of the run, the configuration and schedule as metadata.
+//!
+//! This test FAILS, rather than skips, when python3 or `mcap` is missing:
+//! `python3 -m pip install mcap` (tools/ensure-deps python).
+
+use std::process::Command;
+
+#[test]
+fn an_mcap_record_has_every_cycle_for_the_python_reader() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("servod.toml");
+    // About the file, not timing: a loaded machine must not fault the loop.
+    std::fs::write(
+        &config,
+        "[realtime]\npriority = 0\nlock_memory = false\n\
+         [control]\nfeedback_timeout_cycles = 100000\noverrun_fault_count = 100000\n\
+         overrun_window_cycles = 100000\n[can]\ntx_drop_fault_count = 100000\n",
+    )
+    .unwrap();
+    let record = dir.path().join("run.mcap");
+    let summary = dir.path().join("summary.json");
+    let out = Command::new(assert_cmd::cargo::cargo_bin("servod"))
+        .args([
+            "run",
+            "--loopback",
+            "--reference",
+            "sine:0.001:2",
+            "--duration-s",
+            "1",
+            "--config",
+        ])
+        .arg(&config)
+        .arg("--record")
+        .arg(&record)
+        .arg("--summary-json")
+        .arg(&summary)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "servod run: {out:?}");
+    let check = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/mcap_check.py");
+    let out = Command::new(std::env::var("PYTHON").unwrap_or_else(|_| "python3".into()))
+        .arg(check)
+        .arg(&record)
+        .arg(&summary)
+        .arg(&config)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run python3: {e}; python3 -m pip install mcap"));
+    let said = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "mcap_check.py: {said}");
+    assert!(said.contains("cycle messages in"), "{said}");
+}
