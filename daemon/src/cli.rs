@@ -4,7 +4,9 @@ use std::process::ExitCode;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
-use crate::{analyze, bench, canopen, check_config, control, design, plot_record, run, top};
+use crate::{
+    analyze, bench, canopen, check_config, control, design, plot_record, record_cmd, run, top,
+};
 
 /// Electro-hydraulic servo control over CAN, after Sawamura & Hanafusa (1961).
 #[derive(Debug, Parser)]
@@ -33,6 +35,9 @@ enum Command {
     /// state, traces, latencies, counters, schedule (keys: r reset, h
     /// hold, q quit).
     Top(top::Args),
+    /// Records: `servod record export --csv --record FILE.mcap` writes an
+    /// MCAP record as the CSV of `--record FILE.csv`.
+    Record(record_cmd::Args),
     /// Validate a configuration and print what servod derives from it
     /// (K_q, K_v, T_v, m Omega, gains, bus load).
     CheckConfig(check_config::Args),
@@ -62,6 +67,7 @@ pub fn main() -> ExitCode {
         Command::Run(args) => run::run(args),
         Command::Ctl(args) => control::client::run(args),
         Command::Top(args) => top::run(args),
+        Command::Record(args) => record_cmd::run(args),
         Command::CheckConfig(args) => check_config::run(args),
         Command::Bench(args) => {
             crate::logging::init(false);

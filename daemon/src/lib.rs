@@ -16,6 +16,7 @@ mod logging;
 pub mod metrics;
 mod output;
 mod plot_record;
+mod record_cmd;
 mod rig_load;
 pub mod run;
 mod top;

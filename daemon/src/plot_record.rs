@@ -18,8 +18,9 @@ use crate::figure::{self, chart, px, Axis, Curve, Panel, Stroke};
 /// Arguments of `servod plot-record`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The CSV written by `servod run --record`.
-    #[arg(long, value_name = "FILE.csv")]
+    /// The record written by `servod run --record` (CSV, or MCAP by the
+    /// extension .mcap).
+    #[arg(long, value_name = "FILE.csv|FILE.mcap")]
     record: PathBuf,
     /// Write the SVG here: a name ending in .svg, never the record itself;
     /// `-` writes it to stdout.
@@ -38,8 +39,13 @@ struct Rows {
 }
 
 fn read(path: &Path) -> Result<Rows> {
-    let mut reader =
-        csv::Reader::from_path(path).with_context(|| format!("opening {}", path.display()))?;
+    // An MCAP record (by its extension) is read as the CSV it holds.
+    let text = if crate::run::mcap_record::McapRecord::is_mcap(path) {
+        crate::run::mcap_record::to_csv(path)?
+    } else {
+        std::fs::read_to_string(path).with_context(|| format!("opening {}", path.display()))?
+    };
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
     let headers = reader.headers()?.clone();
     let col = |name: &str| {
         headers.iter().position(|h| h == name).with_context(|| {

@@ -55,4 +55,55 @@ fn an_mcap_record_has_every_cycle_for_the_python_reader() {
     );
     assert!(out.status.success(), "mcap_check.py: {said}");
     assert!(said.contains("cycle messages in"), "{said}");
+    let messages: usize = said.split_whitespace().next().unwrap().parse().unwrap();
+    // servod record export --csv: the same cycles as the CSV columns.
+    let csv = dir.path().join("run.csv");
+    let out = servod()
+        .args(["record", "export", "--csv", "--record"])
+        .arg(&record)
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "record export: {out:?}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert!(lines
+        .next()
+        .unwrap()
+        .starts_with("time_s,cycle,sync_counter,state,"));
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), messages);
+    assert!(
+        rows.iter().all(|r| r.split(',').count() == 14),
+        "{}",
+        rows[0]
+    );
+    // plot-record reads the MCAP record as it reads the CSV.
+    let svg = dir.path().join("run.svg");
+    let out = servod()
+        .args(["plot-record", "--record"])
+        .arg(&record)
+        .arg("--out")
+        .arg(&svg)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "plot-record: {out:?}");
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+    // Not an MCAP file: said so, naming it.
+    let out = servod()
+        .args(["record", "export", "--csv", "--record"])
+        .arg(&config)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("not an MCAP file") && e.contains("servod.toml"),
+        "{e}"
+    );
+}
+
+fn servod() -> Command {
+    Command::new(assert_cmd::cargo::cargo_bin("servod"))
 }

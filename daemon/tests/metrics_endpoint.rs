@@ -144,6 +144,7 @@ fn metrics_carry_the_loop_and_pass_promtool() {
         // 3: active (controller_status.state).
         if sample(&text, "servod_state{").is_some_and(|s| s == 3.0)
             && sample(&text, "servod_cycles_total{").is_some_and(|c| c > 100.0)
+            && sample(&text, "servod_wakeup_latency_seconds_count{").is_some_and(|c| c > 100.0)
         {
             break text;
         }

@@ -12,7 +12,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::run::rt::TimedRecord;
 
@@ -46,14 +46,16 @@ const CYCLE_SCHEMA: &str = r#"{
 }"#;
 
 /// One message (serde_json writes NaN as null).
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 struct Cycle {
     time_s: f64,
     cycle: u64,
     sync_counter: u8,
     state: u8,
     reference_m: f64,
+    #[serde(deserialize_with = "null_is_nan")]
     position_m: f64,
+    #[serde(deserialize_with = "null_is_nan")]
     spool_m: f64,
     spool_demand_m: f64,
     current_a: f64,
@@ -178,4 +180,71 @@ impl McapRecord {
         path.extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
     }
+}
+
+/// `null` (how NaN was written) read back as NaN.
+fn null_is_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// The cycles of the MCAP record at `path` (channel [`CYCLE_TOPIC`]), in
+/// file order.
+pub fn read_cycles(path: &Path) -> Result<Vec<TimedRecord>> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut cycles = Vec::new();
+    for message in mcap::MessageStream::new(&bytes)
+        .with_context(|| format!("{}: not an MCAP file", path.display()))?
+    {
+        let message = message
+            .with_context(|| format!("{}: not an MCAP file, or a broken one", path.display()))?;
+        if message.channel.topic != CYCLE_TOPIC {
+            continue;
+        }
+        let c: Cycle = serde_json::from_slice(&message.data).with_context(|| {
+            format!(
+                "{}: message {} on {CYCLE_TOPIC} is not a servod cycle",
+                path.display(),
+                message.sequence
+            )
+        })?;
+        let us_to_ns = |us: f64| (us * 1000.0).round() as i64;
+        cycles.push(TimedRecord {
+            record: firmware_model::control::cycle::CycleRecord {
+                cycle: c.cycle,
+                sync_counter: c.sync_counter,
+                state: c.state,
+                reference_m: c.reference_m,
+                position_m: c.position_m,
+                spool_m: c.spool_m,
+                spool_demand_m: c.spool_demand_m,
+                current_a: c.current_a,
+                dither_sign: c.dither_sign,
+                gain_a_per_m: c.gain_a_per_m,
+            },
+            time_s: c.time_s,
+            wakeup_latency_ns: us_to_ns(c.wakeup_latency_us),
+            receive_latency_ns: us_to_ns(c.receive_latency_us),
+            compute_ns: us_to_ns(c.compute_us).max(0) as u64,
+            overrun: false,
+        });
+    }
+    if cycles.is_empty() {
+        anyhow::bail!(
+            "{}: no {CYCLE_TOPIC} messages (not a servod record?)",
+            path.display()
+        );
+    }
+    Ok(cycles)
+}
+
+/// The MCAP record at `path` as the CSV `--record FILE.csv` writes.
+pub fn to_csv(path: &Path) -> Result<String> {
+    let mut out = Vec::new();
+    std::io::Write::write_all(&mut out, crate::run::telemetry::RECORD_HEADER.as_bytes())?;
+    out.push(b'\n');
+    for r in read_cycles(path)? {
+        crate::run::telemetry::write_csv_row(&mut out, &r)?;
+    }
+    // Only ASCII digits, signs, points and commas were written.
+    Ok(String::from_utf8(out).expect("ASCII"))
 }

@@ -112,6 +112,29 @@ pub struct Telemetry {
 /// The CSV header of `--record`.
 pub const RECORD_HEADER: &str = "time_s,cycle,sync_counter,state,reference_m,position_m,spool_m,spool_demand_m,current_a,dither_sign,gain_a_per_m,wakeup_latency_us,receive_latency_us,compute_us";
 
+/// One record as a row of the CSV (the columns of [`RECORD_HEADER`]).
+pub fn write_csv_row(w: &mut impl Write, r: &TimedRecord) -> std::io::Result<()> {
+    let rec = &r.record;
+    writeln!(
+        w,
+        "{:.6},{},{},{},{:.9},{:.9},{:.10},{:.10},{:.9},{},{:.4},{:.3},{:.3},{:.3}",
+        r.time_s,
+        rec.cycle,
+        rec.sync_counter,
+        rec.state,
+        rec.reference_m,
+        rec.position_m,
+        rec.spool_m,
+        rec.spool_demand_m,
+        rec.current_a,
+        rec.dither_sign,
+        rec.gain_a_per_m,
+        r.wakeup_latency_ns as f64 / 1000.0,
+        r.receive_latency_ns as f64 / 1000.0,
+        r.compute_ns as f64 / 1000.0,
+    )
+}
+
 impl Telemetry {
     /// Wraps the ring; `record` is the optional record path (MCAP when
     /// it ends in `.mcap`, else CSV).
@@ -180,25 +203,8 @@ impl Telemetry {
             }
             if let Some(csv) = self.csv.as_mut() {
                 csv.rows += 1;
-                writeln!(
-                    csv.writer,
-                    "{:.6},{},{},{},{:.9},{:.9},{:.10},{:.10},{:.9},{},{:.4},{:.3},{:.3},{:.3}",
-                    r.time_s,
-                    rec.cycle,
-                    rec.sync_counter,
-                    rec.state,
-                    rec.reference_m,
-                    rec.position_m,
-                    rec.spool_m,
-                    rec.spool_demand_m,
-                    rec.current_a,
-                    rec.dither_sign,
-                    rec.gain_a_per_m,
-                    r.wakeup_latency_ns as f64 / 1000.0,
-                    r.receive_latency_ns as f64 / 1000.0,
-                    r.compute_ns as f64 / 1000.0,
-                )
-                .with_context(|| format!("writing record file {}", csv.path.display()))?;
+                write_csv_row(&mut csv.writer, &r)
+                    .with_context(|| format!("writing record file {}", csv.path.display()))?;
             }
             self.last = Some(r);
         }
