@@ -10,9 +10,14 @@
 //! the rig's thread (which reports its own thread id) is put at p − 1
 //! (otherwise, on a loaded machine, the
 //! normal scheduler delays its answers past the receive window and the
-//! figures describe that, not the loop). `--vs-cyclictest` runs cyclictest
-//! with the same interval, policy, priority, affinity and memory locking,
-//! and, like servod, without a /dev/cpu_dma_latency request.
+//! figures describe that, not the loop). The loop holds
+//! `/dev/cpu_dma_latency` at `realtime.cpu_dma_latency_us` (default 0) as
+//! `servod run` does. `--vs-cyclictest` runs cyclictest with the same
+//! interval, policy, priority, affinity and memory locking, at its defaults
+//! otherwise: it then holds the same latency request itself (0 µs, or
+//! `--latency=N` for another configured value). `--laptop` is the
+//! comparison without the request: servod holds none and cyclictest gets
+//! `--laptop`.
 //!
 //! See docs/performance.md for the figures of one machine.
 
@@ -23,7 +28,7 @@ use anyhow::{bail, Context, Result};
 use serde::Serialize;
 
 use crate::output::print_json;
-use crate::run::{self, loopback, rt::RtSettings, telemetry::Percentiles, LoopFigures};
+use crate::run::{self, loopback, rt::RtSettings, rt_sys, telemetry::Percentiles, LoopFigures};
 
 /// Arguments of `servod bench`.
 #[derive(Debug, clap::Args)]
@@ -60,6 +65,11 @@ pub struct LoopArgs {
     /// priority and duration before and after, and compare.
     #[arg(long)]
     vs_cyclictest: bool,
+    /// The laptop comparison: hold no /dev/cpu_dma_latency request (the
+    /// CPUs may sleep in deep idle states), and run cyclictest with
+    /// `--laptop`, which does the same.
+    #[arg(long)]
+    laptop: bool,
     /// Do not fault on missing feedback or overruns (raises
     /// control.feedback_timeout_cycles and overrun_fault_count), so that a
     /// stall of the machine does not end the active phase and every cycle
@@ -78,6 +88,9 @@ pub struct LoopArgs {
 #[derive(Serialize)]
 struct CyclictestFigures {
     when: &'static str,
+    /// What cyclictest said it held /dev/cpu_dma_latency at, µs (none: it
+    /// did not say, e.g. with `--laptop` or when it could not open it).
+    cpu_dma_latency_us: Option<u32>,
     min_us: f64,
     avg_us: f64,
     max_us: f64,
@@ -111,6 +124,13 @@ struct Report {
     sched_fifo: bool,
     /// mlockall was in effect.
     mlockall: bool,
+    /// The /dev/cpu_dma_latency request the loop held, µs (none: not held,
+    /// by `--laptop`, `realtime.cpu_dma_latency_us = -1`, or because the
+    /// file could not be opened).
+    cpu_dma_latency_us: Option<u32>,
+    /// `floor` (cyclictest at its defaults, the latency request held by
+    /// both) or `laptop` (`--laptop`: held by neither).
+    comparison: &'static str,
     /// The simulated rig's thread ran under SCHED_FIFO (at priority − 1).
     rig_sched_fifo: bool,
     /// `--keep-active`: faults on missing feedback and overruns were off.
@@ -144,12 +164,18 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
     let prepared = prepare(&a)?;
     let period_s = 1.0 / a.hz;
     let max_cycles = ((a.seconds * a.hz).round() as u64).max(1);
+    let latency_request_us = if a.laptop {
+        None
+    } else {
+        prepared.loaded.config.realtime.cpu_dma_latency_request_us()
+    };
     let cyclictest_args = CyclictestArgs {
         hz: a.hz,
         priority: a.priority,
         cpu: a.cpu,
         mlockall: !a.no_mlock,
         seconds: a.seconds,
+        latency_us: latency_request_us,
     };
     let mut cyclictest = Vec::new();
     if a.vs_cyclictest {
@@ -168,7 +194,13 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         receive_deadline_fraction: prepared.loaded.config.realtime.receive_deadline_fraction,
         max_cycles: Some(max_cycles),
     };
-    let summary = run::supervise(Default::default(), prepared, bus, settings, None, None)?;
+    // Held for the loop only (cyclictest holds its own), opened before the
+    // real-time thread starts.
+    let latency = rt_sys::hold_cpu_dma_latency(latency_request_us);
+    let summary = run::supervise(Default::default(), prepared, bus, settings, None, None);
+    let held_us = latency.as_ref().map(rt_sys::LatencyRequest::us);
+    drop(latency);
+    let summary = summary?;
     drop(rig_thread);
     if a.vs_cyclictest {
         cyclictest.push(run_cyclictest("after", &cyclictest_args)?);
@@ -187,6 +219,8 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         missing_feedback: summary.counters.missing_feedback,
         sched_fifo: summary.loop_figures.sched_fifo,
         mlockall: summary.loop_figures.mlockall,
+        cpu_dma_latency_us: held_us,
+        comparison: if a.laptop { "laptop" } else { "floor" },
         rig_sched_fifo,
         keep_active: a.keep_active,
         final_state: summary.final_state,
@@ -274,9 +308,13 @@ fn print_report(report: &Report) {
         "servod bench loop: {} Hz for {} s ({} cycles), loopback bus to the simulated rig",
         report.hz, report.seconds, report.cycles
     );
+    let held = |us: Option<u32>| us.map_or("not held".to_string(), |us| format!("{us} us"));
     println!(
-        "  SCHED_FIFO {}  mlockall {}  rig thread SCHED_FIFO {}",
-        report.sched_fifo, report.mlockall, report.rig_sched_fifo
+        "  SCHED_FIFO {}  mlockall {}  rig thread SCHED_FIFO {}  /dev/cpu_dma_latency {}",
+        report.sched_fifo,
+        report.mlockall,
+        report.rig_sched_fifo,
+        held(report.cpu_dma_latency_us)
     );
     println!(
         "  wake-up latency, us   p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
@@ -308,14 +346,20 @@ fn print_report(report: &Report) {
     );
     for ct in &report.cyclictest {
         println!(
-            "  cyclictest ({:6})   p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
-            ct.when, ct.p50_us, ct.p99_us, ct.p999_us, ct.max_us
+            "  cyclictest ({:6})   p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}  /dev/cpu_dma_latency {}",
+            ct.when,
+            ct.p50_us,
+            ct.p99_us,
+            ct.p999_us,
+            ct.max_us,
+            held(ct.cpu_dma_latency_us)
         );
     }
     if let Some(r) = &report.ratio_to_cyclictest {
         let f = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.2}"));
         println!(
-            "  ours / cyclictest     p50 {}  p99 {}  p99.9 {}  max {}",
+            "  ours / cyclictest ({}) p50 {}  p99 {}  p99.9 {}  max {}",
+            report.comparison,
             f(r.p50),
             f(r.p99),
             f(r.p999),
@@ -344,14 +388,16 @@ struct CyclictestArgs {
     cpu: Option<usize>,
     mlockall: bool,
     seconds: f64,
+    /// The latency request the loop holds (none: `--laptop`).
+    latency_us: Option<u32>,
 }
 
 /// cyclictest's arguments for `c`: one thread, the loop's interval, its
 /// policy (SCHED_FIFO at its priority, or SCHED_OTHER: cyclictest then must
 /// not be given `--priority`, which it would take as FIFO), its CPU and
-/// memory locking, and a 1 µs histogram up to 100 ms. `--laptop`: like
-/// servod, cyclictest then holds no /dev/cpu_dma_latency request (which
-/// would keep the CPUs out of deep idle states and flatter the floor).
+/// memory locking, and a 1 µs histogram up to 100 ms; the loop's latency
+/// request: none at 0 µs (cyclictest's default), `--latency=N` at N, and
+/// `--laptop` (no request) when the loop holds none.
 fn cyclictest_command_args(c: &CyclictestArgs) -> Vec<String> {
     let interval_us = ((1e6 / c.hz).round() as u64).max(1);
     let mut args = vec![
@@ -360,8 +406,12 @@ fn cyclictest_command_args(c: &CyclictestArgs) -> Vec<String> {
         format!("--interval={interval_us}"),
         format!("--duration={}", (c.seconds.ceil() as u64).max(1)),
         "--histogram=100000".to_string(),
-        "--laptop".to_string(),
     ];
+    match c.latency_us {
+        None => args.push("--laptop".to_string()),
+        Some(0) => {}
+        Some(us) => args.push(format!("--latency={us}")),
+    }
     if c.priority > 0 {
         args.push(format!("--priority={}", c.priority));
     } else {
@@ -399,8 +449,14 @@ fn parse_cyclictest(when: &'static str, text: &str) -> Result<CyclictestFigures>
     let mut buckets: Vec<(f64, u64)> = Vec::new();
     let (mut min, mut avg, mut max) = (f64::NAN, f64::NAN, f64::NAN);
     let mut overflows = 0u64;
+    let mut latency_us = None;
     for line in text.lines() {
         if let Some(comment) = line.strip_prefix('#') {
+            // "# /dev/cpu_dma_latency set to 0us"
+            if let Some(rest) = comment.trim().strip_prefix("/dev/cpu_dma_latency set to ") {
+                latency_us = rest.trim().trim_end_matches("us").parse().ok();
+                continue;
+            }
             let Some((key, value)) = comment.split_once(':') else {
                 continue;
             };
@@ -445,6 +501,7 @@ fn parse_cyclictest(when: &'static str, text: &str) -> Result<CyclictestFigures>
     };
     Ok(CyclictestFigures {
         when,
+        cpu_dma_latency_us: latency_us,
         min_us: min,
         avg_us: avg,
         max_us: max,
@@ -475,6 +532,7 @@ mod tests {
         let f = parse_cyclictest("before", text).unwrap();
         assert_eq!((f.min_us, f.avg_us, f.max_us), (1.0, 2.0, 10.0));
         assert_eq!((f.p50_us, f.p99_us, f.p999_us), (2.0, 3.0, 10.0));
+        assert_eq!(f.cpu_dma_latency_us, None);
     }
 
     #[test]
@@ -484,6 +542,7 @@ mod tests {
         let f = parse_cyclictest("after", text).unwrap();
         assert_eq!((f.p50_us, f.p99_us), (5.0, 5.0));
         assert_eq!((f.p999_us, f.max_us), (123456.0, 123456.0));
+        assert_eq!(f.cpu_dma_latency_us, Some(0));
     }
 
     #[test]
@@ -499,6 +558,7 @@ mod tests {
             cpu: Some(1),
             mlockall: true,
             seconds: 2.5,
+            latency_us: Some(0),
         };
         let args = cyclictest_command_args(&c);
         for a in [
@@ -507,10 +567,17 @@ mod tests {
             "--priority=80",
             "--mlockall",
             "--affinity=1",
-            "--laptop",
         ] {
             assert!(args.iter().any(|x| x == a), "{a} missing from {args:?}");
         }
+        // At 0 µs cyclictest's defaults hold the same request as the loop.
+        assert!(!args
+            .iter()
+            .any(|x| x == "--laptop" || x.starts_with("--latency")));
+        c.latency_us = Some(50);
+        assert!(cyclictest_command_args(&c).contains(&"--latency=50".to_string()));
+        c.latency_us = None;
+        assert!(cyclictest_command_args(&c).contains(&"--laptop".to_string()));
         // Under the normal scheduler, no --priority (cyclictest would take
         // it as SCHED_FIFO) and no mlockall when the loop does not lock.
         c.priority = 0;

@@ -81,6 +81,21 @@ pub struct RealtimeConfig {
     pub lock_memory: bool,
     /// Receive window, fraction of the period.
     pub receive_deadline_fraction: f64,
+    /// CPU wake-up latency held at `/dev/cpu_dma_latency` for the run, µs
+    /// (0..=10_000_000; 0, the default, as cyclictest: no idle state with
+    /// an exit latency); -1 leaves the file alone.
+    pub cpu_dma_latency_us: i64,
+}
+
+/// Largest `realtime.cpu_dma_latency_us`, µs (10 s: beyond any idle
+/// state's exit latency, i.e. no constraint).
+pub const MAX_CPU_DMA_LATENCY_US: i64 = 10_000_000;
+
+impl RealtimeConfig {
+    /// The latency request to hold, µs; none for -1.
+    pub fn cpu_dma_latency_request_us(&self) -> Option<u32> {
+        u32::try_from(self.cpu_dma_latency_us).ok()
+    }
 }
 
 impl Default for RealtimeConfig {
@@ -90,6 +105,7 @@ impl Default for RealtimeConfig {
             cpu: None,
             lock_memory: true,
             receive_deadline_fraction: 0.6,
+            cpu_dma_latency_us: 0,
         }
     }
 }
@@ -164,6 +180,15 @@ impl ServodConfig {
             bail!(
                 "`realtime.receive_deadline_fraction` = {} is out of range: must be in (0, 1)",
                 shown(rt.receive_deadline_fraction)
+            );
+        }
+        if !(rt.cpu_dma_latency_us == -1
+            || (0..=MAX_CPU_DMA_LATENCY_US).contains(&rt.cpu_dma_latency_us))
+        {
+            bail!(
+                "`realtime.cpu_dma_latency_us` = {} is out of range: must be 0..={MAX_CPU_DMA_LATENCY_US} \
+                 (µs held at /dev/cpu_dma_latency) or -1 (leave it alone)",
+                rt.cpu_dma_latency_us
             );
         }
         if let Some(cpu) = rt.cpu {
@@ -393,11 +418,33 @@ mod tests {
     }
 
     #[test]
+    fn the_latency_request_is_0_by_default_and_minus_1_holds_none() {
+        let request = |text: &str| {
+            let (config, _) = parse(text, None, None).unwrap();
+            config.realtime.cpu_dma_latency_request_us()
+        };
+        assert_eq!(request(""), Some(0));
+        assert_eq!(request("[realtime]\ncpu_dma_latency_us = -1\n"), None);
+        assert_eq!(
+            request("[realtime]\ncpu_dma_latency_us = 10000000\n"),
+            Some(10_000_000)
+        );
+    }
+
+    #[test]
     fn errors_name_the_key() {
         let cases = [
             ("[control]\nloop_hz = -5\n", "control.loop_hz"),
             ("[control]\nloop_hzz = 5\n", "loop_hzz"),
             ("[realtime]\npriority = 120\n", "realtime.priority"),
+            (
+                "[realtime]\ncpu_dma_latency_us = -2\n",
+                "`realtime.cpu_dma_latency_us` = -2",
+            ),
+            (
+                "[realtime]\ncpu_dma_latency_us = 10000001\n",
+                "`realtime.cpu_dma_latency_us` = 10000001",
+            ),
             (
                 "[control.dither]\nfrequency_hz = 300\n",
                 "control.dither.frequency_hz",

@@ -269,6 +269,8 @@ pub fn run(args: RunArgs) -> Result<()> {
     log_schedule("start", &prepared.schedule);
     let shared = std::sync::Arc::new(rt::Shared::default());
     let record = args.record.as_deref();
+    // Held until the run ends; opened here, never on the real-time thread.
+    let _latency = rt_sys::hold_cpu_dma_latency(c.realtime.cpu_dma_latency_request_us());
     let summary = if args.loopback {
         let (bus, rig) =
             loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s())?;

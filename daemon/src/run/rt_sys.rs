@@ -1,9 +1,12 @@
 //! The few Linux calls of the real-time thread, each wrapped once: the
 //! monotonic clock, absolute sleeps, SCHED_FIFO, CPU pinning, mlockall and
-//! ppoll. Nothing here allocates.
+//! ppoll. Nothing here allocates. Also, for start-up only, the CPU
+//! wake-up latency request ([`LatencyRequest`]) held for the whole run.
 
-use std::io;
+use std::fs::{File, OpenOptions};
+use std::io::{self, Write};
 use std::os::fd::RawFd;
+use std::path::Path;
 
 /// Nanoseconds on CLOCK_MONOTONIC.
 pub type Nanos = u64;
@@ -130,4 +133,107 @@ pub fn prefault_stack(bytes: usize) {
         unsafe { std::ptr::write_volatile(block.as_mut_ptr().add(i), 1) };
     }
     std::hint::black_box(&block);
+}
+
+/// Where Linux takes a CPU wake-up latency request (PM QoS,
+/// Documentation/power/pm_qos_interface.rst).
+pub const CPU_DMA_LATENCY: &str = "/dev/cpu_dma_latency";
+
+/// A held PM QoS CPU latency request: while the file stays open the kernel
+/// keeps every CPU out of idle states whose exit latency exceeds the value,
+/// so that a timer wakes the loop without a deep C-state's exit on the
+/// way; dropping it (closing the file) withdraws the request. This is what
+/// cyclictest does at its defaults (without `--laptop`).
+#[derive(Debug)]
+pub struct LatencyRequest {
+    /// Kept open: closing it ends the request.
+    _file: File,
+    /// The value written, µs.
+    us: u32,
+}
+
+impl LatencyRequest {
+    /// Opens `path` write-only and writes `us` as one native-endian 32-bit
+    /// integer, as cyclictest does (the kernel also takes a hex string; the
+    /// binary form needs no parsing). Values above `i32::MAX` are EINVAL.
+    pub fn hold(path: &Path, us: u32) -> io::Result<Self> {
+        let value = i32::try_from(us).map_err(|_| io::Error::from_raw_os_error(libc::EINVAL))?;
+        let mut file = OpenOptions::new().write(true).open(path)?;
+        file.write_all(&value.to_ne_bytes())?;
+        Ok(LatencyRequest { _file: file, us })
+    }
+
+    /// The value held, µs.
+    pub fn us(&self) -> u32 {
+        self.us
+    }
+}
+
+/// Holds [`CPU_DMA_LATENCY`] at `us` (none: leaves it alone). Call before
+/// the real-time thread starts and keep the result for the whole run. When
+/// the file cannot be opened or written, a warning naming the file, the
+/// value and the error number, and the run goes on without the request.
+pub fn hold_cpu_dma_latency(us: Option<u32>) -> Option<LatencyRequest> {
+    let us = us?;
+    match LatencyRequest::hold(Path::new(CPU_DMA_LATENCY), us) {
+        Ok(request) => {
+            tracing::info!("holding {CPU_DMA_LATENCY} at {us} us for the run");
+            Some(request)
+        }
+        Err(e) => {
+            tracing::warn!(
+                "cannot hold {CPU_DMA_LATENCY} at {us} us: {} ({e}); running without the \
+                 request: the CPUs may sleep in deep idle states and wake the loop later \
+                 (run as root, or install udev/80-cpu-dma-latency.rules for the servod group; \
+                 realtime.cpu_dma_latency_us = -1 leaves the file alone)",
+                errno_name(e.raw_os_error())
+            );
+            None
+        }
+    }
+}
+
+/// The symbolic name of the errors opening or writing the request can
+/// give (the number otherwise: Display adds the text).
+fn errno_name(errno: Option<i32>) -> &'static str {
+    match errno {
+        Some(libc::EACCES) => "EACCES",
+        Some(libc::EPERM) => "EPERM",
+        Some(libc::ENOENT) => "ENOENT",
+        Some(libc::ENODEV) => "ENODEV",
+        Some(libc::EROFS) => "EROFS",
+        Some(libc::EINVAL) => "EINVAL",
+        _ => "error",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_request_is_one_native_32_bit_integer_kept_open() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cpu_dma_latency");
+        std::fs::write(&path, b"").unwrap();
+        let request = LatencyRequest::hold(&path, 125).unwrap();
+        assert_eq!(request.us(), 125);
+        assert_eq!(std::fs::read(&path).unwrap(), 125i32.to_ne_bytes());
+        drop(request);
+        assert_eq!(std::fs::read(&path).unwrap().len(), 4);
+    }
+
+    #[test]
+    fn a_missing_file_or_a_value_beyond_i32_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("absent");
+        let e = LatencyRequest::hold(&missing, 0).unwrap_err();
+        assert_eq!(e.raw_os_error(), Some(libc::ENOENT));
+        std::fs::write(&missing, b"").unwrap();
+        let e = LatencyRequest::hold(&missing, u32::MAX).unwrap_err();
+        assert_eq!(e.raw_os_error(), Some(libc::EINVAL));
+        assert!(std::fs::read(&missing).unwrap().is_empty());
+        // None leaves the real file alone (nothing opened, nothing held).
+        assert!(hold_cpu_dma_latency(None).is_none());
+    }
 }
