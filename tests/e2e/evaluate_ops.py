@@ -105,9 +105,14 @@ def register(g):
                 errs.append("the reference never stepped in the record")
             else:
                 ref = seg[k]["reference_m"]
-                # Origin: the measured position the loop took it from (that
-                # cycle's or the one before), exactly.
-                origins = [r["position_m"] for r in seg[max(0, k - 1):k + 1] if not math.isnan(r["position_m"])]
+                # Origin: the measured position the loop took it from, exactly:
+                # that cycle's, or the last one measured before it (a cycle
+                # whose feedback came late has none).
+                at = next(i for i, r in enumerate(rows) if r["cycle"] == seg[k]["cycle"])
+                origins = [rows[at]["position_m"]] if not math.isnan(rows[at]["position_m"]) else []
+                origins += [next((r["position_m"] for r in reversed(rows[:at]) if not math.isnan(r["position_m"])),
+                                 float("nan"))]
+                origins = [o for o in origins if not math.isnan(o)]
                 off = min((abs(ref - o - STEP_M) for o in origins), default=float("inf"))
                 if off > 1e-6:
                     errs.append(f"reference {ref * 1e3:.4f} mm is not 2 mm above the measured position {origins}")
