@@ -132,6 +132,17 @@ class Scenario:
             stdout=open(self.path("servod.log"), "w"), stderr=subprocess.STDOUT)
         self.ev("servod started " + " ".join(opts))
 
+    def run_servod(self, *opts):
+        """servod with opts (a --duration-s among them), to its exit."""
+        self.start_servod(*opts)
+        self.wait_servod()
+
+    def active_servod(self, settle_s, *opts):
+        """servod with opts, active on the bus, then settle_s more."""
+        self.start_servod(*opts)
+        self.wait_active()
+        time.sleep(settle_s)
+
     def wait_servod(self):
         rc = exit_status(self.servod.wait())
         write(self.path("servod.rc"), rc)
@@ -212,22 +223,19 @@ def frame_text(m):
 
 def sc_step(s):
     with s.bus():
-        s.start_servod("--reference", "step:0.005@0.5", "--duration-s", "2")
-        s.wait_servod()
+        s.run_servod("--reference", "step:0.005@0.5", "--duration-s", "2")
 
 
 def sc_sine(s):
     with s.bus():
-        s.start_servod("--reference", "sine:0.002:2@0.5", "--duration-s", "3.5")
-        s.wait_servod()
+        s.run_servod("--reference", "sine:0.002:2@0.5", "--duration-s", "3.5")
 
 
 def sc_sensor_loss(s):
     # The sensor goes silent 2 s after hil-sim starts (plant time is wall
     # time with --clock wall): servod is active by then.
     with s.bus("--silent-after-s", "2.0", "--silent-nodes", "sensor"):
-        s.start_servod("--reference", "hold", "--duration-s", "3.8")
-        s.wait_servod()
+        s.run_servod("--reference", "hold", "--duration-s", "3.8")
 
 
 def std(can_id, data):
@@ -281,9 +289,7 @@ def sc_foreign(s):
 def sc_bus_setpoint(s):
     with s.bus():
         # No --duration-s: stopped with SIGTERM after the last setpoint settled.
-        s.start_servod("--reference", "bus")
-        s.wait_active()
-        time.sleep(0.3)
+        s.active_servod(0.3, "--reference", "bus")
         with can.Bus(channel="vcan0", interface="socketcan", can_filters=SEND_ONLY) as bus:
             # position_setpoint (0x301): int32 LE, 1e-7 m per count, absolute.
             for counts, hold_s in ((30000, 1.0), (-20000, 1.0), (5000, 0.8)):
@@ -298,9 +304,7 @@ def sc_shutdown(s):
     with s.bus():
         # A sine, so that the law commands a real current when SIGTERM
         # arrives; no --duration-s: only the signal stops it.
-        s.start_servod("--reference", "sine:0.002:2@0.2")
-        s.wait_active()
-        time.sleep(0.8)
+        s.active_servod(0.8, "--reference", "sine:0.002:2@0.2")
         s.stop_servod()
         time.sleep(0.5)
 
@@ -310,9 +314,7 @@ def sc_restart(s):
     # fault until a rising edge of the control word's reset bit (CiA 408),
     # which the restarted servod must send.
     with s.bus("--record", s.path("sim.csv")):
-        s.start_servod("--reference", "hold")
-        s.wait_active()
-        time.sleep(0.5)
+        s.active_servod(0.5, "--reference", "hold")
         s.ev("SIGKILL")
         s.servod.send_signal(signal.SIGKILL)
         write(s.path("killed.rc"), exit_status(s.servod.wait()))
@@ -322,8 +324,7 @@ def sc_restart(s):
         if os.path.exists(s.path("csv")):
             os.rename(s.path("csv"), s.path("first.csv"))
         s.ev("restart")
-        s.start_servod("--reference", "hold", "--duration-s", "2.5")
-        s.wait_servod()
+        s.run_servod("--reference", "hold", "--duration-s", "2.5")
 
 
 def sc_node_reset(s):
@@ -333,9 +334,7 @@ def sc_node_reset(s):
     # boot and configure it again (SDO, read-back, NMT start), and stay in
     # fault until the operator's reset (SIGUSR2); only then go active.
     with s.bus("--record", s.path("sim.csv")):
-        s.start_servod("--reference", "hold")
-        s.wait_active()
-        time.sleep(0.5)
+        s.active_servod(0.5, "--reference", "hold")
         watch = [{"can_id": CTRL_STATUS, "can_mask": 0x7FF, "extended": False},
                  {"can_id": NMT, "can_mask": 0x7FF, "extended": False}]
         with can.Bus(channel="vcan0", interface="socketcan", can_filters=watch) as bus:

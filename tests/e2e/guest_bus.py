@@ -68,9 +68,7 @@ def register(g):
 
     def sc_bus_off(s):
         with s.bus():
-            s.start_servod("--reference", "hold")
-            s.wait_active()
-            time.sleep(0.5)
+            s.active_servod(0.5, "--reference", "hold")
             # can_bus_off: CAN_ERR_BUSOFF with the counters (tx 255, rx 0).
             inject(s, "bus-off", error_frame(CAN_ERR_BUSOFF | CAN_ERR_CNT, [0, 0, 0, 0, 0, 0, 255, 0]))
             time.sleep(1.0)
@@ -86,8 +84,7 @@ def register(g):
 
     def sc_error_passive(s):
         with s.bus("--error-frame", "error-passive@2.5"):
-            s.start_servod("--reference", "sine:0.002:2@0.3", "--duration-s", "3.5")
-            s.wait_servod()
+            s.run_servod("--reference", "sine:0.002:2@0.3", "--duration-s", "3.5")
 
     def sc_heartbeat_loss(s):
         # servod is the NMT master in every scenario (servod-vm.toml); here
@@ -107,14 +104,11 @@ def register(g):
 
     def sc_babble(s):
         with s.bus("--babble", "0.5@2.0:1.0"):
-            s.start_servod("--reference", "sine:0.002:2@0.3", "--duration-s", "4")
-            s.wait_servod()
+            s.run_servod("--reference", "sine:0.002:2@0.3", "--duration-s", "4")
 
     def sc_enobufs(s):
         with s.bus():
-            s.start_servod("--reference", "hold")
-            s.wait_active()
-            time.sleep(0.5)
+            s.active_servod(0.5, "--reference", "hold")
             tc = ["tc", "qdisc", "replace", "dev", "vcan0", "root", "pfifo", "limit", "0"]
             rc = subprocess.call(tc)
             s.ev(f"tc qdisc pfifo limit 0: rc {rc}")
@@ -127,9 +121,7 @@ def register(g):
 
     def sc_rx_overflow(s):
         with s.bus():
-            s.start_servod("--reference", "hold", "--duration-s", "4")
-            s.wait_active()
-            time.sleep(0.3)
+            s.active_servod(0.3, "--reference", "hold", "--duration-s", "4")
             s.servod.send_signal(signal.SIGSTOP)
             s.ev("SIGSTOP")
             rc = subprocess.call(["cangen", "vcan0", "-g", "0", "-I", FLOOD_ID, "-L", "8", "-D", "i",
