@@ -6,20 +6,14 @@
 //! This test FAILS, rather than skips, when python3 or `mcap` is missing:
 //! `python3 -m pip install mcap` (tools/ensure-deps python).
 
+mod common;
+
 use std::process::Command;
 
 #[test]
 fn an_mcap_record_has_every_cycle_for_the_python_reader() {
     let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("servod.toml");
-    // About the file, not timing: a loaded machine must not fault the loop.
-    std::fs::write(
-        &config,
-        "[realtime]\npriority = 0\nlock_memory = false\n\
-         [control]\nfeedback_timeout_cycles = 100000\noverrun_fault_count = 100000\n\
-         overrun_window_cycles = 100000\n[can]\ntx_drop_fault_count = 100000\n",
-    )
-    .unwrap();
+    let config = common::tolerant_config(dir.path());
     let record = dir.path().join("run.mcap");
     let summary = dir.path().join("summary.json");
     let out = Command::new(assert_cmd::cargo::cargo_bin("servod"))

@@ -6,6 +6,8 @@
 //! it with `tools/ensure-deps apt prometheus` (Debian's `prometheus`).
 //! No timed assertions: conditions are polled with generous bounds.
 
+mod common;
+
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::process::{Child, Command, Stdio};
@@ -23,16 +25,7 @@ struct Run {
 impl Run {
     fn start() -> Run {
         let dir = tempfile::tempdir().unwrap();
-        let config = dir.path().join("servod.toml");
-        // About the endpoint, not timing: a stall of a loaded machine must
-        // not fault the loop.
-        std::fs::write(
-            &config,
-            "[realtime]\npriority = 0\nlock_memory = false\n\
-             [control]\nfeedback_timeout_cycles = 100000\noverrun_fault_count = 100000\n\
-             overrun_window_cycles = 100000\n[can]\ntx_drop_fault_count = 100000\n",
-        )
-        .unwrap();
+        let config = common::tolerant_config(dir.path());
         // A free port: bound, read, released (servod binds it again).
         let addr = std::net::TcpListener::bind("127.0.0.1:0")
             .unwrap()

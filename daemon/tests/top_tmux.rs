@@ -7,6 +7,8 @@
 //! with `tools/ensure-deps apt tmux`. No timed assertions: conditions are
 //! polled with generous bounds.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -27,16 +29,7 @@ struct Run {
 impl Run {
     fn start() -> Run {
         let dir = tempfile::tempdir().unwrap();
-        let config = dir.path().join("servod.toml");
-        // About the view, not timing: a stall of a loaded machine must not
-        // fault the loop.
-        std::fs::write(
-            &config,
-            "[realtime]\npriority = 0\nlock_memory = false\n\
-             [control]\nfeedback_timeout_cycles = 100000\noverrun_fault_count = 100000\n\
-             overrun_window_cycles = 100000\n[can]\ntx_drop_fault_count = 100000\n",
-        )
-        .unwrap();
+        let config = common::tolerant_config(dir.path());
         let socket = dir.path().join("control.sock");
         let child = Command::new(servod_bin())
             .args([

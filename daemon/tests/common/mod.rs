@@ -71,3 +71,18 @@ pub fn with_closed_stdout(args: &[&str]) -> std::process::Output {
 pub fn words(line: &str) -> Vec<&str> {
     line.split_whitespace().collect()
 }
+
+/// Writes `dir/servod.toml` for tests about something other than timing:
+/// no SCHED_FIFO or mlock, and fault limits no stall of a loaded machine
+/// reaches. Returns its path.
+pub fn tolerant_config(dir: &std::path::Path) -> std::path::PathBuf {
+    let config = dir.join("servod.toml");
+    std::fs::write(
+        &config,
+        "[realtime]\npriority = 0\nlock_memory = false\n\
+         [control]\nfeedback_timeout_cycles = 100000\noverrun_fault_count = 100000\n\
+         overrun_window_cycles = 100000\n[can]\ntx_drop_fault_count = 100000\n",
+    )
+    .expect("a servod.toml in the test's directory");
+    config
+}
