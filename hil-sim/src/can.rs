@@ -290,6 +290,11 @@ impl Running {
         self.wire.clear();
         self.faults
             .handle(now, self.node.sim_time_s(), out.frames(), &mut self.wire);
+        while let Some(reset) = self.faults.node_reset_due(self.node.sim_time_s()) {
+            let boot = self.node.power_reset(now, &reset);
+            self.faults
+                .handle(now, self.node.sim_time_s(), boot.frames(), &mut self.wire);
+        }
         for frame in &self.wire {
             self.io.write(frame);
         }

@@ -18,7 +18,7 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use crate::fault_config::{Babble, ErrorInjection, FaultConfig, SilentNodes};
+use crate::fault_config::{Babble, ErrorInjection, FaultConfig, NodeReset, SilentNodes};
 use firmware_model::bus_health::table::EMCY_BUS_OFF;
 use firmware_model::bus_health::{BusEvent, ErrorFrame};
 use firmware_model::plant::{GaussianNoise, Xoshiro256StarStar};
@@ -85,6 +85,8 @@ pub struct FaultCounters {
     pub heartbeats_silenced: u64,
     /// Frames the babbler sent.
     pub babbled: u64,
+    /// Node resets due ([`FaultConfig::node_resets`]; `all` counts one).
+    pub node_resets: u64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -125,6 +127,9 @@ pub struct FaultLayer {
     /// The error frames in order of time, and how many are out.
     injections: Vec<ErrorInjection>,
     injected: usize,
+    /// The node resets in order of time, and how many are done.
+    resets: Vec<NodeReset>,
+    reset_done: usize,
     babbling: Option<Babbling>,
     nodes: NodeIds,
     counters: FaultCounters,
@@ -146,6 +151,12 @@ impl FaultLayer {
         FaultLayer {
             injections: config.injections(),
             injected: 0,
+            resets: {
+                let mut r = config.node_resets.clone();
+                r.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+                r
+            },
+            reset_done: 0,
             babbling: None,
             nodes,
             codec: Codec::new(nodes),
@@ -181,6 +192,25 @@ impl FaultLayer {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),
         }
+    }
+
+    /// The next node reset due at plant time `sim_time_s`, if any; each is
+    /// returned once. The shell calls it after [`FaultLayer::handle`] and
+    /// has the node carry it out (`Node::power_reset`), whose frames then
+    /// go through [`FaultLayer::handle`] too.
+    pub fn node_reset_due(&mut self, sim_time_s: f64) -> Option<NodeReset> {
+        let reset = *self.resets.get(self.reset_done)?;
+        if sim_time_s < reset.at_s {
+            return None;
+        }
+        self.reset_done += 1;
+        self.counters.node_resets += 1;
+        tracing::warn!(
+            time_s = sim_time_s,
+            node = ?reset.node,
+            "fault: node reset (supply dip)"
+        );
+        Some(reset)
     }
 
     /// Whether any drop, delay, noise or corruption is configured.

@@ -223,6 +223,29 @@ fn flag_errors_name_the_flag_and_the_value_as_typed() {
     );
 }
 
+/// `--node-reset NODE@S`: the flag, the value as typed and what is wrong.
+#[test]
+fn node_reset_errors_name_the_flag_and_the_value() {
+    fails_with(
+        &["--iface", "vcan0", "--node-reset", "pump@1"],
+        2,
+        &[
+            "'pump@1' for '--node-reset <NODE@S>'",
+            "none of sensor, valve, all",
+        ],
+    );
+    fails_with(
+        &["--iface", "vcan0", "--node-reset", "valve@soon"],
+        2,
+        &["'valve@soon' for '--node-reset <NODE@S>'", "seconds >= 0"],
+    );
+    fails_with(
+        &["--iface", "vcan0", "--node-reset", "valve"],
+        2,
+        &["expected NODE@S"],
+    );
+}
+
 /// `--record` never overwrites the rig file it was given.
 #[test]
 fn the_record_is_never_the_rig_file() {

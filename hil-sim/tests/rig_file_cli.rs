@@ -119,3 +119,35 @@ fn error_frame_kind_takes_both_spellings_on_the_command_line() {
         assert_eq!(configured_kind(&stderr), kind, "{spelling}: {stderr}");
     }
 }
+
+#[test]
+fn node_resets_come_from_the_rig_file_and_the_command_line() {
+    let text = format!("{FIG11_TOML}\n[[faults.node_resets]]\nnode = \"valve\"\nat_s = 3.0\n");
+    let (_, stderr) = run(&["--node-reset", "all@4.5"], Some(&text));
+    let line = stderr
+        .lines()
+        .find(|l| l.contains("fault injection configured"))
+        .unwrap_or_else(|| panic!("{stderr}"));
+    assert!(
+        line.contains(
+            "node_resets: [NodeReset { node: Valve, at_s: 3.0 }, \
+             NodeReset { node: All, at_s: 4.5 }]"
+        ),
+        "{line}"
+    );
+    let text = format!("{FIG11_TOML}\n[[faults.node_resets]]\nnode = \"valve\"\nat_s = -1.0\n");
+    let (code, stderr) = run(&[], Some(&text));
+    assert_eq!(code, Some(1));
+    assert_eq!(
+        stderr.matches("`faults.node_resets.at_s`").count(),
+        1,
+        "{stderr}"
+    );
+    let text = format!("{FIG11_TOML}\n[[faults.node_resets]]\nnode = \"pump\"\nat_s = 1.0\n");
+    let (code, stderr) = run(&[], Some(&text));
+    assert_eq!(code, Some(1));
+    assert!(
+        stderr.contains("pump") && stderr.contains("rig.toml"),
+        "{stderr}"
+    );
+}

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 use firmware_model::plant::Fidelity;
 use hil_sim::fault_config::{
-    Babble, ErrorFrameKind, ErrorInjection, FaultConfig, HeartbeatSilence, SilentNodes,
+    Babble, ErrorFrameKind, ErrorInjection, FaultConfig, HeartbeatSilence, NodeReset, SilentNodes,
 };
 
 mod values;
@@ -289,6 +289,12 @@ pub struct FaultArgs {
     /// keep coming): NODE@S, NODE = sensor, valve or all.
     #[arg(long, value_name = "NODE@S", value_parser = parse_heartbeat_silence)]
     pub heartbeat_silence: Option<HeartbeatSilence>,
+    /// A node resets at this simulated time, as a device whose supply
+    /// dipped (boot-up message, pre-operational, power-on values): NODE@S,
+    /// NODE = valve, sensor or all; repeatable. Added to the rig file's
+    /// [[faults.node_resets]].
+    #[arg(long, value_name = "NODE@S", value_parser = parse_node_reset)]
+    pub node_reset: Vec<NodeReset>,
     /// A babbling node: a flood of 8-byte frames with a high-priority id
     /// making this bus load (fraction of the bit time, (0, 1]) from
     /// simulated time S for D seconds of wall time: LOAD@S[:D] (default D
@@ -352,6 +358,7 @@ impl FaultArgs {
         if let Some(v) = self.heartbeat_silence {
             base.heartbeat_silence = Some(v);
         }
+        base.node_resets.extend(self.node_reset.iter().copied());
         if let Some(mut b) = self.babble {
             if let Some(id) = self.babble_id {
                 b.id = id;

@@ -4,7 +4,7 @@
 
 use firmware_model::readable::Readable;
 use hil_sim::fault_config::{
-    Babble, ErrorFrameKind, ErrorInjection, HeartbeatSilence, SilentNodes,
+    Babble, ErrorFrameKind, ErrorInjection, HeartbeatSilence, NodeReset, SilentNodes,
 };
 
 pub(super) fn parse_error_frame_kind(text: &str) -> Result<ErrorFrameKind, String> {
@@ -34,6 +34,10 @@ pub(super) fn parse_heartbeat_silence(text: &str) -> Result<HeartbeatSilence, St
     };
     let at_s = non_negative(at).map_err(|e| format!("`{text}`: {e}"))?;
     Ok(HeartbeatSilence { at_s, node })
+}
+
+pub(super) fn parse_node_reset(text: &str) -> Result<NodeReset, String> {
+    text.parse()
 }
 
 pub(super) fn parse_babble(text: &str) -> Result<Babble, String> {

@@ -12,8 +12,10 @@ use firmware_model::readable::Readable;
 use firmware_model::rig_file::KeyError;
 
 mod error_injection;
+mod node_reset;
 
 pub use error_injection::{ErrorFrameKind, ErrorInjection};
+pub use node_reset::NodeReset;
 
 /// Which simulated nodes fall silent at [`FaultConfig::silent_after_s`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -218,6 +220,10 @@ pub enum FaultConfigError {
 /// [faults.babble]                  # a flood of high-priority frames
 /// at_s = 4.0
 /// bus_load = 0.5
+///
+/// [[faults.node_resets]]           # a node resets (supply dip)
+/// node = "valve"
+/// at_s = 3.0
 /// ```
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -265,6 +271,8 @@ pub struct FaultConfig {
     pub heartbeat_silence: Option<HeartbeatSilence>,
     /// A babbling node. Default: none.
     pub babble: Option<Babble>,
+    /// Node resets, each at its time (a device whose supply dipped).
+    pub node_resets: Vec<NodeReset>,
 }
 
 impl FaultConfig {
@@ -291,6 +299,7 @@ impl FaultConfig {
         error_frames: Vec::new(),
         heartbeat_silence: None,
         babble: None,
+        node_resets: Vec::new(),
     };
 
     /// Whether any fault is configured.
@@ -355,6 +364,9 @@ impl FaultConfig {
         }
         if let Some(b) = &self.babble {
             b.validate()?;
+        }
+        for r in &self.node_resets {
+            r.validate()?;
         }
         Ok(())
     }

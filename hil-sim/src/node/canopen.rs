@@ -107,6 +107,28 @@ impl Node {
     /// An NMT command (to both stacks) or an SDO request (to its node).
     pub(super) fn on_canopen(&mut self, now: Duration, frame: &Frame, out: &mut Output) {
         self.counters.canopen_frames += 1;
+        self.pass_to_stacks(now, frame, out);
+    }
+
+    /// `role`'s stack and device as after a dip of its supply: the path of
+    /// an NMT reset node addressed to it (boot-up, pre-operational,
+    /// defaults), taken inside the node, so nothing of it is on the bus but
+    /// the boot-up message.
+    pub(super) fn reset_from_inside(&mut self, now: Duration, role: NodeRole, out: &mut Output) {
+        let nodes = self.config.nodes;
+        let id = match role {
+            NodeRole::Valve => nodes.valve(),
+            _ => nodes.sensor(),
+        };
+        let reset = NmtFrame {
+            command: NmtCommand::ResetNode,
+            target: NmtTarget::Node(node_id(id)),
+        }
+        .emit();
+        self.pass_to_stacks(now, &reset, out);
+    }
+
+    fn pass_to_stacks(&mut self, now: Duration, frame: &Frame, out: &mut Output) {
         let nodes = self.config.nodes;
         let nmt = frame.id() == function_code::NMT;
         for role in [NodeRole::Valve, NodeRole::Sensor] {

@@ -63,6 +63,7 @@
 
 mod canopen;
 mod objects;
+mod power_reset;
 mod sync_answer;
 mod valve;
 

@@ -435,6 +435,12 @@ impl Pair {
             out.frames(),
             &mut answers,
         );
+        while let Some(reset) = self.faults.node_reset_due(self.nodes.sim_time_s()) {
+            let boot = self.nodes.power_reset(self.now, &reset);
+            let sim_time_s = self.nodes.sim_time_s();
+            self.faults
+                .handle(self.now, sim_time_s, boot.frames(), &mut answers);
+        }
         for &frame in &answers {
             self.queue(Sender::Nodes, frame);
         }
