@@ -1053,8 +1053,9 @@ def check_boot(ctx, name, figs):
     return canopen_log.boot_text(boots, bf)
 
 
-def sc_node_reset(ctx, name, figs):
-    """The valve reset mid-run (NMT reset node from the guest): servod
+def sc_node_reset(ctx, name, figs, self_reset=False):
+    """The valve reset mid-run (NMT reset node from the guest; with
+    `self_reset`, by itself: hil-sim --node-reset, no NMT frame): servod
     faults naming it, boots and configures it again, stays in fault until
     the operator's reset (SIGUSR2), then goes active."""
     frames = ctx.log(name)
@@ -1067,8 +1068,18 @@ def sc_node_reset(ctx, name, figs):
     if not m:
         raise Fail(f"SIGUSR2 was not sent (events: {events.strip().splitlines()[-3:]})")
     t_usr2 = float(m.group(1))
-    reset = next((i for i, f in enumerate(frames) if f.id == 0x000 and f.data == bytes([0x81, valve])), None)
-    if reset is None:
+    nmt_resets = [i for i, f in enumerate(frames) if f.id == 0x000 and f.data in (bytes([0x81, valve]), bytes([0x81, 0]))]
+    if self_reset:
+        if nmt_resets:
+            raise Fail("an NMT reset node on the bus: the valve was to reset by itself")
+        # Its power-on boot-up first, then the one of its own reset.
+        boot_ups = [i for i, f in enumerate(frames) if f.id == 0x700 + valve and f.data == bytes([0])]
+        if len(boot_ups) < 2:
+            raise Fail(f"{len(boot_ups)} boot-up messages of the valve in the log, expected 2 (power-on, reset)")
+        reset = boot_ups[1]
+    elif nmt_resets:
+        reset = nmt_resets[0]
+    else:
         raise Fail("no NMT reset node of the valve in the log")
     bootup = next((i for i in range(reset, len(frames)) if frames[i].id == 0x700 + valve and frames[i].data == bytes([0])), None)
     if bootup is None:
@@ -1125,8 +1136,9 @@ def sc_node_reset(ctx, name, figs):
                 reconfigure_ms=(t(rb.nmt_start) - t(rb.start)) * 1e3, fault_held_after_configured=held,
                 active_after_reset=len(act), fault_code=fault_code)
     react = (t(row_sync[act[0][0]]) - t_usr2) * 1e3 if act else float("nan")
+    how = "the valve reset itself (hil-sim --node-reset)" if self_reset else "NMT reset of the valve"
     text = (
-        f"NMT reset of the valve: boot-up, controller fault {fault_code:#06x} {syncs_to_fault} cycles later "
+        f"{how}: boot-up, controller fault {fault_code:#06x} {syncs_to_fault} cycles later "
         f"('{named}'), re-configured in {(t(rb.nmt_start) - t(rb.start)) * 1e3:.0f} ms ({rb.text(long=True)}), "
         f"still in fault for {held} cycles until SIGUSR2, active {react:.0f} ms after it ({len(act)} cycles); "
         f"sensor {sensor:#04x} not touched"

@@ -271,4 +271,7 @@ def register(g):
         "babble": sc_babble,
         "enobufs": sc_enobufs,
         "rx-overflow": sc_rx_overflow,
+        # The valve resets itself (hil-sim --node-reset): node-reset's checks
+        # with its own boot-up in place of the NMT reset.
+        "valve-reset": lambda ctx, name, figs: g["sc_node_reset"](ctx, name, figs, self_reset=True),
     })

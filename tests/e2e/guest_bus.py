@@ -15,6 +15,10 @@ what hil-sim does not with python-can and tc.
                   --babble) while servod follows a sine.
   enobufs         every transmit on vcan0 refused for 150 ms (tc qdisc pfifo
                   limit 0: the kernel answers ENOBUFS) while servod is active.
+  valve-reset     the valve resets itself mid-run (hil-sim --node-reset
+                  valve@3.0, a supply dip: boot-up, pre-operational, no NMT
+                  frame); servod faults naming it, re-configures it, and
+                  goes active only after SIGUSR2.
   rx-overflow     servod stopped (SIGSTOP) while cangen writes 1000 frames of
                   0x2A0 (inside its kernel filter), then continued (SIGCONT):
                   its socket's receive queue overflows (SO_RXQ_OVFL).
@@ -31,7 +35,8 @@ import can
 # linux/can.h, linux/can/error.h (the kernel's values, not firmware-model's).
 CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, CAN_ERR_CNT = 0x040, 0x100, 0x200
 STATE_FAULT = 4
-SCENARIOS = ["bus-off", "error-passive", "heartbeat-loss", "babble", "enobufs", "rx-overflow"]
+SCENARIOS = ["bus-off", "error-passive", "heartbeat-loss", "babble", "enobufs", "rx-overflow",
+             "valve-reset"]
 # rx-overflow: frames of an id in servod's filter, as fast as cangen writes them.
 FLOOD_ID, FLOOD_FRAMES = "2A0", 1000
 
@@ -131,6 +136,32 @@ def register(g):
             s.ev("SIGCONT")
             s.wait_servod()
 
+    def sc_valve_reset(s):
+        nmt, valve = g["NMT"], g["VALVE"]
+        with s.bus("--node-reset", "valve@3.0", "--record", s.path("sim.csv")):
+            s.active_servod(0.0, "--reference", "hold")
+            s.ev(f"active wall={time.time():.6f}")
+            watch = [{"can_id": ctrl_status, "can_mask": 0x7FF, "extended": False},
+                     {"can_id": nmt, "can_mask": 0x7FF, "extended": False}]
+            with can.Bus(channel="vcan0", interface="socketcan", can_filters=watch) as bus:
+                if s.wait_frame(bus, lambda m: m.arbitration_id == ctrl_status and m.data[:1] == bytes([STATE_FAULT]), 20.0):
+                    s.ev("servod in fault")
+                else:
+                    s.ev("servod did not fault")
+                start = bytes([g["NMT_START"], valve])
+                if s.wait_frame(bus, lambda m: m.arbitration_id == nmt and bytes(m.data) == start, 10.0):
+                    s.ev(f"NMT start node {valve:#04x} (re-configured)")
+                else:
+                    s.ev("no NMT start after the reset")
+            # Re-configured, but no operator reset yet: the loop stays in fault.
+            time.sleep(0.6)
+            s.ev(f"SIGUSR2 wall={time.time():.6f}")
+            s.servod.send_signal(signal.SIGUSR2)
+            s.wait_active(timeout_s=10.0)
+            s.ev("active again")
+            time.sleep(0.6)
+            s.stop_servod()
+
     def start_servod_with(s, cfg, *opts):
         s.servod = subprocess.Popen(
             [g["SERVOD"], "run", "--iface", "vcan0", "--config", cfg, "--rig", g["RIG"],
@@ -141,5 +172,5 @@ def register(g):
     g["Scenario"].start_servod_with = start_servod_with
     g.update(sc_bus_off=sc_bus_off, sc_error_passive=sc_error_passive,
              sc_heartbeat_loss=sc_heartbeat_loss, sc_babble=sc_babble, sc_enobufs=sc_enobufs,
-             sc_rx_overflow=sc_rx_overflow)
+             sc_rx_overflow=sc_rx_overflow, sc_valve_reset=sc_valve_reset)
     return SCENARIOS
