@@ -50,8 +50,12 @@ with open(record, "rb") as f:
         errs.append("cycles out of order or repeated")
     if times != sorted(times):
         errs.append("log times not increasing")
-    if s.statistics.message_count != len(cycles):
-        errs.append(f"statistics say {s.statistics.message_count} messages")
+    cycle_channel = topics.get("/servod/cycle")
+    counted = s.statistics.channel_message_counts.get(cycle_channel.id) if cycle_channel else None
+    if counted != len(cycles):
+        errs.append(f"statistics say {counted} cycle messages")
+    # The frame channel: every CAN frame on an interface; absent on --loopback.
+    frames = sum(1 for _ in reader.iter_messages(topics=["/servod/can"])) if "/servod/can" in topics else None
     meta = {m.name: m.metadata for m in reader.iter_metadata()}
     if sorted(meta) != ["servod.config", "servod.reference", "servod.schedule"]:
         errs.append(f"metadata {sorted(meta)}")
@@ -59,7 +63,8 @@ with open(record, "rb") as f:
         errs.append("servod.config's toml is not the configuration file")
     elif float(meta["servod.schedule"]["gain_a_per_m"]) != summary["scheduled_gain_a_per_m"]:
         errs.append(f"schedule gain {meta['servod.schedule']['gain_a_per_m']} vs {summary['scheduled_gain_a_per_m']}")
-print(f"{len(cycles)} cycle messages in {len(s.chunk_indexes)} zstd chunks, metadata {sorted(meta)}")
+frames_text = "no frame channel" if frames is None else f"{frames} frame messages"
+print(f"{len(cycles)} cycle messages in {len(s.chunk_indexes)} zstd chunks, metadata {sorted(meta)}, {frames_text}")
 if errs:
     print("; ".join(errs))
     sys.exit(1)

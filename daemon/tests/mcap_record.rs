@@ -1,7 +1,9 @@
 //! `servod run --record FILE.mcap`, read back with the python `mcap`
 //! package (daemon/tests/mcap_check.py), not with servod's own code: an
 //! indexed file in zstd chunks, the per-cycle channel with its JSON schema
-//! and every cycle of the run, the configuration and schedule as metadata.
+//! and every cycle of the run, the configuration and schedule as metadata;
+//! on `--loopback` no CAN frame channel (that one is checked on vcan by
+//! the e2e `operate` scenario).
 //!
 //! This test FAILS, rather than skips, when python3 or `mcap` is missing:
 //! `python3 -m pip install mcap` (tools/ensure-deps python).
@@ -49,6 +51,8 @@ fn an_mcap_record_has_every_cycle_for_the_python_reader() {
     );
     assert!(out.status.success(), "mcap_check.py: {said}");
     assert!(said.contains("cycle messages in"), "{said}");
+    // --loopback has no interface: no frame channel (README, Observability).
+    assert!(said.contains("no frame channel"), "{said}");
     let messages: usize = said.split_whitespace().next().unwrap().parse().unwrap();
     // servod record export --csv: the same cycles as the CSV columns.
     let csv = dir.path().join("run.csv");

@@ -3,11 +3,13 @@ issue 15), on the host: registered into tests/e2e/evaluate.py by
 `register(globals())`. It reads the socket's exchanges (NAME.ctl.jsonl), the
 scrape (checked with Prometheus's own `promtool check metrics`), servod's
 record and summary, and the bus as candump -L recorded it (decoded with
-cantools against the DBC)."""
+cantools against the DBC); servod's MCAP record's frame channel, read with
+the python `mcap` package, against candump's log."""
 
 import json
 import math
 import subprocess
+from collections import Counter
 
 STEP_M = 0.002
 EMCY_NODE_EMCY_RECEIVED = 0xFF04
@@ -60,10 +62,48 @@ def register(g):
         line = next((l for l in text.splitlines() if l.startswith(series)), None)
         return float(line.rsplit(" ", 1)[1]) if line else None
 
+    def mcap_frames(ctx, name, frames, errs, figs):
+        """servod's MCAP record's frame channel (read with the python `mcap`
+        package) against candump's log: every frame candump saw between the
+        record's first and last frame is in it (same id and data, as often).
+        A text for the verdict."""
+        try:
+            from mcap.reader import make_reader
+        except ImportError as e:
+            raise Fail(f"no python mcap ({e}): python3 -m pip install mcap") from e
+        recorded = []
+        with open(ctx.path(name, "mcap"), "rb") as f:
+            reader = make_reader(f)
+            for _schema, channel, msg in reader.iter_messages(topics=["/servod/can"]):
+                d = json.loads(msg.data)
+                recorded.append((d["t_ns"], d["id"], d["error_frame"], d["rtr"], bytes.fromhex(d["data"])))
+        if not recorded:
+            errs.append("the MCAP record has no /servod/can frames")
+            return "no frame channel"
+        t0, t1 = recorded[0][0] / 1e9, recorded[-1][0] / 1e9
+        # candump -L's timestamps are µs: the window widened by one.
+        seen = [f for f in frames if t0 - 1e-6 <= f.t <= t1 + 1e-6]
+        key = lambda fid, err, rtr, data: (fid, err, rtr, b"" if rtr else data)
+        have = Counter(key(*r[1:]) for r in recorded)
+        want = Counter(key(f.id, f.err, f.rtr, f.data) for f in seen)
+        missing = want - have
+        if missing:
+            errs.append(f"{sum(missing.values())} of candump's {len(seen)} frames not in the MCAP record, e.g. "
+                        f"{[(f'{k[0]:#x}', k[3].hex()) for k in list(missing)[:3]]}")
+        # The same kernel receive time as candump's (µs), frame for frame.
+        times = Counter((r[0] // 1000, *key(*r[1:])) for r in recorded)
+        same_t = sum((Counter((round(f.t * 1e6), *key(f.id, f.err, f.rtr, f.data)) for f in seen) & times).values())
+        syncs = sum(1 for r in recorded if r[1] == 0x080 and not r[2])
+        figs.update(mcap_frames=len(recorded), mcap_frames_candump=len(seen), mcap_frames_same_time=same_t,
+                    mcap_syncs=syncs)
+        return (f"MCAP frame channel {len(recorded)} frames ({syncs} SYNCs) over {t1 - t0:.2f} s, "
+                f"{len(seen) - sum(missing.values())}/{len(seen)} of candump's there, {same_t} at candump's µs")
+
     def sc_operate(ctx, name, figs):
         frames, s, rows, _ = judged_run(ctx, name, figs, may_fault=True)
         by_tag = exchanges(ctx, name)
         errs = []
+        frames_text = mcap_frames(ctx, name, frames, errs, figs)
         first = status(by_tag, "status-first", errs)
         if first:
             missing = [k for k in ("state", "fault", "cycle", "position_m", "reference_m", "current_a", "schedule",
@@ -186,7 +226,8 @@ def register(g):
         text = (f"status, {len(BAD)} bad requests refused with the loop active ({figs.get('cycles_during_bad_requests', 0)} cycles), "
                 f"{step_text}; servod ctl status; /metrics {figs['metrics_series']} series, promtool clean, heartbeat ages "
                 f"{' '.join('-' if a is None else f'{a * 1e3:.0f}' for a in ages)} ms; valve EMCY -> "
-                f"fault 0xff04 for {len(faulted)} cycles, reset over the socket, active again ({len(active_after)} cycles)")
+                f"fault 0xff04 for {len(faulted)} cycles, reset over the socket, active again ({len(active_after)} cycles); "
+                f"{frames_text}")
         return verdict(text, errs, interop_text(figs))
 
     g["SCENARIOS"].update({"operate": sc_operate})

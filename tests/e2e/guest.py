@@ -125,9 +125,10 @@ class Scenario:
         self.stop_sim()
         self.stop_dump()
 
-    def start_servod(self, *opts):
+    def start_servod(self, *opts, record=None):
+        """record: the --record file (default NAME.csv)."""
         self.servod = subprocess.Popen(
-            [SERVOD, "run", "--iface", "vcan0", "--config", CFG, "--record", self.path("csv"),
+            [SERVOD, "run", "--iface", "vcan0", "--config", CFG, "--record", record or self.path("csv"),
              "--summary-json", self.path("json"), *opts],
             stdout=open(self.path("servod.log"), "w"), stderr=subprocess.STDOUT)
         self.ev("servod started " + " ".join(opts))

@@ -10,12 +10,15 @@ injects the fault with python-can.
             a connection of its own) with the loop active meanwhile; a
             `reference step:0.002` that the position follows; /metrics;
             an EMCY from the valve (the loop faults 0xff04); `reset` over
-            the socket, active again; SIGTERM.
+            the socket, active again; SIGTERM. Recorded as MCAP: its frame
+            channel must hold every frame candump saw meanwhile.
 
 What it leaves in $OUT beside the usual NAME.log/csv/json: NAME.ctl.jsonl
 (every request with its response and the guest's uptime), NAME.metrics.txt
 (the scrape, checked on the host with promtool), NAME.ctl-status.txt and
-NAME.ctl-status.rc (`servod ctl status`).
+NAME.ctl-status.rc (`servod ctl status`), NAME.mcap (servod's --record: the
+host reads its frame channel with the python `mcap` package; NAME.csv is its
+cycles, by `servod record export --csv`).
 """
 
 import json
@@ -89,7 +92,8 @@ def register(g):
         sock_path = s.path("sock")
         log = open(s.path("ctl.jsonl"), "w", buffering=1)
         with s.bus():
-            s.start_servod("--reference", "hold", "--control-socket", sock_path, "--metrics-listen", METRICS)
+            s.start_servod("--reference", "hold", "--control-socket", sock_path, "--metrics-listen", METRICS,
+                           record=s.path("mcap"))
             s.wait_active()
             if not g["wait_for"](lambda: os.path.exists(sock_path)):
                 s.ev("no control socket")
@@ -140,6 +144,12 @@ def register(g):
             c.close()
             s.stop_servod()
         log.close()
+        # The record is MCAP; the host's checks read the cycles as the CSV
+        # of the other scenarios, exported by servod itself.
+        rc = subprocess.call([g["SERVOD"], "record", "export", "--csv", "--record", s.path("mcap"),
+                              "--out", s.path("csv")], stdout=open(s.path("export.log"), "w"),
+                             stderr=subprocess.STDOUT)
+        s.ev(f"servod record export --csv: exit {rc}")
 
     g.update(sc_operate=sc_operate)
     return SCENARIOS

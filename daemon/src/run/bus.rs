@@ -70,6 +70,11 @@ pub trait Bus {
     fn iface(&self) -> &str {
         "the loopback bus"
     }
+    /// The CAN interface, for a socket of the supervisor's own on it (the
+    /// MCAP record's frame channel); `None` for the loopback bus.
+    fn can_interface(&self) -> Option<&str> {
+        None
+    }
 }
 
 /// An error frame as the real-time thread hands it to the supervisor,

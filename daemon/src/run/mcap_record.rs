@@ -4,7 +4,11 @@
 //! field of the CSV record, log time the cycle's scheduled time on the
 //! wall clock (ns since the Unix epoch); metadata records `servod.config`
 //! (the configuration file as given), `servod.schedule` and
-//! `servod.reference`. Written by the supervisor, never the loop.
+//! `servod.reference`. On a CAN interface also channel `/servod/can`:
+//! every frame on the bus, sent and received (see
+//! [`crate::run::frame_recorder`]), one JSON message each, log time the
+//! kernel's receive time; on `--loopback` that channel is absent. Written
+//! by the supervisor, never the loop.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -14,6 +18,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
+use crate::run::frame_recorder::SeenFrame;
 use crate::run::rt::TimedRecord;
 
 /// The per-cycle channel's topic.
@@ -45,6 +50,38 @@ const CYCLE_SCHEMA: &str = r#"{
                "receive_latency_us", "compute_us"]
 }"#;
 
+/// The CAN frame channel's topic.
+pub const FRAME_TOPIC: &str = "/servod/can";
+
+/// The JSON schema of a frame message.
+const FRAME_SCHEMA: &str = r#"{
+  "title": "servod.CanFrame",
+  "description": "One CAN frame seen on the interface (sent or received)",
+  "type": "object",
+  "properties": {
+    "id": {"type": "integer", "description": "11- or 29-bit identifier; error frame: its class bits"},
+    "extended": {"type": "boolean"},
+    "rtr": {"type": "boolean"},
+    "error_frame": {"type": "boolean"},
+    "dlc": {"type": "integer"},
+    "data": {"type": "string", "description": "the data bytes, hex"},
+    "t_ns": {"type": "integer", "description": "kernel receive time, ns since the Unix epoch"}
+  },
+  "required": ["id", "extended", "rtr", "error_frame", "dlc", "data", "t_ns"]
+}"#;
+
+/// One frame message.
+#[derive(Serialize)]
+struct FrameMessage<'a> {
+    id: u32,
+    extended: bool,
+    rtr: bool,
+    error_frame: bool,
+    dlc: u8,
+    data: &'a str,
+    t_ns: u64,
+}
+
 /// One message (serde_json writes NaN as null).
 #[derive(Serialize, Deserialize)]
 struct Cycle {
@@ -75,6 +112,8 @@ pub struct McapRecord {
     epoch_ns: u64,
     path: PathBuf,
     rows: u64,
+    /// The frame channel, once added; its sequence.
+    frames: Option<(u16, u32)>,
 }
 
 impl McapRecord {
@@ -104,6 +143,7 @@ impl McapRecord {
             epoch_ns,
             path: path.to_path_buf(),
             rows: 0,
+            frames: None,
         })
     }
 
@@ -153,6 +193,57 @@ impl McapRecord {
             .with_context(|| format!("writing record file {}", self.path.display()))?;
         self.rows += 1;
         Ok(())
+    }
+
+    /// Adds the frame channel [`FRAME_TOPIC`].
+    pub fn add_frame_channel(&mut self) -> Result<()> {
+        let context = || format!("writing record file {}", self.path.display());
+        let schema = self
+            .writer
+            .add_schema("servod.CanFrame", "jsonschema", FRAME_SCHEMA.as_bytes())
+            .with_context(context)?;
+        let channel = self
+            .writer
+            .add_channel(schema, FRAME_TOPIC, "json", &BTreeMap::new())
+            .with_context(context)?;
+        self.frames = Some((channel, 0));
+        Ok(())
+    }
+
+    /// Writes one frame (nothing before [`add_frame_channel`](Self::add_frame_channel)).
+    pub fn write_frame(&mut self, f: &SeenFrame) -> Result<()> {
+        let Some((channel, sequence)) = self.frames.as_mut() else {
+            return Ok(());
+        };
+        *sequence = sequence.wrapping_add(1);
+        let mut hex = String::with_capacity(16);
+        for b in &f.data[..usize::from(f.dlc.min(8))] {
+            use std::fmt::Write as _;
+            // Writing into a String cannot fail.
+            let _ = write!(hex, "{b:02x}");
+        }
+        let message = FrameMessage {
+            id: f.id,
+            extended: f.extended,
+            rtr: f.rtr,
+            error_frame: f.error_frame,
+            dlc: f.dlc,
+            data: &hex,
+            t_ns: f.t_ns,
+        };
+        // Numbers, booleans and a hex string: serde_json cannot fail.
+        let data = serde_json::to_vec(&message).expect("a frame serializes");
+        self.writer
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: *channel,
+                    sequence: *sequence,
+                    log_time: f.t_ns,
+                    publish_time: f.t_ns,
+                },
+                &data,
+            )
+            .with_context(|| format!("writing record file {}", self.path.display()))
     }
 
     /// Ends the current chunk, so that what is written is on disk.
@@ -247,4 +338,42 @@ pub fn to_csv(path: &Path) -> Result<String> {
     }
     // Only ASCII digits, signs, points and commas were written.
     Ok(String::from_utf8(out).expect("ASCII"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_is_written_as_its_json_on_the_frame_channel() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.mcap");
+        let mut m = McapRecord::create(&path).unwrap();
+        m.add_frame_channel().unwrap();
+        let frame = SeenFrame {
+            id: 0x190,
+            extended: false,
+            rtr: false,
+            error_frame: false,
+            dlc: 3,
+            data: [0xde, 0xad, 0x01, 9, 9, 9, 9, 9],
+            t_ns: 1_700_000_000_123_456_789,
+        };
+        m.write_frame(&frame).unwrap();
+        m.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let messages: Vec<_> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(Result::unwrap)
+            .filter(|msg| msg.channel.topic == FRAME_TOPIC)
+            .collect();
+        assert_eq!(messages.len(), 1);
+        assert_eq!(messages[0].log_time, frame.t_ns);
+        let v: serde_json::Value = serde_json::from_slice(&messages[0].data).unwrap();
+        assert_eq!(
+            v,
+            serde_json::json!({"id": 0x190, "extended": false, "rtr": false, "error_frame": false,
+                               "dlc": 3, "data": "dead01", "t_ns": 1_700_000_000_123_456_789_u64})
+        );
+    }
 }

@@ -12,6 +12,7 @@ pub mod bus_watch;
 pub mod can_link;
 pub mod config;
 pub mod counters;
+pub mod frame_recorder;
 pub mod heartbeats;
 pub mod loopback;
 pub mod mcap_record;

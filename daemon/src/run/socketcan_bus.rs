@@ -286,4 +286,8 @@ impl Bus for SocketCanBus {
     fn iface(&self) -> &str {
         &self.iface
     }
+
+    fn can_interface(&self) -> Option<&str> {
+        Some(&self.iface)
+    }
 }

@@ -114,6 +114,11 @@ pub fn supervise<B: Bus + Send + 'static>(
         operator,
     } = prepared;
     let reach = reference.reach();
+    // The frame channel's socket opens before the loop sends its first
+    // frame.
+    if let Some(iface) = bus.can_interface() {
+        telemetry.record_frames(iface)?;
+    }
     let (reporter, watch) = bus_watch::channel(loaded.config.can.policy(), &nodes);
     let watch = watch.on(bus.iface(), loaded.config.canopen.manage);
     let rt = spawn_loop(

@@ -11,6 +11,7 @@ use firmware_model::protocol::ControllerState;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
+use crate::run::frame_recorder::FrameRecorder;
 use crate::run::mcap_record::McapRecord;
 use crate::run::rt::TimedRecord;
 
@@ -94,6 +95,10 @@ pub struct Telemetry {
     csv: Option<CsvRecord>,
     /// `--record FILE.mcap` instead of CSV.
     mcap: Option<McapRecord>,
+    /// Every frame on the CAN interface, into the MCAP record.
+    frames: Option<FrameRecorder>,
+    /// Frames written to the MCAP record.
+    frames_recorded: u64,
     wake: Histogram<u64>,
     receive: Histogram<u64>,
     compute: Histogram<u64>,
@@ -154,6 +159,8 @@ impl Telemetry {
             records,
             csv,
             mcap,
+            frames: None,
+            frames_recorded: 0,
             wake: hist(),
             receive: hist(),
             compute: hist(),
@@ -208,7 +215,30 @@ impl Telemetry {
             }
             self.last = Some(r);
         }
+        self.drain_frames()?;
         Ok(n)
+    }
+
+    /// With an MCAP record, records every frame on `iface` into it (a
+    /// thread of its own with its own socket); without one, nothing.
+    pub fn record_frames(&mut self, iface: &str) -> Result<()> {
+        if let Some(m) = self.mcap.as_mut() {
+            m.add_frame_channel()?;
+            self.frames = Some(FrameRecorder::start(iface)?);
+        }
+        Ok(())
+    }
+
+    /// The frames seen since the last call, into the MCAP record.
+    fn drain_frames(&mut self) -> Result<()> {
+        let (Some(frames), Some(m)) = (self.frames.as_ref(), self.mcap.as_mut()) else {
+            return Ok(());
+        };
+        let recorded = &mut self.frames_recorded;
+        frames.drain(|f| {
+            *recorded += 1;
+            m.write_frame(f)
+        })
     }
 
     /// Flushes the CSV.
@@ -235,6 +265,16 @@ impl Telemetry {
     /// start`), flushed; `None` when there is none.
     pub fn stop_record(&mut self) -> Result<Option<ClosedRecord>> {
         self.flush()?;
+        if let Some(mut frames) = self.frames.take() {
+            frames.stop();
+            self.frames = Some(frames);
+            self.drain_frames()?;
+            let dropped = self.frames.take().map_or(0, |f| f.dropped());
+            tracing::info!(
+                "recorded {} CAN frames ({dropped} dropped: the recorder's queue was full)",
+                self.frames_recorded
+            );
+        }
         if let Some(m) = self.mcap.take() {
             let (path, rows) = m.finish()?;
             return Ok(Some(ClosedRecord { path, rows }));
