@@ -197,6 +197,14 @@ async fn status_reference_hold_and_bad_requests_on_one_connection() {
     }
     assert_eq!(s["fault"]["code"], 0);
     assert_eq!(s["bus"]["iface"], "loopback");
+    // The loopback bus has no kernel interface; the key is there (null),
+    // and the per-class counts are an object.
+    let bus = s["bus"].as_object().unwrap();
+    assert!(
+        bus.contains_key("interface") && bus["interface"].is_null(),
+        "{s}"
+    );
+    assert!(bus["error_counts"].is_object(), "{s}");
     assert!(s["schedule"]["gain_a_per_m"].as_f64().unwrap() > 0.0);
     // Bad requests: each refused with a reason, the connection usable.
     refused(&c.ask("status").await, "not a JSON object");

@@ -117,6 +117,7 @@ fn status_step_and_bad_requests_over_the_cli() {
         "gain, A/m",
         "wake-up",
         "missing_feedback",
+        "interface",
         "loopback",
     ] {
         assert!(stdout.contains(row), "no {row:?} in\n{stdout}");

@@ -212,6 +212,22 @@ pub fn render_status(s: &Status) -> String {
             }
         ),
     );
+    if !s.bus.error_counts.is_empty() {
+        let counts: Vec<String> = s
+            .bus
+            .error_counts
+            .iter()
+            .map(|(class, n)| format!("{class} {n}"))
+            .collect();
+        row("bus events by class", counts.join(", "));
+    }
+    row(
+        "interface",
+        s.bus
+            .interface
+            .as_ref()
+            .map_or_else(|| "-".into(), |i| i.to_string()),
+    );
     let l = &s.loop_figures;
     row(
         "SCHED_FIFO / mlockall",

@@ -249,6 +249,12 @@ pub struct BusState {
     pub tx_dropped: u64,
     /// A CANopen node waits for (re-)configuration by the NMT master.
     pub nodes_pending: bool,
+    /// The interface as the kernel describes it now (rtnetlink, as the
+    /// summary's `bus_health.interface`: kind, state, bit rate, restart-ms,
+    /// error counters, the driver's statistics); `null` for the loopback
+    /// bus or where the kernel does not answer.
+    #[serde(default)]
+    pub interface: Option<serde_json::Value>,
 }
 
 impl Status {

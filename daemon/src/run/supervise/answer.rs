@@ -276,6 +276,7 @@ impl Supervisor {
                     bus_errors: counters.bus_errors,
                     tx_dropped: counters.tx_dropped,
                     nodes_pending: self.shared.nodes_pending.load(Ordering::Relaxed),
+                    interface: health.interface.and_then(|i| serde_json::to_value(i).ok()),
                 }
             },
             counters,
