@@ -19,19 +19,7 @@ pub(super) fn parse_error_injection(text: &str) -> Result<ErrorInjection, String
 }
 
 pub(super) fn parse_heartbeat_silence(text: &str) -> Result<HeartbeatSilence, String> {
-    let (node, at) = text
-        .split_once('@')
-        .ok_or_else(|| format!("`{text}`: expected NODE@S, e.g. sensor@2.5"))?;
-    let node = match node {
-        "sensor" => SilentNodes::Sensor,
-        "valve" => SilentNodes::Valve,
-        "all" => SilentNodes::All,
-        _ => {
-            return Err(format!(
-                "`{text}`: the node `{node}` is none of sensor, valve, all"
-            ))
-        }
-    };
+    let (node, at) = SilentNodes::split_at_time(text, "sensor@2.5")?;
     let at_s = non_negative(at).map_err(|e| format!("`{text}`: {e}"))?;
     Ok(HeartbeatSilence { at_s, node })
 }

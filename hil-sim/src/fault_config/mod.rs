@@ -31,6 +31,31 @@ pub enum SilentNodes {
     All,
 }
 
+impl SilentNodes {
+    /// `NODE@S` as the command line writes a per-node fault
+    /// (`sensor@2.5`): the node, and the text after `@` for the caller to
+    /// read as a time; `example` is shown when the `@` is missing.
+    pub fn split_at_time<'a>(
+        text: &'a str,
+        example: &str,
+    ) -> Result<(SilentNodes, &'a str), String> {
+        let (node, at) = text
+            .split_once('@')
+            .ok_or_else(|| format!("`{text}`: expected NODE@S, e.g. {example}"))?;
+        let node = match node {
+            "sensor" => SilentNodes::Sensor,
+            "valve" => SilentNodes::Valve,
+            "all" => SilentNodes::All,
+            _ => {
+                return Err(format!(
+                    "`{text}`: the node `{node}` is none of sensor, valve, all"
+                ))
+            }
+        };
+        Ok((node, at))
+    }
+}
+
 /// The heartbeat of one node falls silent: `[faults.heartbeat_silence]`.
 /// Its other frames keep coming (a node whose heartbeat producer died, or
 /// a consumer that misses them).

@@ -48,19 +48,7 @@ impl std::str::FromStr for NodeReset {
 
     /// `NODE@S`: `valve@3.0`, `sensor@1`, `all@2.5`.
     fn from_str(text: &str) -> Result<Self, String> {
-        let (node, at) = text
-            .split_once('@')
-            .ok_or_else(|| format!("`{text}`: expected NODE@S, e.g. valve@3.0"))?;
-        let node = match node {
-            "sensor" => SilentNodes::Sensor,
-            "valve" => SilentNodes::Valve,
-            "all" => SilentNodes::All,
-            _ => {
-                return Err(format!(
-                    "`{text}`: the node `{node}` is none of sensor, valve, all"
-                ))
-            }
-        };
+        let (node, at) = SilentNodes::split_at_time(text, "valve@3.0")?;
         let at_s: f64 = at
             .parse()
             .ok()
