@@ -106,7 +106,10 @@ impl FrequencyResponse {
             Ok(self.point(libm::exp(x))?.gain - target)
         };
         let (mut lo, mut hi) = (libm::log(0.1), libm::log(100.0));
-        let (mut f_lo, mut f_hi) = (f(lo)?, f(hi)?);
+        // The residuals at the bracket's ends as computed (`r_*`), and as
+        // Illinois weights them for the next secant (`f_*`).
+        let (mut r_lo, mut r_hi) = (f(lo)?, f(hi)?);
+        let (mut f_lo, mut f_hi) = (r_lo, r_hi);
         let mut last_side = 0i8;
         for _ in 0..100 {
             let x = hi - f_hi * (hi - lo) / (f_hi - f_lo);
@@ -119,14 +122,14 @@ impl FrequencyResponse {
             }
             if (fx > 0.0) == (f_lo > 0.0) {
                 lo = x;
-                f_lo = fx;
+                (r_lo, f_lo) = (fx, fx);
                 if last_side == -1 {
                     f_hi *= 0.5;
                 }
                 last_side = -1;
             } else {
                 hi = x;
-                f_hi = fx;
+                (r_hi, f_hi) = (fx, fx);
                 if last_side == 1 {
                     f_lo *= 0.5;
                 }
@@ -134,7 +137,7 @@ impl FrequencyResponse {
             }
         }
         // The end of the bracket with the smaller residual.
-        let x = if libm::fabs(f(lo)?) <= libm::fabs(f(hi)?) {
+        let x = if libm::fabs(r_lo) <= libm::fabs(r_hi) {
             lo
         } else {
             hi
