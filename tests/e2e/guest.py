@@ -162,6 +162,36 @@ class Scenario:
             if not self.wait_frame(bus, lambda m: m.data[:1] == bytes([STATE_ACTIVE]), timeout_s):
                 self.ev("servod not active")
 
+    def reconfigured_then_reset(self, fault_timeout_s, reset=None):
+        """A node reset while servod runs: with the NMT and controller_status
+        frames watched (`reset(bus)` first, when the test resets the node
+        itself), until servod faults and starts the valve again after
+        re-configuring it; then, after 0.6 s still in fault, the operator's
+        reset (SIGUSR2), active again, and SIGTERM."""
+        watch = [{"can_id": CTRL_STATUS, "can_mask": 0x7FF, "extended": False},
+                 {"can_id": NMT, "can_mask": 0x7FF, "extended": False}]
+        with can.Bus(channel="vcan0", interface="socketcan", can_filters=watch) as bus:
+            if reset is not None:
+                reset(bus)
+            fault = lambda m: m.arbitration_id == CTRL_STATUS and m.data[:1] == bytes([STATE_FAULT])
+            if self.wait_frame(bus, fault, fault_timeout_s):
+                self.ev("servod in fault")
+            else:
+                self.ev("servod did not fault")
+            start = bytes([NMT_START, VALVE])
+            if self.wait_frame(bus, lambda m: m.arbitration_id == NMT and bytes(m.data) == start, 10.0):
+                self.ev(f"NMT start node {VALVE:#04x} (re-configured)")
+            else:
+                self.ev("no NMT start after the reset")
+        # Re-configured, but no operator reset yet: the loop stays in fault.
+        time.sleep(0.6)
+        self.ev(f"SIGUSR2 wall={time.time():.6f}")
+        self.servod.send_signal(signal.SIGUSR2)
+        self.wait_active(timeout_s=10.0)
+        self.ev("active again")
+        time.sleep(0.6)
+        self.stop_servod()
+
     def wait_frame(self, bus, pred, timeout_s):
         """Until a frame on `bus` satisfies pred (False: timeout, or servod
         exited)."""
@@ -336,27 +366,10 @@ def sc_node_reset(s):
     # fault until the operator's reset (SIGUSR2); only then go active.
     with s.bus("--record", s.path("sim.csv")):
         s.active_servod(0.5, "--reference", "hold")
-        watch = [{"can_id": CTRL_STATUS, "can_mask": 0x7FF, "extended": False},
-                 {"can_id": NMT, "can_mask": 0x7FF, "extended": False}]
-        with can.Bus(channel="vcan0", interface="socketcan", can_filters=watch) as bus:
+        def reset(bus):
             bus.send(std(NMT, [NMT_RESET_NODE, VALVE]))
             s.ev(f"NMT reset node {VALVE:#04x} wall={time.time():.6f}")
-            if s.wait_frame(bus, lambda m: m.arbitration_id == CTRL_STATUS and m.data[:1] == bytes([STATE_FAULT]), 5.0):
-                s.ev("servod in fault")
-            else:
-                s.ev("servod did not fault")
-            if s.wait_frame(bus, lambda m: m.arbitration_id == NMT and bytes(m.data) == bytes([NMT_START, VALVE]), 10.0):
-                s.ev(f"NMT start node {VALVE:#04x} (re-configured)")
-            else:
-                s.ev("no NMT start after the reset")
-        # Re-configured, but no operator reset yet: the loop stays in fault.
-        time.sleep(0.6)
-        s.ev(f"SIGUSR2 wall={time.time():.6f}")
-        s.servod.send_signal(signal.SIGUSR2)
-        s.wait_active(timeout_s=10.0)
-        s.ev("active again")
-        time.sleep(0.6)
-        s.stop_servod()
+        s.reconfigured_then_reset(5.0, reset)
 
 
 def sc_replay(s):

@@ -137,30 +137,10 @@ def register(g):
             s.wait_servod()
 
     def sc_valve_reset(s):
-        nmt, valve = g["NMT"], g["VALVE"]
         with s.bus("--node-reset", "valve@3.0", "--record", s.path("sim.csv")):
             s.active_servod(0.0, "--reference", "hold")
             s.ev(f"active wall={time.time():.6f}")
-            watch = [{"can_id": ctrl_status, "can_mask": 0x7FF, "extended": False},
-                     {"can_id": nmt, "can_mask": 0x7FF, "extended": False}]
-            with can.Bus(channel="vcan0", interface="socketcan", can_filters=watch) as bus:
-                if s.wait_frame(bus, lambda m: m.arbitration_id == ctrl_status and m.data[:1] == bytes([STATE_FAULT]), 20.0):
-                    s.ev("servod in fault")
-                else:
-                    s.ev("servod did not fault")
-                start = bytes([g["NMT_START"], valve])
-                if s.wait_frame(bus, lambda m: m.arbitration_id == nmt and bytes(m.data) == start, 10.0):
-                    s.ev(f"NMT start node {valve:#04x} (re-configured)")
-                else:
-                    s.ev("no NMT start after the reset")
-            # Re-configured, but no operator reset yet: the loop stays in fault.
-            time.sleep(0.6)
-            s.ev(f"SIGUSR2 wall={time.time():.6f}")
-            s.servod.send_signal(signal.SIGUSR2)
-            s.wait_active(timeout_s=10.0)
-            s.ev("active again")
-            time.sleep(0.6)
-            s.stop_servod()
+            s.reconfigured_then_reset(20.0)
 
     def start_servod_with(s, cfg, *opts):
         s.servod = subprocess.Popen(
