@@ -26,23 +26,7 @@ struct Run {
 
 impl Run {
     fn start() -> Run {
-        let dir = tempfile::tempdir().unwrap();
-        let config = common::tolerant_config(dir.path());
-        let socket = dir.path().join("control.sock");
-        let child = servod()
-            .args(["run", "--loopback", "--config"])
-            .arg(&config)
-            .arg("--control-socket")
-            .arg(&socket)
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .unwrap();
-        let start = Instant::now();
-        while !socket.exists() {
-            assert!(start.elapsed() < PATIENCE, "no socket");
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        let (child, socket, dir) = common::loopback_with_socket(&[]);
         Run {
             child,
             socket,

@@ -10,7 +10,7 @@
 mod common;
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Output};
 use std::time::{Duration, Instant};
 
 const PATIENCE: Duration = Duration::from_secs(60);
@@ -28,29 +28,7 @@ struct Run {
 
 impl Run {
     fn start() -> Run {
-        let dir = tempfile::tempdir().unwrap();
-        let config = common::tolerant_config(dir.path());
-        let socket = dir.path().join("control.sock");
-        let child = Command::new(servod_bin())
-            .args([
-                "run",
-                "--loopback",
-                "--reference",
-                "sine:0.002:1",
-                "--config",
-            ])
-            .arg(&config)
-            .arg("--control-socket")
-            .arg(&socket)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let start = Instant::now();
-        while !socket.exists() {
-            assert!(start.elapsed() < PATIENCE, "no socket");
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        let (child, socket, dir) = common::loopback_with_socket(&["--reference", "sine:0.002:1"]);
         Run {
             child,
             socket,

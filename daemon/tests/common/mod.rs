@@ -86,3 +86,35 @@ pub fn tolerant_config(dir: &std::path::Path) -> std::path::PathBuf {
     .expect("a servod.toml in the test's directory");
     config
 }
+
+/// `servod run --loopback` with [`tolerant_config`], `extra` arguments and
+/// a control socket, returned once the socket file exists (within a
+/// minute, however loaded the machine): the child, the socket, and the
+/// directory that holds both.
+pub fn loopback_with_socket(
+    extra: &[&str],
+) -> (std::process::Child, std::path::PathBuf, tempfile::TempDir) {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let config = tolerant_config(dir.path());
+    let socket = dir.path().join("control.sock");
+    let child = std::process::Command::new(assert_cmd::cargo::cargo_bin("servod"))
+        .args(["run", "--loopback"])
+        .args(extra)
+        .arg("--config")
+        .arg(&config)
+        .arg("--control-socket")
+        .arg(&socket)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("servod runs");
+    let start = std::time::Instant::now();
+    while !socket.exists() {
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(60),
+            "no socket"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    (child, socket, dir)
+}
