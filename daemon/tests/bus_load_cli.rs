@@ -91,3 +91,56 @@ fn huge_values_print_in_scientific_notation() {
     assert!(err.contains("got 1e300"), "{err}");
     assert!(longest_digit_run(&err) < 20, "{err}");
 }
+
+#[test]
+fn fd_at_one_and_five_mbit_allows_two_khz() {
+    // 0.7 · 1 Mbit/s / (160 + 595/5 bit times) = 2508.96 Hz.
+    let out = stdout_of(&words(
+        "analyze bus-load --fd --data-bitrate 5000000 --loop-hz 2000",
+    ));
+    assert_eq!(at_most_hz(&out), "2508", "{out}");
+    assert!(out.contains("valve_feedback_fd"), "{out}");
+    assert!(out.contains("279.0 µs = 55.8 % of the bus"), "{out}");
+    assert!(!out.contains("OVER THE LIMIT"), "{out}");
+    let v = json(&words(
+        "analyze bus-load --fd --data-bitrate 5e6 --loop-hz 2000 --json",
+    ));
+    assert_eq!(v["fd"], true);
+    assert_eq!(v["max_loop_hz"], 2508.0);
+    assert_eq!(v["bits_per_cycle"], 160);
+    assert_eq!(v["data_bits_per_cycle"], 595);
+    let feedback = &v["frames"][2];
+    assert_eq!(feedback["name"], "valve_feedback_fd");
+    assert_eq!(feedback["data_bytes"], 16);
+    assert_eq!(feedback["worst_case_bits"], 32);
+    assert_eq!(feedback["worst_case_data_bits"], 195);
+    // The classic cycle at 2 kHz is over the limit.
+    let out = stdout_of(&words("analyze bus-load --loop-hz 2000"));
+    assert!(out.contains("OVER THE LIMIT"), "{out}");
+}
+
+#[test]
+fn fd_options_are_checked() {
+    let err = servod()
+        .args(["analyze", "bus-load", "--data-bitrate", "2000000"])
+        .assert()
+        .failure()
+        .get_output()
+        .stderr
+        .clone();
+    assert!(String::from_utf8_lossy(&err).contains("--fd"));
+    let err = servod()
+        .args(["analyze", "bus-load", "--fd", "--data-bitrate", "500000"])
+        .assert()
+        .failure()
+        .get_output()
+        .stderr
+        .clone();
+    let err = String::from_utf8_lossy(&err);
+    assert!(
+        err.contains(
+            "data bit rate must be a finite number at least the nominal 1e6 bit/s, got 500000"
+        ),
+        "{err}"
+    );
+}

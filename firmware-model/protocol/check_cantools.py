@@ -6,12 +6,14 @@ Usage: check_cantools.py SERVO_DBC FRAMES_JSON
 FRAMES_JSON is a list of objects written by
 firmware-model/tests/protocol_cantools.rs:
 
-    {"message": "valve_command", "id": 528, "data": "0700d430000001",
+    {"message": "valve_command", "id": 528, "fd": false, "data": "0700d430000001",
      "signals": {"control_word": 7, "current_setpoint": 0.0125, ...}}
 
 For every frame this checks, with the DBC loaded by cantools (strict):
 
 * the id resolves to the named message and the length matches;
+* cantools reads the message as CAN FD (the DBC's VFrameFormat) exactly
+  when the Rust layout is an FD one (`"fd": true`);
 * cantools decodes exactly the expected signals, each within half a raw
   count (one LSB after scaling) of the value the Rust side put in;
 * cantools re-encodes its decoded values to the very bytes Rust emitted.
@@ -52,6 +54,9 @@ def main(argv):
             continue
         if msg.name != fr["message"]:
             failures.append(f"{where}: cantools calls it {msg.name}")
+            continue
+        if msg.is_fd != fr["fd"]:
+            failures.append(f"{where}: cantools is_fd {msg.is_fd}, Rust layout fd {fr['fd']}")
             continue
         if msg.length != len(data):
             failures.append(f"{where}: DBC length {msg.length}, frame has {len(data)}")

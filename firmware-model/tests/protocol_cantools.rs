@@ -64,7 +64,7 @@ impl Rng {
 
 /// A frame emitted by the codec, its DBC message name and the SI value of
 /// each signal that the raw counts put in the payload say.
-type Sample = (Frame, String, Vec<(&'static str, f64)>);
+type Sample = (Frame, String, bool, Vec<(&'static str, f64)>);
 
 /// For every message (`visit_messages`): payloads of random in-range raw
 /// counts that the codec accepts, decoded into the typed message and emitted
@@ -82,7 +82,7 @@ impl MessageVisitor for Samples {
         let mut accepted = 0;
         for _ in 0..self.rounds {
             let raws: Vec<i64> = layout.signals.iter().map(|s| self.rng.raw(s)).collect();
-            let mut data = [0u8; 8];
+            let mut data = [0u8; MAX_DATA_LEN];
             for (s, r) in layout.signals.iter().zip(&raws) {
                 s.insert_raw(*r, &mut data);
             }
@@ -106,7 +106,9 @@ impl MessageVisitor for Samples {
                 .zip(&raws)
                 .map(|(s, r)| (s.name, s.physical(*r)))
                 .collect();
-            self.out.push((frame, name, signals));
+            assert_eq!(frame.len(), layout.len, "{}", layout.name);
+            let fd = layout.format == FrameFormat::Fd;
+            self.out.push((frame, name, fd, signals));
         }
         assert!(
             accepted >= self.rounds / 10,
@@ -126,16 +128,18 @@ fn write_frames(path: &Path, rounds: usize) -> usize {
     visit_messages(&mut samples);
     let mut json = String::from("[\n");
     let mut n = 0;
-    for (frame, name, signals) in samples.out {
+    let mut fd_frames = 0;
+    for (frame, name, fd, signals) in samples.out {
         let hex: String = frame.data().iter().map(|b| format!("{b:02x}")).collect();
         if n > 0 {
             json.push_str(",\n");
         }
         let _ = write!(
             json,
-            "  {{\"message\": \"{name}\", \"id\": {}, \"data\": \"{hex}\", \"signals\": {{",
+            "  {{\"message\": \"{name}\", \"id\": {}, \"fd\": {fd}, \"data\": \"{hex}\", \"signals\": {{",
             frame.id()
         );
+        fd_frames += usize::from(fd);
         for (k, (s, v)) in signals.iter().enumerate() {
             assert!(v.is_finite());
             let sep = if k > 0 { ", " } else { "" };
@@ -146,6 +150,7 @@ fn write_frames(path: &Path, rounds: usize) -> usize {
         n += 1;
     }
     json.push_str("\n]\n");
+    assert!(fd_frames > 0, "no FD frame among the samples");
     std::fs::write(path, json).expect("write frames json");
     n
 }
@@ -171,6 +176,8 @@ fn cantools_dump_loads_the_dbc() {
         "valve_status",
         "actuator_position",
         "valve_pressures",
+        "valve_command_fd",
+        "valve_feedback_fd",
     ] {
         assert!(
             text.contains(&format!("Name:           {m}")),

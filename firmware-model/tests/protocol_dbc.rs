@@ -21,7 +21,8 @@ use can_dbc::{
 use firmware_model::protocol::bus_load::BusLoadParams;
 use firmware_model::protocol::layout::{self, CobId, Sender};
 use firmware_model::protocol::{
-    Codec, ControllerState, EmcyCode, MessageLayout, NmtState, NodeIds, NodeRole,
+    is_valid_len, Codec, ControllerState, EmcyCode, FrameFormat, MessageLayout, NmtState, NodeIds,
+    NodeRole,
 };
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
@@ -107,7 +108,23 @@ fn dbc_matches_layout_table() {
         assert_eq!(found_node, *node, "{name}: codec node");
 
         assert_eq!(msg.signals().len(), m.signals.len(), "{name}: signal count");
-        let mut bits = 0u64;
+        // The frame format: VFrameFormat 14 (StandardCAN_FD) exactly for the
+        // FD messages, the default (StandardCAN) for the others.
+        let format = message_attr(&dbc, "VFrameFormat", id);
+        match m.format {
+            FrameFormat::Fd => assert_eq!(format, Some(14.0), "{name}: VFrameFormat"),
+            FrameFormat::Classic => assert_eq!(format, None, "{name}: VFrameFormat"),
+        }
+        assert!(
+            is_valid_len(usize::from(m.len)),
+            "{name}: {} bytes is no frame length",
+            m.len
+        );
+        assert!(
+            m.len <= 8 || m.format == FrameFormat::Fd,
+            "{name}: only FD messages are longer than 8 bytes"
+        );
+        let mut bits = 0u128;
         for (sig, s) in msg.signals().iter().zip(m.signals) {
             let what = format!("{name}.{}", s.name);
             assert_eq!(sig.name(), s.name, "{what}: name / order");
@@ -162,11 +179,7 @@ fn dbc_matches_layout_table() {
             );
             assert!(s.raw_min <= s.raw_max, "{what}");
             // Signals lie inside the frame and do not overlap.
-            let field = if s.size == 64 {
-                u64::MAX
-            } else {
-                ((1u64 << s.size) - 1) << s.start_bit
-            };
+            let field = ((1u128 << s.size) - 1) << s.start_bit;
             assert!(
                 u32::from(s.start_bit) + u32::from(s.size) <= u32::from(m.len) * 8,
                 "{what}"
@@ -275,6 +288,22 @@ fn node_id_attr(dbc: &Dbc, node: &str) -> Option<f64> {
 }
 
 #[test]
+fn frame_format_is_vectors_enum_with_classic_as_default() {
+    let text = dbc_text();
+    // The definition as Vector and cantools write it: index 14 is
+    // StandardCAN_FD, the default StandardCAN.
+    let definition = "BA_DEF_ BO_  \"VFrameFormat\" ENUM  \"StandardCAN\",\"ExtendedCAN\",\"reserved\",\"J1939PG\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"StandardCAN_FD\",\"ExtendedCAN_FD\";";
+    assert!(text.contains(definition), "VFrameFormat definition");
+    assert!(text.contains("BA_DEF_DEF_  \"VFrameFormat\" \"StandardCAN\";"));
+    let fd: Vec<&str> = layout::MESSAGES
+        .iter()
+        .filter(|m| m.format == FrameFormat::Fd)
+        .map(|m| m.name)
+        .collect();
+    assert_eq!(fd, ["valve_command_fd", "valve_feedback_fd"]);
+}
+
+#[test]
 fn default_node_ids_and_cycle_times() {
     let dbc = load();
     for role in NodeRole::ALL {
@@ -304,6 +333,8 @@ fn default_node_ids_and_cycle_times() {
         &layout::valve_status::MESSAGE,
         &layout::actuator_position::MESSAGE,
         &layout::valve_pressures::MESSAGE,
+        &layout::valve_command_fd::MESSAGE,
+        &layout::valve_feedback_fd::MESSAGE,
     ] {
         let node = match m.cob_id {
             CobId::Node { node, .. } => node,
@@ -390,12 +421,15 @@ fn generated_tables(dbc: &Dbc) -> String {
                 }
             })
             .collect();
+        let bytes = match message_attr(dbc, "VFrameFormat", id) {
+            Some(14.0) => format!("{} (FD)", m.size()),
+            _ => m.size().to_string(),
+        };
         let _ = writeln!(
             out,
-            "| 0x{id:03X} | `{}` | {sender} | {} | {period} | {} | {} | {} |",
+            "| 0x{id:03X} | `{}` | {sender} | {} | {period} | {bytes} | {} | {} |",
             m.name(),
             receivers.join(", "),
-            m.size(),
             signals.join(", "),
             message_comment(dbc, m.id()),
         );

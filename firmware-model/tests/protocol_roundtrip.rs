@@ -28,8 +28,8 @@ fn raw(s: &SignalLayout) -> BoxedStrategy<i64> {
 }
 
 /// The payload with each signal of `layout` set to its raw count.
-fn payload(layout: &MessageLayout, raws: &[i64]) -> [u8; 8] {
-    let mut d = [0u8; 8];
+fn payload(layout: &MessageLayout, raws: &[i64]) -> Payload {
+    let mut d = [0u8; MAX_DATA_LEN];
     for (s, r) in layout.signals.iter().zip(raws) {
         s.insert_raw(*r, &mut d);
     }
@@ -82,7 +82,7 @@ impl MessageVisitor for RoundTrip {
                     Err(e) => return Err(TestCaseError::fail(format!("{e}"))),
                 };
                 accepted.set(accepted.get() + 1);
-                let mut again = [0u8; 8];
+                let mut again = [0u8; MAX_DATA_LEN];
                 prop_assert!(m.encode(&mut again).is_ok());
                 prop_assert_eq!(again, data, "re-encoded payload");
                 let codec = Codec::new(nodes);

@@ -11,7 +11,7 @@
 
 pub use super::message::{
     actuator_position, controller_status, emcy, heartbeat, position_setpoint, sync, valve_command,
-    valve_pressures, valve_status,
+    valve_command_fd, valve_feedback_fd, valve_pressures, valve_status,
 };
 use super::{EmitError, NodeIds, NodeRole, ParseError};
 
@@ -99,11 +99,28 @@ impl SignalLayout {
         }
     }
 
-    /// The raw bits of this signal in `data`, sign-extended when signed; no
-    /// range check.
-    pub fn extract_raw(&self, data: &[u8; 8]) -> i64 {
-        let word = u64::from_le_bytes(*data);
-        let bits = (word >> self.start_bit) & self.mask();
+    /// The byte of `data` that holds this signal's lowest bit.
+    const fn first_byte(&self) -> usize {
+        (self.start_bit / 8) as usize
+    }
+
+    /// The 16 bytes of `data` from [`SignalLayout::first_byte`] on (zero
+    /// past the end) as one little-endian word: every signal of up to 64
+    /// bits lies inside it, whatever its bit offset.
+    fn window<const N: usize>(&self, data: &[u8; N]) -> u128 {
+        let first = self.first_byte();
+        let mut w = [0u8; 16];
+        if first < N {
+            let end = if first + 16 < N { first + 16 } else { N };
+            w[..end - first].copy_from_slice(&data[first..end]);
+        }
+        u128::from_le_bytes(w)
+    }
+
+    /// The raw bits of this signal in `data` (a classic frame's 8 bytes or
+    /// an FD payload), sign-extended when signed; no range check.
+    pub fn extract_raw<const N: usize>(&self, data: &[u8; N]) -> i64 {
+        let bits = ((self.window(data) >> (self.start_bit % 8)) as u64) & self.mask();
         if self.signed && self.size < 64 && bits & (1u64 << (self.size - 1)) != 0 {
             // Sign extension: set every bit above the field.
             (bits | !self.mask()) as i64
@@ -113,17 +130,27 @@ impl SignalLayout {
     }
 
     /// Writes `raw` (two's complement, truncated to the field) into `data`;
-    /// no range check.
-    pub fn insert_raw(&self, raw: i64, data: &mut [u8; 8]) {
-        let mut word = u64::from_le_bytes(*data);
-        let mask = self.mask() << self.start_bit;
-        word = (word & !mask) | (((raw as u64) << self.start_bit) & mask);
-        *data = word.to_le_bytes();
+    /// no range check. Bits of the field past the end of `data` are
+    /// dropped.
+    pub fn insert_raw<const N: usize>(&self, raw: i64, data: &mut [u8; N]) {
+        let shift = self.start_bit % 8;
+        let mask = u128::from(self.mask()) << shift;
+        let word = (self.window(data) & !mask) | ((u128::from(raw as u64) << shift) & mask);
+        let bytes = word.to_le_bytes();
+        let first = self.first_byte();
+        if first < N {
+            let end = if first + 16 < N { first + 16 } else { N };
+            data[first..end].copy_from_slice(&bytes[..end - first]);
+        }
     }
 
     /// The raw value of this signal in `data`, checked against
     /// `raw_min..=raw_max`.
-    pub fn decode_raw(&self, message: &'static str, data: &[u8; 8]) -> Result<i64, ParseError> {
+    pub fn decode_raw<const N: usize>(
+        &self,
+        message: &'static str,
+        data: &[u8; N],
+    ) -> Result<i64, ParseError> {
         let raw = self.extract_raw(data);
         if raw < self.raw_min || raw > self.raw_max {
             return Err(ParseError::OutOfRange {
@@ -136,7 +163,11 @@ impl SignalLayout {
     }
 
     /// The physical (SI) value of this signal in `data`, range-checked.
-    pub fn decode(&self, message: &'static str, data: &[u8; 8]) -> Result<f64, ParseError> {
+    pub fn decode<const N: usize>(
+        &self,
+        message: &'static str,
+        data: &[u8; N],
+    ) -> Result<f64, ParseError> {
         let raw = self.decode_raw(message, data)?;
         Ok(self.physical(raw))
     }
@@ -163,11 +194,11 @@ impl SignalLayout {
     }
 
     /// Writes the physical `value` into `data`.
-    pub fn encode(
+    pub fn encode<const N: usize>(
         &self,
         message: &'static str,
         value: f64,
-        data: &mut [u8; 8],
+        data: &mut [u8; N],
     ) -> Result<(), EmitError> {
         let raw = self.raw_from_physical(message, value)?;
         self.insert_raw(raw, data);
@@ -176,11 +207,11 @@ impl SignalLayout {
 
     /// Writes the raw count `raw` into `data`, checked against
     /// `raw_min..=raw_max`.
-    pub fn encode_raw(
+    pub fn encode_raw<const N: usize>(
         &self,
         message: &'static str,
         raw: i64,
-        data: &mut [u8; 8],
+        data: &mut [u8; N],
     ) -> Result<(), EmitError> {
         if raw < self.raw_min || raw > self.raw_max {
             return Err(EmitError::OutOfRange {
@@ -247,6 +278,26 @@ pub enum MessageKind {
     Heartbeat,
     /// CiA 301 EMCY (every node).
     Emcy,
+    /// Valve RPDO3, CAN FD only: the command with its dither.
+    ValveCommandFd,
+    /// Valve TPDO3, CAN FD only: status, spool and the three pressures.
+    ValveFeedbackFd,
+}
+
+/// The frame format a message is defined in: the DBC's `VFrameFormat`
+/// (`StandardCAN` or `StandardCAN_FD`).
+///
+/// A [`FrameFormat::Classic`] message fits a classic frame; on a bus run in
+/// FD mode (`can.fd = true`) it goes out with the same id and bytes in the
+/// FD format, with bit-rate switching. A [`FrameFormat::Fd`] message exists
+/// only in FD mode: it is longer than 8 bytes, or it takes the place of
+/// classic messages that FD mode does not send.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameFormat {
+    /// Classic CAN (`VFrameFormat` 0, `StandardCAN`, the DBC default).
+    Classic,
+    /// CAN FD (`VFrameFormat` 14, `StandardCAN_FD`).
+    Fd,
 }
 
 /// One message: its id rule, sender, data length and signals.
@@ -261,8 +312,11 @@ pub struct MessageLayout {
     pub cob_id: CobId,
     /// Who sends it.
     pub sender: Sender,
-    /// Data length code: the exact number of data bytes.
+    /// The exact number of data bytes: 0..=8, or for an FD message one of
+    /// the FD lengths (12, 16, …, 64), padding included.
     pub len: u8,
+    /// The frame format the message is defined in.
+    pub format: FrameFormat,
     /// The signals, in DBC order.
     pub signals: &'static [SignalLayout],
 }
@@ -309,6 +363,10 @@ pub mod function_code {
     pub const TPDO2: u16 = 0x280;
     /// Receive PDO 2.
     pub const RPDO2: u16 = 0x300;
+    /// Transmit PDO 3.
+    pub const TPDO3: u16 = 0x380;
+    /// Receive PDO 3.
+    pub const RPDO3: u16 = 0x400;
     /// NMT error control (heartbeat).
     pub const HEARTBEAT: u16 = 0x700;
 }
@@ -383,4 +441,6 @@ pub const MESSAGES: &[MessageLayout] = &[
     controller_status::MESSAGE,
     heartbeat::MESSAGE,
     emcy::MESSAGE,
+    valve_command_fd::MESSAGE,
+    valve_feedback_fd::MESSAGE,
 ];

@@ -1,5 +1,5 @@
 //! The servo CAN protocol: CANopen-style (CiA 301) framing over classic CAN
-//! with 11-bit ids, and a typed, allocation-free codec for it.
+//! or CAN FD with 11-bit ids, and a typed, allocation-free codec for it.
 //!
 //! # Source of truth
 //!
@@ -47,6 +47,18 @@
 //! | `valve_pressures` | 0x280 + valve (TPDO2) | valve, on SYNC |
 //! | `position_setpoint` | 0x300 + controller (RPDO2) | test automation |
 //! | `heartbeat_{node}` | 0x700 + node | each node |
+//! | `valve_feedback_fd` | 0x380 + valve (TPDO3) | valve, on SYNC (FD mode) |
+//! | `valve_command_fd` | 0x400 + valve (RPDO3) | controller, after SYNC (FD mode) |
+//!
+//! # Classic CAN and CAN FD
+//!
+//! Classic CAN is the default. In FD mode (`can.fd = true`) every frame goes
+//! out in the FD format with bit-rate switching; the valve answers a SYNC
+//! with `valve_feedback_fd` instead of `valve_status` and
+//! `valve_pressures`, and the controller commands it with
+//! `valve_command_fd` instead of `valve_command` ([`layout::FrameFormat`]).
+//! The other messages keep their ids and bytes. [`bus_load`] counts both
+//! formats.
 //!
 //! # One module per message
 //!
@@ -89,11 +101,12 @@ pub mod sequence;
 mod words;
 
 pub use error::{EmitError, ParseError};
-pub use frame::Frame;
-pub use layout::{MessageKind, MessageLayout, SignalLayout};
+pub use frame::{fd_padded_len, is_valid_len, Frame, Payload, FD_LENGTHS, MAX_DATA_LEN};
+pub use layout::{FrameFormat, MessageKind, MessageLayout, SignalLayout};
 pub use message::{
     visit_messages, ActuatorPosition, ControllerStatus, Emcy, Heartbeat, Message, MessageRepr,
-    MessageVisitor, PositionSetpoint, SyncObject, ValveCommand, ValvePressures, ValveStatus,
+    MessageVisitor, PositionSetpoint, SyncObject, ValveCommand, ValveCommandFd, ValveFeedbackFd,
+    ValvePressures, ValveStatus,
 };
 pub use node::{NodeIdError, NodeIds, NodeRole};
 pub use sequence::{classify, Freshness, FreshnessTracker, SyncCounter};
@@ -175,19 +188,19 @@ impl Codec {
     /// error type is the message's own (`Infallible` for [`SyncObject`]
     /// and [`Heartbeat`]).
     pub fn emit_repr<M: MessageRepr>(&self, message: &M) -> Result<Frame, M::EmitError> {
-        let mut d = [0u8; 8];
+        let mut d = [0u8; MAX_DATA_LEN];
         message.encode(&mut d)?;
         Ok(self.frame(M::LAYOUT, message.node(), d))
     }
 
     /// Puts any `message` into a frame with the configured node ids.
     pub fn emit(&self, message: &Message) -> Result<Frame, EmitError> {
-        let mut d = [0u8; 8];
+        let mut d = [0u8; MAX_DATA_LEN];
         message.encode(&mut d)?;
         Ok(self.frame(message.layout(), message.node(), d))
     }
 
-    fn frame(&self, m: &MessageLayout, node: NodeRole, data: [u8; 8]) -> Frame {
+    fn frame(&self, m: &MessageLayout, node: NodeRole, data: Payload) -> Frame {
         let id = m.id(&self.nodes, node);
         // NodeIds keeps every node id in 1..=127, and the largest function
         // code is 0x700, so every id is at most 0x77F and fits 11 bits.
@@ -242,15 +255,15 @@ mod tests {
                     assert_eq!(m.id(&nodes, node), id);
                 }
             }
-            // 7 single messages + 2 per-node messages × 3 nodes.
-            assert_eq!(seen, 13);
+            // 9 single messages + 2 per-node messages × 3 nodes.
+            assert_eq!(seen, 15);
         }
     }
 
     #[test]
     fn default_ids() {
         let c = Codec::new(NodeIds::DEFAULT);
-        let ids: [(u16, MessageKind); 13] = [
+        let ids: [(u16, MessageKind); 15] = [
             (0x080, MessageKind::Sync),
             (0x081, MessageKind::Emcy),
             (0x090, MessageKind::Emcy),
@@ -261,6 +274,8 @@ mod tests {
             (0x210, MessageKind::ValveCommand),
             (0x290, MessageKind::ValvePressures),
             (0x301, MessageKind::PositionSetpoint),
+            (0x390, MessageKind::ValveFeedbackFd),
+            (0x410, MessageKind::ValveCommandFd),
             (0x701, MessageKind::Heartbeat),
             (0x710, MessageKind::Heartbeat),
             (0x720, MessageKind::Heartbeat),

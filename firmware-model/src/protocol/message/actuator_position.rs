@@ -1,9 +1,9 @@
 //! `actuator_position` (TPDO1 of the sensor).
 
-use super::{MessageRepr, Reader, Writer};
+use super::{MessageRepr, Payload, Reader, Writer};
 use crate::protocol::layout::{
-    function_code, position_m, sync_counter, CobId, MessageKind, MessageLayout, Sender,
-    SignalLayout,
+    function_code, position_m, sync_counter, CobId, FrameFormat, MessageKind, MessageLayout,
+    Sender, SignalLayout,
 };
 use crate::protocol::{EmitError, NodeRole, ParseError, SyncCounter};
 
@@ -21,6 +21,7 @@ pub const MESSAGE: MessageLayout = MessageLayout {
     },
     sender: Sender::Node(NodeRole::Sensor),
     len: 5,
+    format: FrameFormat::Classic,
     signals: &[POSITION, SYNC_COUNTER],
 };
 
@@ -37,7 +38,7 @@ impl MessageRepr for ActuatorPosition {
     const LAYOUT: &'static MessageLayout = &MESSAGE;
     type EmitError = EmitError;
 
-    fn decode(_node: NodeRole, data: &[u8; 8]) -> Result<Self, ParseError> {
+    fn decode(_node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
         let r = Reader::new(&MESSAGE, data);
         Ok(ActuatorPosition {
             position_m: r.physical(&POSITION)?,
@@ -45,7 +46,7 @@ impl MessageRepr for ActuatorPosition {
         })
     }
 
-    fn encode(&self, data: &mut [u8; 8]) -> Result<(), EmitError> {
+    fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
         let mut w = Writer::new(&MESSAGE, data);
         w.physical(&POSITION, self.position_m)?;
         w.exact(&SYNC_COUNTER, u64::from(self.sync_counter.get()));

@@ -1,8 +1,9 @@
 //! `controller_status` (TPDO1 of the controller).
 
-use super::{MessageRepr, Reader, Writer};
+use super::{MessageRepr, Payload, Reader, Writer};
 use crate::protocol::layout::{
-    function_code, unsigned, ByteOrder, CobId, MessageKind, MessageLayout, Sender, SignalLayout,
+    function_code, unsigned, ByteOrder, CobId, FrameFormat, MessageKind, MessageLayout, Sender,
+    SignalLayout,
 };
 use crate::protocol::{ControllerState, EmcyCode, EmitError, NodeRole, ParseError};
 
@@ -48,6 +49,7 @@ pub const MESSAGE: MessageLayout = MessageLayout {
     },
     sender: Sender::Node(NodeRole::Controller),
     len: 8,
+    format: FrameFormat::Classic,
     signals: &[
         STATE,
         FAULT_CODE,
@@ -77,7 +79,7 @@ impl MessageRepr for ControllerStatus {
     const LAYOUT: &'static MessageLayout = &MESSAGE;
     type EmitError = EmitError;
 
-    fn decode(_node: NodeRole, data: &[u8; 8]) -> Result<Self, ParseError> {
+    fn decode(_node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
         let r = Reader::new(&MESSAGE, data);
         Ok(ControllerStatus {
             state: r.enumerated(&STATE, ControllerState::from_raw)?,
@@ -88,7 +90,7 @@ impl MessageRepr for ControllerStatus {
         })
     }
 
-    fn encode(&self, data: &mut [u8; 8]) -> Result<(), EmitError> {
+    fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
         let mut w = Writer::new(&MESSAGE, data);
         w.exact(&STATE, u64::from(self.state.raw()));
         w.exact(&FAULT_CODE, u64::from(self.fault_code.0));

@@ -1,8 +1,8 @@
 //! `emcy_{node}` (0x080 + node id), CiA 301 layout.
 
-use super::{MessageRepr, Reader, Writer};
+use super::{MessageRepr, Payload, Reader, Writer};
 use crate::protocol::layout::{
-    function_code, unsigned, CobId, MessageKind, MessageLayout, Sender, SignalLayout,
+    function_code, unsigned, CobId, FrameFormat, MessageKind, MessageLayout, Sender, SignalLayout,
 };
 use crate::protocol::{EmcyCode, EmitError, ErrorRegister, NodeRole, ParseError};
 
@@ -21,6 +21,7 @@ pub const MESSAGE: MessageLayout = MessageLayout {
     },
     sender: Sender::AddressedNode,
     len: 8,
+    format: FrameFormat::Classic,
     signals: &[ERROR_CODE, ERROR_REGISTER, VENDOR_DATA],
 };
 
@@ -45,7 +46,7 @@ impl MessageRepr for Emcy {
         self.node
     }
 
-    fn decode(node: NodeRole, data: &[u8; 8]) -> Result<Self, ParseError> {
+    fn decode(node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
         let r = Reader::new(&MESSAGE, data);
         let error_code = EmcyCode(r.unsigned(&ERROR_CODE)?);
         let error_register =
@@ -59,7 +60,7 @@ impl MessageRepr for Emcy {
         })
     }
 
-    fn encode(&self, data: &mut [u8; 8]) -> Result<(), EmitError> {
+    fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
         let mut w = Writer::new(&MESSAGE, data);
         w.exact(&ERROR_CODE, u64::from(self.error_code.0));
         w.word(

@@ -1,8 +1,8 @@
 //! `heartbeat_{node}` (0x700 + node id).
 
-use super::{MessageRepr, Reader, Writer};
+use super::{MessageRepr, Payload, Reader, Writer};
 use crate::protocol::layout::{
-    function_code, unsigned, CobId, MessageKind, MessageLayout, Sender, SignalLayout,
+    function_code, unsigned, CobId, FrameFormat, MessageKind, MessageLayout, Sender, SignalLayout,
 };
 use crate::protocol::{NmtState, NodeRole, ParseError};
 
@@ -17,6 +17,7 @@ pub const MESSAGE: MessageLayout = MessageLayout {
     },
     sender: Sender::AddressedNode,
     len: 1,
+    format: FrameFormat::Classic,
     signals: &[NMT_STATE],
 };
 
@@ -37,7 +38,7 @@ impl MessageRepr for Heartbeat {
         self.node
     }
 
-    fn decode(node: NodeRole, data: &[u8; 8]) -> Result<Self, ParseError> {
+    fn decode(node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
         let r = Reader::new(&MESSAGE, data);
         Ok(Heartbeat {
             node,
@@ -45,7 +46,7 @@ impl MessageRepr for Heartbeat {
         })
     }
 
-    fn encode(&self, data: &mut [u8; 8]) -> Result<(), Self::EmitError> {
+    fn encode(&self, data: &mut Payload) -> Result<(), Self::EmitError> {
         Writer::new(&MESSAGE, data).exact(&NMT_STATE, u64::from(self.state.raw()));
         Ok(())
     }

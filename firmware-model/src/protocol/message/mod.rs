@@ -17,6 +17,8 @@ pub mod heartbeat;
 pub mod position_setpoint;
 pub mod sync;
 pub mod valve_command;
+pub mod valve_command_fd;
+pub mod valve_feedback_fd;
 pub mod valve_pressures;
 pub mod valve_status;
 
@@ -27,9 +29,12 @@ pub use heartbeat::Heartbeat;
 pub use position_setpoint::PositionSetpoint;
 pub use sync::SyncObject;
 pub use valve_command::ValveCommand;
+pub use valve_command_fd::ValveCommandFd;
+pub use valve_feedback_fd::ValveFeedbackFd;
 pub use valve_pressures::ValvePressures;
 pub use valve_status::ValveStatus;
 
+use super::frame::{Payload, MAX_DATA_LEN};
 use super::layout::{MessageKind, MessageLayout, SignalLayout};
 use super::{EmitError, NodeRole, ParseError, SyncCounter};
 
@@ -57,12 +62,12 @@ pub trait MessageRepr: Copy + core::fmt::Debug + PartialEq + Into<Message> {
     }
 
     /// Decodes the payload received on the id of `node`: exactly
-    /// `LAYOUT.len` data bytes, zero-padded to 8.
-    fn decode(node: NodeRole, data: &[u8; 8]) -> Result<Self, ParseError>;
+    /// `LAYOUT.len` data bytes, zero-padded to [`MAX_DATA_LEN`].
+    fn decode(node: NodeRole, data: &Payload) -> Result<Self, ParseError>;
 
     /// Encodes into `data` (all zero on entry); bytes past `LAYOUT.len`
     /// stay zero.
-    fn encode(&self, data: &mut [u8; 8]) -> Result<(), Self::EmitError>;
+    fn encode(&self, data: &mut Payload) -> Result<(), Self::EmitError>;
 
     /// Decodes `data` of any length received on the id of `node`: a length
     /// other than `LAYOUT.len` is [`ParseError::WrongLength`].
@@ -76,7 +81,7 @@ pub trait MessageRepr: Copy + core::fmt::Debug + PartialEq + Into<Message> {
         }
         // The layout's constant length (checked equal above): a copy of a
         // known size, without a call to memcpy.
-        let mut d = [0u8; 8];
+        let mut d = [0u8; MAX_DATA_LEN];
         d[..usize::from(Self::LAYOUT.len)].copy_from_slice(data);
         Self::decode(node, &d)
     }
@@ -151,11 +156,11 @@ pub(crate) fn saturate(s: &SignalLayout, value: f64) -> f64 {
 /// Reads the signals of one received payload; errors name the message.
 struct Reader<'a> {
     message: &'static str,
-    data: &'a [u8; 8],
+    data: &'a Payload,
 }
 
 impl<'a> Reader<'a> {
-    fn new(layout: &MessageLayout, data: &'a [u8; 8]) -> Self {
+    fn new(layout: &MessageLayout, data: &'a Payload) -> Self {
         Reader {
             message: layout.name,
             data,
@@ -223,11 +228,11 @@ impl<'a> Reader<'a> {
 /// Writes the signals of one payload; errors name the message and signal.
 struct Writer<'a> {
     message: &'static str,
-    data: &'a mut [u8; 8],
+    data: &'a mut Payload,
 }
 
 impl<'a> Writer<'a> {
-    fn new(layout: &MessageLayout, data: &'a mut [u8; 8]) -> Self {
+    fn new(layout: &MessageLayout, data: &'a mut Payload) -> Self {
         Writer {
             message: layout.name,
             data,
@@ -325,7 +330,7 @@ macro_rules! messages {
             }
 
             /// Encodes into `data` (all zero on entry).
-            pub(crate) fn encode(&self, data: &mut [u8; 8]) -> Result<(), EmitError> {
+            pub(crate) fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
                 match self {
                     $(Message::$kind(m) => m.encode(data).map_err(Into::into),)*
                 }
@@ -359,6 +364,10 @@ messages! {
     Heartbeat(Heartbeat),
     /// EMCY of any node.
     Emcy(Emcy),
+    /// Valve RPDO3 (CAN FD).
+    ValveCommandFd(ValveCommandFd),
+    /// Valve TPDO3 (CAN FD).
+    ValveFeedbackFd(ValveFeedbackFd),
 }
 
 #[cfg(test)]
@@ -427,7 +436,7 @@ mod tests {
                 let (lo, hi) = (s.physical(s.raw_min), s.physical(s.raw_max));
                 let span = hi - lo;
                 let mut check = |value: f64| {
-                    let (mut a, mut b) = ([0u8; 8], [0u8; 8]);
+                    let (mut a, mut b) = ([0u8; MAX_DATA_LEN], [0u8; MAX_DATA_LEN]);
                     let ours = Writer::new(M::LAYOUT, &mut a).physical(s, value);
                     let theirs = s.encode(name, value, &mut b);
                     assert_eq!(ours, theirs, "{name}.{} {value:e}", s.name);

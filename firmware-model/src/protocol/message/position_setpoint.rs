@@ -1,8 +1,8 @@
 //! `position_setpoint` (RPDO2 of the controller).
 
-use super::{MessageRepr, Reader, Writer};
+use super::{MessageRepr, Payload, Reader, Writer};
 use crate::protocol::layout::{
-    function_code, position_m, CobId, MessageKind, MessageLayout, Sender, SignalLayout,
+    function_code, position_m, CobId, FrameFormat, MessageKind, MessageLayout, Sender, SignalLayout,
 };
 use crate::protocol::{EmitError, NodeRole, ParseError};
 
@@ -18,6 +18,7 @@ pub const MESSAGE: MessageLayout = MessageLayout {
     },
     sender: Sender::TestAutomation,
     len: 4,
+    format: FrameFormat::Classic,
     signals: &[POSITION],
 };
 
@@ -32,14 +33,14 @@ impl MessageRepr for PositionSetpoint {
     const LAYOUT: &'static MessageLayout = &MESSAGE;
     type EmitError = EmitError;
 
-    fn decode(_node: NodeRole, data: &[u8; 8]) -> Result<Self, ParseError> {
+    fn decode(_node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
         let r = Reader::new(&MESSAGE, data);
         Ok(PositionSetpoint {
             position_m: r.physical(&POSITION)?,
         })
     }
 
-    fn encode(&self, data: &mut [u8; 8]) -> Result<(), EmitError> {
+    fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
         Writer::new(&MESSAGE, data).physical(&POSITION, self.position_m)
     }
 }

@@ -1,8 +1,9 @@
 //! `sync` (0x080): the SYNC counter.
 
-use super::{MessageRepr, Reader, Writer};
+use super::{MessageRepr, Payload, Reader, Writer};
 use crate::protocol::layout::{
-    function_code, sync_counter, CobId, MessageKind, MessageLayout, Sender, SignalLayout,
+    function_code, sync_counter, CobId, FrameFormat, MessageKind, MessageLayout, Sender,
+    SignalLayout,
 };
 use crate::protocol::{NodeRole, ParseError, SyncCounter};
 
@@ -15,6 +16,7 @@ pub const MESSAGE: MessageLayout = MessageLayout {
     cob_id: CobId::Fixed(function_code::SYNC_EMCY),
     sender: Sender::Node(NodeRole::Controller),
     len: 1,
+    format: FrameFormat::Classic,
     signals: &[SYNC_COUNTER],
 };
 
@@ -29,14 +31,14 @@ impl MessageRepr for SyncObject {
     const LAYOUT: &'static MessageLayout = &MESSAGE;
     type EmitError = core::convert::Infallible;
 
-    fn decode(_node: NodeRole, data: &[u8; 8]) -> Result<Self, ParseError> {
+    fn decode(_node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
         let r = Reader::new(&MESSAGE, data);
         Ok(SyncObject {
             counter: r.counter(&SYNC_COUNTER)?,
         })
     }
 
-    fn encode(&self, data: &mut [u8; 8]) -> Result<(), Self::EmitError> {
+    fn encode(&self, data: &mut Payload) -> Result<(), Self::EmitError> {
         Writer::new(&MESSAGE, data).exact(&SYNC_COUNTER, u64::from(self.counter.get()));
         Ok(())
     }

@@ -1,9 +1,9 @@
 //! `valve_command` (RPDO1 of the valve).
 
-use super::{MessageRepr, Reader, Writer};
+use super::{MessageRepr, Payload, Reader, Writer};
 use crate::protocol::layout::{
-    function_code, sync_counter, unsigned, ByteOrder, CobId, MessageKind, MessageLayout, Sender,
-    SignalLayout,
+    function_code, sync_counter, unsigned, ByteOrder, CobId, FrameFormat, MessageKind,
+    MessageLayout, Sender, SignalLayout,
 };
 use crate::protocol::{ControlWord, EmitError, NodeRole, ParseError, SyncCounter};
 
@@ -35,11 +35,12 @@ pub const MESSAGE: MessageLayout = MessageLayout {
     },
     sender: Sender::Node(NodeRole::Controller),
     len: 7,
+    format: FrameFormat::Classic,
     signals: &[CONTROL_WORD, CURRENT_SETPOINT, SYNC_COUNTER],
 };
 
 /// The control word's reserved bits, as a mask of the signal.
-const RESERVED: u64 = ControlWord::RESERVED_MASK as u64;
+pub(super) const RESERVED: u64 = ControlWord::RESERVED_MASK as u64;
 
 /// `valve_command`: the controller's command to the valve for one cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,7 +57,7 @@ impl MessageRepr for ValveCommand {
     const LAYOUT: &'static MessageLayout = &MESSAGE;
     type EmitError = EmitError;
 
-    fn decode(_node: NodeRole, data: &[u8; 8]) -> Result<Self, ParseError> {
+    fn decode(_node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
         let r = Reader::new(&MESSAGE, data);
         Ok(ValveCommand {
             control_word: ControlWord(r.word(&CONTROL_WORD, RESERVED)?),
@@ -65,7 +66,7 @@ impl MessageRepr for ValveCommand {
         })
     }
 
-    fn encode(&self, data: &mut [u8; 8]) -> Result<(), EmitError> {
+    fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
         let mut w = Writer::new(&MESSAGE, data);
         w.word(&CONTROL_WORD, u64::from(self.control_word.0), RESERVED)?;
         w.physical(&CURRENT_SETPOINT, self.current_setpoint_a)?;

@@ -1,8 +1,9 @@
 //! `valve_pressures` (TPDO2 of the valve).
 
-use super::{MessageRepr, Reader, Writer};
+use super::{MessageRepr, Payload, Reader, Writer};
 use crate::protocol::layout::{
-    function_code, pressure_pa, CobId, MessageKind, MessageLayout, Sender, SignalLayout,
+    function_code, pressure_pa, CobId, FrameFormat, MessageKind, MessageLayout, Sender,
+    SignalLayout,
 };
 use crate::protocol::{EmitError, NodeRole, ParseError};
 
@@ -22,6 +23,7 @@ pub const MESSAGE: MessageLayout = MessageLayout {
     },
     sender: Sender::Node(NodeRole::Valve),
     len: 6,
+    format: FrameFormat::Classic,
     signals: &[SUPPLY_PRESSURE, PRESSURE_A, PRESSURE_B],
 };
 
@@ -40,7 +42,7 @@ impl MessageRepr for ValvePressures {
     const LAYOUT: &'static MessageLayout = &MESSAGE;
     type EmitError = EmitError;
 
-    fn decode(_node: NodeRole, data: &[u8; 8]) -> Result<Self, ParseError> {
+    fn decode(_node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
         let r = Reader::new(&MESSAGE, data);
         Ok(ValvePressures {
             supply_pressure_pa: r.physical(&SUPPLY_PRESSURE)?,
@@ -49,7 +51,7 @@ impl MessageRepr for ValvePressures {
         })
     }
 
-    fn encode(&self, data: &mut [u8; 8]) -> Result<(), EmitError> {
+    fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
         let mut w = Writer::new(&MESSAGE, data);
         w.physical(&SUPPLY_PRESSURE, self.supply_pressure_pa)?;
         w.physical(&PRESSURE_A, self.pressure_a_pa)?;

@@ -1,9 +1,9 @@
 //! `valve_status` (TPDO1 of the valve).
 
-use super::{MessageRepr, Reader, Writer};
+use super::{MessageRepr, Payload, Reader, Writer};
 use crate::protocol::layout::{
-    function_code, sync_counter, unsigned, ByteOrder, CobId, MessageKind, MessageLayout, Sender,
-    SignalLayout,
+    function_code, sync_counter, unsigned, ByteOrder, CobId, FrameFormat, MessageKind,
+    MessageLayout, Sender, SignalLayout,
 };
 use crate::protocol::{EmitError, NodeRole, ParseError, StatusWord, SyncCounter};
 
@@ -35,11 +35,12 @@ pub const MESSAGE: MessageLayout = MessageLayout {
     },
     sender: Sender::Node(NodeRole::Valve),
     len: 7,
+    format: FrameFormat::Classic,
     signals: &[STATUS_WORD, SPOOL_POSITION, SYNC_COUNTER],
 };
 
 /// The status word's reserved bits, as a mask of the signal.
-const RESERVED: u64 = StatusWord::RESERVED_MASK as u64;
+pub(super) const RESERVED: u64 = StatusWord::RESERVED_MASK as u64;
 
 /// `valve_status`: the valve's answer to a SYNC.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,7 +57,7 @@ impl MessageRepr for ValveStatus {
     const LAYOUT: &'static MessageLayout = &MESSAGE;
     type EmitError = EmitError;
 
-    fn decode(_node: NodeRole, data: &[u8; 8]) -> Result<Self, ParseError> {
+    fn decode(_node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
         let r = Reader::new(&MESSAGE, data);
         Ok(ValveStatus {
             status_word: StatusWord(r.word(&STATUS_WORD, RESERVED)?),
@@ -65,7 +66,7 @@ impl MessageRepr for ValveStatus {
         })
     }
 
-    fn encode(&self, data: &mut [u8; 8]) -> Result<(), EmitError> {
+    fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
         let mut w = Writer::new(&MESSAGE, data);
         w.word(&STATUS_WORD, u64::from(self.status_word.0), RESERVED)?;
         w.physical(&SPOOL_POSITION, self.spool_position_m)?;
