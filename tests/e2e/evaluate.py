@@ -1167,6 +1167,10 @@ evaluate_bus.register(globals())
 import evaluate_ops  # noqa: E402
 
 evaluate_ops.register(globals())
+# The soak on vcan (tests/e2e/guest_soak.py).
+import evaluate_soak  # noqa: E402
+
+evaluate_soak.register(globals())
 
 
 def main():

@@ -103,6 +103,7 @@ class Scenario:
         guest's one CPU it must not wait behind this script. Its nodes boot
         pre-operational and wait for servod's NMT start, as CiA 301 devices
         do."""
+        self.sim_started_wall = time.time()
         self.sim = subprocess.Popen(
             [HILSIM, "--iface", "vcan0", "--clock", "wall", "--rig", RIG, "--nmt", "pre-operational",
              "--command-timeout-ms", str(SIM_TIMEOUT_MS), *opts],
@@ -391,6 +392,10 @@ ALL += guest_bus.register(globals())
 import guest_ops  # noqa: E402
 
 ALL += guest_ops.register(globals())
+# The soak on vcan (docs/reliability.md).
+import guest_soak  # noqa: E402
+
+ALL += guest_soak.register(globals())
 
 
 def main():

@@ -12,7 +12,9 @@
 //! fault once with its own EMCY, and stays there until an operator reset
 //! (which sends the CiA 301 "error reset" EMCY, code 0, and returns to
 //! `init`). In `init`, a valve that reports a latched fault is sent rising
-//! edges of the control word's reset bit until it clears.
+//! edges of the control word's reset bit until it clears; a fault of the
+//! bus or of a node (`Observations::node_fault`) faults the loop from
+//! `init` as from `ready` and `active`.
 
 use crate::control::config::ControlConfig;
 use crate::protocol::{ControlWord, ControllerState, EmcyCode};
@@ -165,6 +167,16 @@ impl Supervisor {
             };
         }
         match self.state {
+            // A fault from the bus or the NMT master (bus off, transmit
+            // drops, a node's reset or lost heartbeat) is latched in init
+            // as well: the loop must not go on to ready behind it.
+            State::Init if obs.node_fault.is_some() => {
+                if let Some(code) = obs.node_fault {
+                    self.state = State::Fault;
+                    self.fault = code;
+                    emcy = Some(code);
+                }
+            }
             State::Init => {
                 if obs.feedback_complete && !obs.valve_fault && !obs.nodes_pending {
                     self.state = State::Ready;
@@ -319,6 +331,37 @@ mod tests {
             assert!(!d.run_law);
         }
         // Configured again: ready, then active.
+        assert_eq!(s.step(&good(0.0), &c).state, State::Ready);
+    }
+
+    #[test]
+    fn bus_or_node_fault_in_init_is_latched() {
+        let c = ControlConfig::DEFAULT;
+        let bus_off = EmcyCode(0x8100);
+        let mut s = Supervisor::new();
+        assert_eq!(s.step(&Observations::default(), &c).state, State::Init);
+        let d = s.step(
+            &Observations {
+                node_fault: Some(bus_off),
+                ..Observations::default()
+            },
+            &c,
+        );
+        assert_eq!((d.state, d.emcy), (State::Fault, Some(bus_off)));
+        assert_eq!(d.control_word, ControlWord::DISABLED);
+        assert_eq!(s.fault(), bus_off);
+        // Good feedback does not take it out of fault; a reset does.
+        for _ in 0..10 * c.ready_cycles {
+            assert_eq!(s.step(&good(0.0), &c).state, State::Fault);
+        }
+        let d = s.step(
+            &Observations {
+                reset: true,
+                ..good(0.0)
+            },
+            &c,
+        );
+        assert_eq!((d.state, d.emcy), (State::Init, Some(EmcyCode::NO_ERROR)));
         assert_eq!(s.step(&good(0.0), &c).state, State::Ready);
     }
 
