@@ -58,3 +58,4 @@ pub mod model;
 pub mod reference;
 pub mod schedule;
 pub mod supervisor;
+pub mod tracking;
