@@ -3,8 +3,8 @@ registered into tests/e2e/guest.py by `register(globals())`, it uses its
 Scenario (candump, hil-sim, servod as processes).
 
   soak   servod (NMT master, `can.recover = "reset"`) follows a slow sine
-         against hil-sim for SOAK_S seconds of episodes (default 50: every kind once) drawn
-         from SOAK_SEED (default 7): every 3-4.5 s one fault of a kind, each
+         against hil-sim for SOAK_S seconds of episodes (default 45: every kind once) drawn
+         from SOAK_SEED (default 7): every 3-4 s one fault of a kind, each
          kind once in a shuffled order first, then drawn with bus off twice
          as likely. hil-sim injects the error frames of every class as the
          kernel reports them (bus off followed by its restart 0.1-1 s later,
@@ -39,7 +39,7 @@ FOLLOW = {"bus-off": "restarted", "warning": "error-active", "error-passive": "e
 # comes: servod must be active by then (the boot sequence takes 1-3 s in
 # the guest).
 FIRST_S = 12.0
-SPACING_S = (3.0, 4.5)
+SPACING_S = (3.0, 4.0)
 ENOBUFS_S = 0.15
 STATE_FAULT = 4
 
@@ -56,8 +56,9 @@ def plan(seed, seconds):
     episodes = []
     t = FIRST_S
     while t < FIRST_S + seconds:
-        if babble[0] - 1.0 <= t <= babble[0] + babble[1] + 3.0:
-            t = babble[0] + babble[1] + 3.0
+        # No episode from 1 s before the babble to 2 s after it.
+        if babble[0] - 1.0 <= t < babble[0] + babble[1] + 2.0:
+            t = babble[0] + babble[1] + 2.0
             continue
         kind = first.pop() if first else rnd.choice(drawn)
         follow = rnd.uniform(0.1, 1.0) if kind in FOLLOW else None
@@ -80,7 +81,7 @@ def register(g):
 
     def sc_soak(s):
         seed = int(os.environ.get("SOAK_SEED", "7"))
-        seconds = float(os.environ.get("SOAK_S", "50"))
+        seconds = float(os.environ.get("SOAK_S", "45"))
         episodes, babble, rnd = plan(seed, seconds)
         sim_opts = ["--babble", f"0.5@{babble[0]:.3f}:{babble[1]:.3f}"]
         for t, kind, follow in episodes:
