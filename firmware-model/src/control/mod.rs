@@ -53,6 +53,7 @@
 pub mod config;
 pub mod cycle;
 pub mod dither_signal;
+pub mod dither_tuning;
 pub mod law;
 pub mod model;
 pub mod reference;
