@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 use crate::{
-    analyze, bench, canopen, check_config, control, design, plot_record, record_cmd, run, top,
+    analyze, bench, canopen, check_config, control, design, plot_record, record_cmd, run, top, tune,
 };
 
 /// Electro-hydraulic servo control over CAN, after Sawamura & Hanafusa (1961).
@@ -53,6 +53,9 @@ enum Command {
     /// Valve dimensions from the performance (Sec. 5, Eqs. 50-56): A_a or
     /// p_s, K_q and the orifice width b, without or with dither.
     Design(design::Args),
+    /// Choose settings for a rig from the analysis: `servod tune dither`
+    /// picks the dither amplitude and frequency for a loop rate.
+    Tune(tune::Args),
 }
 
 /// Parses the command line, runs the command, and maps errors to a message
@@ -75,6 +78,7 @@ pub fn main() -> ExitCode {
         }
         Command::Canopen(args) => canopen::run(args),
         Command::Design(args) => design::run(args),
+        Command::Tune(args) => tune::run(args),
         Command::PlotRecord(args) => plot_record::run(args),
     };
     match result {

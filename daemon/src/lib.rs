@@ -20,3 +20,4 @@ mod record_cmd;
 mod rig_load;
 pub mod run;
 mod top;
+mod tune;

@@ -21,6 +21,8 @@ fn a_closed_stdout_ends_every_printing_command_quietly() {
         &["analyze", "bus-load"],
         &["check-config"],
         &["check-config", "--json"],
+        &["tune", "dither"],
+        &["tune", "dither", "--json"],
         &["design", "--help"],
         &["--version"],
     ];
