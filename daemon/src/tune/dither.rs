@@ -155,9 +155,7 @@ fn row(c: &Candidate) -> Row {
         spool_trapezoid_side_deg: c.model.trapezoid.ramp_angle_rad.to_degrees(),
         offset_ratio: c.offset_ratio,
         ripple_m: c.ripple_m,
-        loop_gain_per_dither_rad: c
-            .schedule
-            .map(|s| s.loop_gain_per_s / (2.0 * std::f64::consts::PI * c.dither.frequency_hz)),
+        loop_gain_per_dither_rad: c.loop_gain_per_dither_rad,
         pass: c.verdict == Verdict::Pass,
         reason: reason(&c.verdict),
     }

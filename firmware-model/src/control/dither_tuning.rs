@@ -194,6 +194,9 @@ pub struct Candidate {
     /// The gain schedule it gives ([`schedule::compute`]), computed once
     /// the other constraints pass.
     pub schedule: Option<Schedule>,
+    /// The schedule's loop gain per dither angular frequency, K/ω (with
+    /// the schedule).
+    pub loop_gain_per_dither_rad: Option<f64>,
     /// The outcome.
     pub verdict: Verdict,
 }
@@ -341,6 +344,7 @@ pub fn evaluate(
         Verdict::Pass
     };
     let mut schedule = None;
+    let mut loop_gain_per_dither_rad = None;
     if verdict == Verdict::Pass {
         let s = schedule::compute(&request.rig, &request.pilot, &control, None, coefficients);
         let ratio = s.loop_gain_per_s / (2.0 * core::f64::consts::PI * dither.frequency_hz);
@@ -348,6 +352,7 @@ pub fn evaluate(
             verdict = Verdict::LoopTooFast { ratio };
         }
         schedule = Some(s);
+        loop_gain_per_dither_rad = Some(ratio);
     }
     Candidate {
         dither,
@@ -356,6 +361,7 @@ pub fn evaluate(
         offset_ratio,
         ripple_m,
         schedule,
+        loop_gain_per_dither_rad,
         verdict,
     }
 }
