@@ -72,8 +72,11 @@ fn an_mcap_record_has_every_cycle_for_the_python_reader() {
         .starts_with("time_s,cycle,sync_counter,state,"));
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), messages);
+    // 17 columns; the model estimate's three are empty (an MCAP record
+    // does not carry it).
     assert!(
-        rows.iter().all(|r| r.split(',').count() == 14),
+        rows.iter()
+            .all(|r| r.split(',').count() == 17 && r.ends_with(",,,")),
         "{}",
         rows[0]
     );

@@ -16,7 +16,7 @@ fn write_record(dir: &Path, name: &str, rows: impl Iterator<Item = Row>) -> Path
     text.push('\n');
     for (k, (t, r, x, i, d)) in rows.enumerate() {
         text.push_str(&format!(
-            "{t},{k},{},3,{r},{x},0,0,{i},{d},20,10,200,5\n",
+            "{t},{k},{},3,{r},{x},0,0,{i},{d},20,10,200,5,,,\n",
             k % 240 + 1
         ));
     }

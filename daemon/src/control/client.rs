@@ -194,6 +194,24 @@ pub fn render_status(s: &Status) -> String {
     row("supply pressure, Pa", sig(g.supply_pressure_pa, 4));
     row("closed-loop tau, s", sig(g.closed_loop_time_constant_s, 4));
     row(
+        "model estimate",
+        s.model.map_or("-".into(), |m| {
+            format!(
+                "K_v {} ± {} 1/s, T_v {}, {} samples{}",
+                sig(m.kv_per_s, 4),
+                sig(m.kv_std_per_s, 2),
+                m.tv_s
+                    .map_or("unresolved".into(), |t| format!("{} s", sig(t, 3))),
+                m.samples,
+                if m.drifted {
+                    ", drifted from the schedule"
+                } else {
+                    ""
+                }
+            )
+        }),
+    );
+    row(
         "bus",
         format!(
             "{} {}{}: {} error frames, {} frames dropped{}",

@@ -201,6 +201,10 @@ pub struct Status {
     pub bus: BusState,
     /// The CSV record being written, if any.
     pub recording: Option<String>,
+    /// The online model estimate (`null` before the piston moved while
+    /// active, or without `[model_tracking]`).
+    #[serde(default)]
+    pub model: Option<crate::run::telemetry::ModelFigures>,
 }
 
 /// A fault code with its name.

@@ -60,7 +60,7 @@ pub struct Metrics {
 }
 
 /// The gauges set from a status: name and help.
-const GAUGES: [(&str, &str); 14] = [
+const GAUGES: [(&str, &str); 18] = [
     (
         "servod_state",
         "Controller state as on the wire (controller_status.state)",
@@ -110,6 +110,22 @@ const GAUGES: [(&str, &str); 14] = [
     (
         "servod_nodes_pending",
         "1 while a CANopen node waits for (re-)configuration by the NMT master",
+    ),
+    (
+        "servod_model_kv_per_second",
+        "Online estimate of K_v from the loop's records (NaN before one)",
+    ),
+    (
+        "servod_model_kv_std_per_second",
+        "Standard deviation of the K_v estimate (NaN before one)",
+    ),
+    (
+        "servod_model_tv_seconds",
+        "Online estimate of T_v (NaN where the loop rate does not resolve it)",
+    ),
+    (
+        "servod_model_drift",
+        "1 while the model estimate differs from the schedule by more than model_tracking.drift_fraction",
     ),
 ];
 
@@ -209,7 +225,8 @@ impl Metrics {
         let records_lost = status.loop_figures.records_lost;
         let tracking_error = status.position_m.map_or(0.0, |p| status.reference_m - p);
         let s = &status.schedule;
-        let values: [(&str, f64); 14] = [
+        let model = status.model.as_ref();
+        let values: [(&str, f64); 18] = [
             ("servod_state", f64::from(state_raw)),
             ("servod_fault_code", f64::from(status.fault.code)),
             (
@@ -232,6 +249,22 @@ impl Metrics {
             (
                 "servod_nodes_pending",
                 f64::from(u8::from(status.bus.nodes_pending)),
+            ),
+            (
+                "servod_model_kv_per_second",
+                model.map_or(f64::NAN, |m| m.kv_per_s),
+            ),
+            (
+                "servod_model_kv_std_per_second",
+                model.map_or(f64::NAN, |m| m.kv_std_per_s),
+            ),
+            (
+                "servod_model_tv_seconds",
+                model.and_then(|m| m.tv_s).unwrap_or(f64::NAN),
+            ),
+            (
+                "servod_model_drift",
+                f64::from(u8::from(model.is_some_and(|m| m.drifted))),
             ),
         ];
         for (name, value) in values {

@@ -130,6 +130,80 @@ pub struct ServodConfig {
     pub control_socket: ControlSocketConfig,
     /// The Prometheus endpoint.
     pub metrics: MetricsConfig,
+    /// The online model estimate.
+    pub model_tracking: ModelTrackingConfig,
+}
+
+/// The `[model_tracking]` table: the online estimate of K_v and T_v
+/// (`firmware_model::control::tracking`), run by the supervisor on the
+/// loop's records.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelTrackingConfig {
+    /// Estimate at all.
+    pub enabled: bool,
+    /// Memory of the forgetting, s (0.05..=600).
+    pub memory_s: f64,
+    /// Filtered piston speed below which a cycle teaches nothing, m/s
+    /// (0..=1).
+    pub min_velocity_m_s: f64,
+    /// Relative difference from the schedule's K_v (or resolved T_v) that
+    /// counts as drift: a warning, and a new schedule with `reschedule`
+    /// ((0, 10]).
+    pub drift_fraction: f64,
+    /// Samples before the estimate is compared with the schedule (>= 10).
+    pub min_samples: u64,
+    /// On drift, a new schedule from the estimate (the gains chosen for
+    /// the estimated K_v, T_v as for the model's).
+    pub reschedule: bool,
+}
+
+impl Default for ModelTrackingConfig {
+    fn default() -> Self {
+        ModelTrackingConfig {
+            enabled: true,
+            memory_s: 2.0,
+            min_velocity_m_s: 1e-5,
+            drift_fraction: 0.25,
+            min_samples: 1000,
+            reschedule: false,
+        }
+    }
+}
+
+impl ModelTrackingConfig {
+    fn validate(&self) -> Result<()> {
+        let t = self;
+        for (key, value, lo, hi) in [
+            ("model_tracking.memory_s", t.memory_s, 0.05, 600.0),
+            (
+                "model_tracking.min_velocity_m_s",
+                t.min_velocity_m_s,
+                0.0,
+                1.0,
+            ),
+        ] {
+            if !(value.is_finite() && (lo..=hi).contains(&value)) {
+                bail!(
+                    "`{key}` = {} is out of range: must be in [{lo}, {hi}]",
+                    shown(value)
+                );
+            }
+        }
+        if !(t.drift_fraction.is_finite() && t.drift_fraction > 0.0 && t.drift_fraction <= 10.0) {
+            bail!(
+                "`model_tracking.drift_fraction` = {} is out of range: must be in (0, 10]",
+                shown(t.drift_fraction)
+            );
+        }
+        if t.min_samples < 10 {
+            bail!(
+                "`model_tracking.min_samples` = {} is out of range: at least 10",
+                t.min_samples
+            );
+        }
+        Ok(())
+    }
 }
 
 /// The `[metrics]` table.
@@ -166,6 +240,7 @@ impl ServodConfig {
     /// Checks every key.
     pub fn validate(&self) -> Result<()> {
         self.control.validate()?;
+        self.model_tracking.validate()?;
         self.nodes.validate()?;
         self.canopen
             .plans(self.nodes.valve(), self.nodes.sensor())?;

@@ -334,7 +334,9 @@ pub fn to_csv(path: &Path) -> Result<String> {
     std::io::Write::write_all(&mut out, crate::run::telemetry::RECORD_HEADER.as_bytes())?;
     out.push(b'\n');
     for r in read_cycles(path)? {
-        crate::run::telemetry::write_csv_row(&mut out, &r)?;
+        // The MCAP record does not carry the model estimate (yet): its
+        // columns stay empty.
+        crate::run::telemetry::write_csv_row(&mut out, &r, None)?;
     }
     // Only ASCII digits, signs, points and commas were written.
     Ok(String::from_utf8(out).expect("ASCII"))

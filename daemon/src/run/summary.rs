@@ -75,15 +75,20 @@ pub struct Summary {
     /// The bus's health: state, the policy's fault, a count per class of
     /// the policy table (docs/reliability.md).
     pub bus_health: BusHealthSummary,
+    /// The online model estimate at the end (`[model_tracking]`).
+    #[serde(default)]
+    pub model: Option<crate::run::telemetry::ModelFigures>,
 }
 
 impl Summary {
-    /// The summary of a stopped loop with its last `schedule`.
+    /// The summary of a stopped loop with its last `schedule` and the
+    /// model estimate at the end.
     pub fn collect(
         shared: &Shared,
         telemetry: &Telemetry,
         schedule: &Schedule,
         bus_health: BusHealthSummary,
+        model: Option<crate::run::telemetry::ModelFigures>,
     ) -> Summary {
         let counters = shared.counters.snapshot();
         Summary {
@@ -98,6 +103,7 @@ impl Summary {
             closed_loop_time_constant_s: schedule.closed_loop_time_constant_s,
             counters,
             bus_health,
+            model,
         }
     }
 
@@ -170,6 +176,26 @@ impl Summary {
             self.dither_m_omega,
             self.closed_loop_time_constant_s * 1e3
         );
+        match &self.model {
+            Some(m) => {
+                line!(
+                    "  model estimate         K_v {:.1} ± {:.1} 1/s, T_v {}, {} samples{}",
+                    m.kv_per_s,
+                    m.kv_std_per_s,
+                    m.tv_s
+                        .map_or("unresolved".to_string(), |t| format!("{:.3} ms", t * 1e3)),
+                    m.samples,
+                    if m.drifted {
+                        ", drifted from the schedule"
+                    } else {
+                        ""
+                    }
+                );
+            }
+            None => {
+                line!("  model estimate         none (the piston did not move while active)");
+            }
+        }
         if let Err(e) = std::io::stdout().lock().write_all(text.as_bytes()) {
             if e.kind() != std::io::ErrorKind::BrokenPipe {
                 tracing::warn!("printing the summary: {e}");

@@ -1,13 +1,15 @@
 //! The supervisor: starts the real-time thread, then, on a current-thread
 //! tokio runtime, turns signals and a 10 ms tick into work off the
 //! real-time path: reloads, fault resets, state-change logs, the systemd
-//! watchdog and status, re-scheduling on supply drift, and the stop after
+//! watchdog and status, re-scheduling on supply drift and on the model
+//! estimate's drift ([`reschedule`]), and the stop after
 //! `--duration-s`, and the control socket's requests ([`answer`]). It
 //! talks to the loop through [`Shared`]'s atomics and the reconfigure ring
 //! only.
 
 mod answer;
 mod describe;
+mod reschedule;
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -76,7 +78,12 @@ pub fn supervise<B: Bus + Send + 'static>(
 ) -> Result<Summary> {
     let (records_tx, records_rx) = rtrb::RingBuffer::<TimedRecord>::new(1 << 16);
     let (reconfigure_tx, reconfigure_rx) = rtrb::RingBuffer::<Reconfigure>::new(8);
-    let mut telemetry = Telemetry::new(records_rx, record)?;
+    let model = reschedule::tracker(
+        &prepared.loaded.config.model_tracking,
+        &prepared.loaded.config.control,
+        &prepared.schedule,
+    );
+    let mut telemetry = Telemetry::new(records_rx, record, model)?;
     describe::describe_run(&mut telemetry, &prepared)?;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -154,6 +161,7 @@ pub fn supervise<B: Bus + Send + 'static>(
         last_status: Instant::now(),
         started: Instant::now(),
         duration_s,
+        model_drifted: false,
     };
     let supervised = runtime.block_on(supervisor.run(control));
     if supervised.is_err() {
@@ -291,6 +299,8 @@ struct Supervisor {
     last_status: Instant,
     started: Instant,
     duration_s: Option<f64>,
+    /// The model estimate differs from the running schedule (logged once).
+    model_drifted: bool,
 }
 
 impl Supervisor {
@@ -340,6 +350,7 @@ impl Supervisor {
         self.systemd
             .watchdog(self.shared.heartbeat.load(Ordering::Acquire));
         self.reschedule_on_supply_drift();
+        self.check_model_drift();
         self.update_metrics();
         if self.last_status.elapsed() >= STATUS_EVERY {
             self.last_status = Instant::now();
@@ -392,34 +403,6 @@ impl Supervisor {
                 }
             }
             Err(e) => error!("reload refused, keeping the running configuration: {e:#}"),
-        }
-    }
-
-    fn reschedule_on_supply_drift(&mut self) {
-        let h = &self.running.rig.hydraulics;
-        let plausible = |p: f64| p > h.friction_n / h.piston_area_m2;
-        let Some(measured) = self.shared.supply_pressure_pa().filter(|p| plausible(*p)) else {
-            return;
-        };
-        let running = &self.running;
-        if !running
-            .schedule
-            .supply_drifted(measured, running.control.supply_drift_fraction)
-        {
-            return;
-        }
-        match schedule_for(&running.rig, &running.control, Some(measured)) {
-            Ok(s) => {
-                let why = format!(
-                    "supply pressure {measured:.0} Pa (was {:.0} Pa)",
-                    running.schedule.supply_pressure_pa
-                );
-                log_schedule(&why, &s);
-                if self.install(self.running.control, s) {
-                    self.running.schedule = s;
-                }
-            }
-            Err(e) => warn!("supply pressure {measured:.0} Pa: {e:#}"),
         }
     }
 
@@ -480,11 +463,16 @@ impl Supervisor {
         // Closes the record (an MCAP file gets its summary and index).
         self.telemetry.stop_record()?;
         self.bus.drain(&self.shared);
+        let model = self
+            .telemetry
+            .model()
+            .map(|e| crate::run::telemetry::ModelFigures::of(&e, self.model_drifted));
         Ok(Summary::collect(
             &self.shared,
             &self.telemetry,
             &self.running.schedule,
             self.bus.summary(),
+            model,
         ))
     }
 }

@@ -1,12 +1,14 @@
 //! The consumer side of the real-time thread's record ring: the `--record`
-//! CSV, latency histograms, tracking error, state-change logs. Runs on the
-//! supervisor thread, never on the real-time one.
+//! CSV, latency histograms, tracking error, the online model estimate
+//! (`control::tracking`), state-change logs. Runs on the supervisor
+//! thread, never on the real-time one.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use firmware_model::control::tracking::{Estimate, Tracker};
 use firmware_model::protocol::ControllerState;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
@@ -50,6 +52,40 @@ pub struct Tracking {
     pub max_abs_m: f64,
     /// Active cycles with a position.
     pub samples: u64,
+}
+
+/// The online model estimate (`[model_tracking]`), as status, summary and
+/// metrics show it.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct ModelFigures {
+    /// Estimated K_v (with dither K_v α), 1/s.
+    pub kv_per_s: f64,
+    /// Its standard deviation, 1/s.
+    pub kv_std_per_s: f64,
+    /// Estimated T_v (with dither T_v β), s; `null` where the loop rate
+    /// does not resolve it.
+    pub tv_s: Option<f64>,
+    /// Its standard deviation, s (0 when unresolved).
+    pub tv_std_s: f64,
+    /// Cycles used so far.
+    pub samples: u64,
+    /// The estimate differs from the running schedule by more than
+    /// `model_tracking.drift_fraction`.
+    pub drifted: bool,
+}
+
+impl ModelFigures {
+    /// `e`, with whether it has drifted.
+    pub fn of(e: &Estimate, drifted: bool) -> ModelFigures {
+        ModelFigures {
+            kv_per_s: e.kv_per_s,
+            kv_std_per_s: e.kv_std_per_s,
+            tv_s: e.tv_s,
+            tv_std_s: e.tv_std_s,
+            samples: e.samples,
+            drifted,
+        }
+    }
 }
 
 /// A CSV record being written.
@@ -112,15 +148,23 @@ pub struct Telemetry {
     last_state: Option<u8>,
     /// The last record seen.
     pub last: Option<TimedRecord>,
+    /// The online model estimate, fed every record (`[model_tracking]`).
+    model: Option<Tracker>,
 }
 
 /// The CSV header of `--record`.
-pub const RECORD_HEADER: &str = "time_s,cycle,sync_counter,state,reference_m,position_m,spool_m,spool_demand_m,current_a,dither_sign,gain_a_per_m,wakeup_latency_us,receive_latency_us,compute_us";
+pub const RECORD_HEADER: &str = "time_s,cycle,sync_counter,state,reference_m,position_m,spool_m,spool_demand_m,current_a,dither_sign,gain_a_per_m,wakeup_latency_us,receive_latency_us,compute_us,model_kv_per_s,model_kv_std_per_s,model_tv_s";
 
-/// One record as a row of the CSV (the columns of [`RECORD_HEADER`]).
-pub fn write_csv_row(w: &mut impl Write, r: &TimedRecord) -> std::io::Result<()> {
+/// One record as a row of the CSV (the columns of [`RECORD_HEADER`]); the
+/// model estimate after this record (empty columns without one, and T_v
+/// empty where unresolved).
+pub fn write_csv_row(
+    w: &mut impl Write,
+    r: &TimedRecord,
+    model: Option<&Estimate>,
+) -> std::io::Result<()> {
     let rec = &r.record;
-    writeln!(
+    write!(
         w,
         "{:.6},{},{},{},{:.9},{:.9},{:.10},{:.10},{:.9},{},{:.4},{:.3},{:.3},{:.3}",
         r.time_s,
@@ -137,13 +181,24 @@ pub fn write_csv_row(w: &mut impl Write, r: &TimedRecord) -> std::io::Result<()>
         r.wakeup_latency_ns as f64 / 1000.0,
         r.receive_latency_ns as f64 / 1000.0,
         r.compute_ns as f64 / 1000.0,
-    )
+    )?;
+    match model {
+        Some(e) => match e.tv_s {
+            Some(tv) => writeln!(w, ",{:.4},{:.4},{:.7}", e.kv_per_s, e.kv_std_per_s, tv),
+            None => writeln!(w, ",{:.4},{:.4},", e.kv_per_s, e.kv_std_per_s),
+        },
+        None => writeln!(w, ",,,"),
+    }
 }
 
 impl Telemetry {
     /// Wraps the ring; `record` is the optional record path (MCAP when
-    /// it ends in `.mcap`, else CSV).
-    pub fn new(records: rtrb::Consumer<TimedRecord>, record: Option<&Path>) -> Result<Self> {
+    /// it ends in `.mcap`, else CSV); `model` the tracker to feed.
+    pub fn new(
+        records: rtrb::Consumer<TimedRecord>,
+        record: Option<&Path>,
+        model: Option<Tracker>,
+    ) -> Result<Self> {
         let (mcap, csv) = match record {
             Some(p) if McapRecord::is_mcap(p) => (Some(McapRecord::create(p)?), None),
             Some(p) => (None, Some(CsvRecord::create(p, false)?)),
@@ -171,6 +226,7 @@ impl Telemetry {
             overruns: 0,
             last_state: None,
             last: None,
+            model,
         })
     }
 
@@ -205,12 +261,22 @@ impl Telemetry {
                 self.max_abs = self.max_abs.max(e.abs());
                 self.samples += 1;
             }
+            if let Some(t) = self.model.as_mut() {
+                // A record the ring lost is a gap: the estimate's filter
+                // starts again.
+                if self.last.is_some_and(|l| l.record.cycle + 1 != rec.cycle) {
+                    t.add(f64::NAN, 0.0, false);
+                }
+                let active = rec.state == ControllerState::Active.raw();
+                t.add(rec.position_m, rec.spool_demand_m, active);
+            }
             if let Some(m) = self.mcap.as_mut() {
                 m.write(&r)?;
             }
             if let Some(csv) = self.csv.as_mut() {
                 csv.rows += 1;
-                write_csv_row(&mut csv.writer, &r)
+                let model = self.model.as_ref().and_then(Tracker::estimate);
+                write_csv_row(&mut csv.writer, &r, model.as_ref())
                     .with_context(|| format!("writing record file {}", csv.path.display()))?;
             }
             self.last = Some(r);
@@ -318,6 +384,12 @@ impl Telemetry {
     /// Controller + sends.
     pub fn compute(&self) -> Percentiles {
         percentiles(&self.compute)
+    }
+
+    /// The online model estimate so far (none without `[model_tracking]`
+    /// or before the piston moved while active).
+    pub fn model(&self) -> Option<Estimate> {
+        self.model.as_ref().and_then(Tracker::estimate)
     }
 
     /// Tracking error while active.

@@ -297,21 +297,7 @@ pub fn compute(
         };
         (g.gain_per_s, g.time_constant_s, 0.0, none)
     };
-    let zeta = config.damping_ratio;
-    let k_damping = 1.0 / (4.0 * zeta * zeta * tv);
-    let t_delay = config.delay_cycles / config.loop_hz;
-    let k_delay = if t_delay > 0.0 {
-        config.delay_phase_budget_rad / t_delay
-    } else {
-        f64::INFINITY
-    };
-    let (k, limited_by) = if k_damping <= k_delay {
-        (k_damping, GainLimit::Damping)
-    } else {
-        (k_delay, GainLimit::Delay)
-    };
-    let kp = k / kv;
-    let disc = 1.0 - 4.0 * tv * k;
+    let gains = Gains::choose(kv, tv, config);
     // The offset may use the stroke less what the dither commands on top
     // (its target height, which the pilot's lag rounds to the fitted H),
     // less 2 % so that the spool never sits on a stopper, which a valve
@@ -327,22 +313,17 @@ pub fn compute(
     );
     let steady_velocity_m_s =
         steady_velocity_map(&rig, &dither, config.dither.frequency_hz, spool_limit_m);
-    let closed_loop_time_constant_s = if disc > 0.0 {
-        2.0 * tv / (1.0 - libm::sqrt(disc))
-    } else {
-        2.0 * tv
-    };
     Schedule {
         kv_per_s: kv,
         tv_s: tv,
         m_omega,
         dither,
-        kp,
-        gain_a_per_m: kp / gain_m_per_a,
-        loop_gain_per_s: k,
-        limited_by,
-        damping_ratio: 1.0 / (2.0 * libm::sqrt(k * tv)),
-        closed_loop_time_constant_s,
+        kp: gains.kp,
+        gain_a_per_m: gains.kp / gain_m_per_a,
+        loop_gain_per_s: gains.loop_gain_per_s,
+        limited_by: gains.limited_by,
+        damping_ratio: gains.damping_ratio,
+        closed_loop_time_constant_s: gains.closed_loop_time_constant_s,
         spool_limit_m,
         gain_m_per_a,
         supply_pressure_pa: rig.supply_pressure_pa,
@@ -352,7 +333,76 @@ pub fn compute(
     }
 }
 
+/// The gain choice of the module doc for one model K_v, T_v.
+struct Gains {
+    kp: f64,
+    loop_gain_per_s: f64,
+    limited_by: GainLimit,
+    damping_ratio: f64,
+    closed_loop_time_constant_s: f64,
+}
+
+impl Gains {
+    fn choose(kv: f64, tv: f64, config: &ControlConfig) -> Gains {
+        let zeta = config.damping_ratio;
+        let k_damping = 1.0 / (4.0 * zeta * zeta * tv);
+        let t_delay = config.delay_cycles / config.loop_hz;
+        let k_delay = if t_delay > 0.0 {
+            config.delay_phase_budget_rad / t_delay
+        } else {
+            f64::INFINITY
+        };
+        let (k, limited_by) = if k_damping <= k_delay {
+            (k_damping, GainLimit::Damping)
+        } else {
+            (k_delay, GainLimit::Delay)
+        };
+        let disc = 1.0 - 4.0 * tv * k;
+        Gains {
+            kp: k / kv,
+            loop_gain_per_s: k,
+            limited_by,
+            damping_ratio: 1.0 / (2.0 * libm::sqrt(k * tv)),
+            closed_loop_time_constant_s: if disc > 0.0 {
+                2.0 * tv / (1.0 - libm::sqrt(disc))
+            } else {
+                2.0 * tv
+            },
+        }
+    }
+}
+
 impl Schedule {
+    /// This schedule for a measured model (`control::tracking`): K_v and,
+    /// where resolved, T_v replaced, the gains chosen for them as
+    /// [`compute`] chooses them for the analysis' model; the valve's
+    /// static map scaled by the ratio of the gains. `None` when the
+    /// estimate is not a model (K_v or T_v not finite and > 0).
+    pub fn retuned(
+        &self,
+        kv_per_s: f64,
+        tv_s: Option<f64>,
+        config: &ControlConfig,
+    ) -> Option<Schedule> {
+        let tv = tv_s.unwrap_or(self.tv_s);
+        if !(kv_per_s.is_finite() && kv_per_s > 0.0 && tv.is_finite() && tv > 0.0) {
+            return None;
+        }
+        let gains = Gains::choose(kv_per_s, tv, config);
+        let ratio = kv_per_s / self.kv_per_s;
+        let mut s = *self;
+        s.kv_per_s = kv_per_s;
+        s.tv_s = tv;
+        s.kp = gains.kp;
+        s.gain_a_per_m = gains.kp / self.gain_m_per_a;
+        s.loop_gain_per_s = gains.loop_gain_per_s;
+        s.limited_by = gains.limited_by;
+        s.damping_ratio = gains.damping_ratio;
+        s.closed_loop_time_constant_s = gains.closed_loop_time_constant_s;
+        s.steady_velocity_m_s.iter_mut().for_each(|v| *v *= ratio);
+        Some(s)
+    }
+
     /// Whether a newly measured supply pressure has drifted far enough from
     /// the one this schedule used to warrant a new schedule.
     pub fn supply_drifted(&self, measured_pa: f64, fraction: f64) -> bool {
@@ -363,6 +413,23 @@ impl Schedule {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn retuned_for_the_same_model_is_the_same_schedule_and_scales_the_gain() {
+        let rig = crate::rig::Rig::FIG11;
+        let pilot = PilotConfig::default();
+        let config = ControlConfig::DEFAULT;
+        let s = compute(&rig, &pilot, &config, None, &|_: f64, _: f64| (0.4, 0.9));
+        assert_eq!(s.retuned(s.kv_per_s, Some(s.tv_s), &config), Some(s));
+        // Half the gain, same lag: the loop gain K = K_p K_v is kept, so
+        // K_p doubles.
+        let half = s.retuned(s.kv_per_s / 2.0, None, &config).unwrap();
+        assert!((half.kp / s.kp - 2.0).abs() < 1e-12);
+        assert_eq!(half.loop_gain_per_s, s.loop_gain_per_s);
+        assert!((half.steady_velocity_m_s[3] / s.steady_velocity_m_s[3] - 0.5).abs() < 1e-12);
+        assert_eq!(s.retuned(f64::NAN, None, &config), None);
+        assert_eq!(s.retuned(1.0, Some(0.0), &config), None);
+    }
 
     fn no_dither() -> ControlConfig {
         let mut c = ControlConfig::DEFAULT;

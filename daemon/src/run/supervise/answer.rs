@@ -20,6 +20,7 @@ use crate::control::protocol::{
 use crate::control::server::Call;
 use crate::run::reference_arg::{self, Limits, ReferenceSpec};
 use crate::run::rt::{Reconfigure, TimedRecord};
+use crate::run::telemetry::ModelFigures;
 use crate::run::LoopFigures;
 
 impl Supervisor {
@@ -281,6 +282,10 @@ impl Supervisor {
             },
             counters,
             recording: self.telemetry.recording().map(|p| p.display().to_string()),
+            model: self
+                .telemetry
+                .model()
+                .map(|e| ModelFigures::of(&e, self.model_drifted)),
         }
     }
 
