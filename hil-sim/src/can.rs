@@ -295,6 +295,9 @@ impl Running {
             self.faults
                 .handle(now, self.node.sim_time_s(), boot.frames(), &mut self.wire);
         }
+        while let Some(change) = self.faults.rig_change_due(self.node.sim_time_s()) {
+            self.node.change_rig(&change);
+        }
         for frame in &self.wire {
             self.io.write(frame);
         }

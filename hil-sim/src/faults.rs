@@ -18,7 +18,7 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use crate::fault_config::{Babble, ErrorInjection, FaultConfig, NodeReset, SilentNodes};
+use crate::fault_config::{Babble, ErrorInjection, FaultConfig, NodeReset, RigChange, SilentNodes};
 use firmware_model::bus_health::table::EMCY_BUS_OFF;
 use firmware_model::bus_health::{BusEvent, ErrorFrame};
 use firmware_model::plant::{GaussianNoise, Xoshiro256StarStar};
@@ -87,6 +87,8 @@ pub struct FaultCounters {
     pub babbled: u64,
     /// Node resets due ([`FaultConfig::node_resets`]; `all` counts one).
     pub node_resets: u64,
+    /// Rig changes due ([`FaultConfig::rig_changes`]).
+    pub rig_changes: u64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -130,6 +132,9 @@ pub struct FaultLayer {
     /// The node resets in order of time, and how many are done.
     resets: Vec<NodeReset>,
     reset_done: usize,
+    /// The rig changes in order of time, and how many are done.
+    rig_changes: Vec<RigChange>,
+    rig_changes_done: usize,
     babbling: Option<Babbling>,
     nodes: NodeIds,
     counters: FaultCounters,
@@ -157,6 +162,12 @@ impl FaultLayer {
                 r
             },
             reset_done: 0,
+            rig_changes: {
+                let mut c = config.rig_changes.clone();
+                c.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+                c
+            },
+            rig_changes_done: 0,
             babbling: None,
             nodes,
             codec: Codec::new(nodes),
@@ -211,6 +222,25 @@ impl FaultLayer {
             "fault: node reset (supply dip)"
         );
         Some(reset)
+    }
+
+    /// The next rig change due at plant time `sim_time_s`, if any; each is
+    /// returned once. The shell has the node carry it out
+    /// (`Node::change_rig`).
+    pub fn rig_change_due(&mut self, sim_time_s: f64) -> Option<RigChange> {
+        let change = *self.rig_changes.get(self.rig_changes_done)?;
+        if sim_time_s < change.at_s {
+            return None;
+        }
+        self.rig_changes_done += 1;
+        self.counters.rig_changes += 1;
+        tracing::warn!(
+            time_s = sim_time_s,
+            key = change.key.name(),
+            value = change.value,
+            "fault: the rig changes"
+        );
+        Some(change)
     }
 
     /// Whether any drop, delay, noise or corruption is configured.

@@ -75,6 +75,9 @@ fn run_nodes(args: &RunArgs) -> Result<()> {
         rig_load::load_with_faults(args.rig.as_deref(), args.fidelity.map(Into::into))?;
     let faults = args.faults.apply(faults);
     faults.validate().context("the fault options")?;
+    faults
+        .validate_for(&file.hydraulics)
+        .context("the fault options")?;
     let nodes = NodeIds::new(args.controller_node, args.valve_node, args.sensor_node)
         .context("the node ids")?;
     let config = NodeConfig {

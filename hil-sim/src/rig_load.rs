@@ -45,6 +45,7 @@ pub fn parse(text: &str) -> Result<(RigFile, FaultConfig)> {
     file.validate()?;
     let faults = toml_document::<FaultsSection>(text)?.faults;
     faults.validate()?;
+    faults.validate_for(&file.hydraulics)?;
     Ok((file, faults))
 }
 

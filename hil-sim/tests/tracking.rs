@@ -6,15 +6,21 @@
 
 mod common_loop;
 
-use common_loop::{closed_loop, schedule_for};
+use std::time::Duration;
+
+use common_loop::schedule_for;
 use firmware_model::control::config::ControlConfig;
-use firmware_model::control::cycle::ReferenceSource;
+use firmware_model::control::cycle::{Controller, ReferenceSource};
 use firmware_model::control::reference::{Basic, Reference};
 use firmware_model::control::schedule::Schedule;
 use firmware_model::control::supervisor::State;
 use firmware_model::control::tracking::{Estimate, Tracker, TrackerConfig};
-use firmware_model::plant::Hydraulics;
+use firmware_model::protocol::NodeIds;
 use firmware_model::rig_file::RigFile;
+use hil_sim::fault_config::{FaultConfig, RigChange, RigKey};
+use hil_sim::faults::FaultLayer;
+use hil_sim::node::{Node, NodeConfig};
+use hil_sim::pair::{Pair, PairConfig};
 
 /// α and β exactly, for the trapezoid that stands for the dither.
 fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
@@ -81,7 +87,8 @@ fn report(label: &str, e: &Estimate, model: &Schedule) {
 }
 
 /// The estimate from 4 s at 40 kg, then 6 s after the mass is made 160 kg
-/// mid-run. Measured (this test's output): 40 kg K_v 32.9 ± 0.3 1/s
+/// mid-run (hil-sim's `[[faults.rig_changes]]`, through the fault layer as
+/// hil-sim's shell carries it out). Measured (this test's output): 40 kg K_v 32.9 ± 0.3 1/s
 /// against Eq. 49's 28.1 (+17 %), T_v unresolved (model 0.95 ms, shorter
 /// than the 1 ms cycle resolves); 160 kg K_v 14.3 ± 0.6 1/s against 6.8
 /// (2.1×), T_v 2.7 ± 0.4 ms against 1.0 ms. So the tracker sees the
@@ -96,7 +103,20 @@ fn the_estimate_follows_a_mass_change_mid_run() {
     let after = rig_with_mass(160.0);
     let model_before = schedule_for(&before, &config, &alpha_beta);
     let model_after = schedule_for(&after, &config, &alpha_beta);
-    let mut pair = closed_loop(&before, config, model_before, reference());
+    let ids = NodeIds::DEFAULT;
+    let controller = Controller::new(ids, config, model_before, reference());
+    let node = Node::new(NodeConfig::default(), &before, Duration::ZERO).expect("valid rig");
+    let mut faults = FaultConfig::NONE;
+    faults.rig_changes.push(RigChange {
+        key: RigKey::LoadMassKg,
+        value: after.hydraulics.load_mass_kg,
+        at_s: 4.0,
+    });
+    faults
+        .validate_for(&before.hydraulics)
+        .expect("a valid change");
+    let faults = FaultLayer::new(faults, ids);
+    let mut pair = Pair::new(controller, node, faults, PairConfig::default());
     pair.keep = false;
     let mut tracker = tracker_for(&config, &model_before);
     let change_at_cycle = (4.0 * config.loop_hz) as u64;
@@ -107,10 +127,6 @@ fn the_estimate_follows_a_mass_change_mid_run() {
     for k in 0..end_cycle {
         if k == change_at_cycle {
             at_change = tracker.estimate();
-            let plant = pair.nodes.plant_mut();
-            let state = plant.hydraulics().state();
-            *plant.hydraulics_mut() = Hydraulics::new(&after.hydraulics, &after.plant);
-            plant.hydraulics_mut().set_state(state);
         }
         let out = pair.run_cycle().expect("the controller cycles").output;
         let r = out.record;
@@ -121,6 +137,8 @@ fn the_estimate_follows_a_mass_change_mid_run() {
     }
     let at_change = at_change.expect("samples before the change");
     let end = tracker.estimate().expect("samples");
+    assert_eq!(pair.faults.counters().rig_changes, 1);
+    assert_eq!(pair.nodes.plant().rig().load_mass_kg, 160.0);
     report("40 kg", &at_change, &model_before);
     report("160 kg", &end, &model_after);
     // Before: within 25 % of the scheduled model (measured +17 %).

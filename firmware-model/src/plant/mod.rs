@@ -210,6 +210,17 @@ impl Plant {
         &self.hydraulics
     }
 
+    /// The rig changes under the running plant (a load of another mass
+    /// coupled on, the supply sagging): `rig` (valid, [`Rig::validate`])
+    /// from now on with the hydraulic model `config`; position, velocity,
+    /// spool and time are kept.
+    pub fn change_rig(&mut self, rig: &Rig, config: &PlantConfig) {
+        let state = self.hydraulics.state();
+        self.rig = *rig;
+        self.hydraulics = Hydraulics::new(rig, config);
+        self.hydraulics.set_state(state);
+    }
+
     /// Mutable access to the main stage, e.g. to set an initial state.
     pub fn hydraulics_mut(&mut self) -> &mut Hydraulics {
         &mut self.hydraulics

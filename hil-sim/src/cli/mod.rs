@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 use firmware_model::plant::Fidelity;
 use hil_sim::fault_config::{
-    Babble, ErrorFrameKind, ErrorInjection, FaultConfig, HeartbeatSilence, NodeReset, SilentNodes,
+    Babble, ErrorFrameKind, ErrorInjection, FaultConfig, HeartbeatSilence, NodeReset, RigChange,
+    SilentNodes,
 };
 
 mod values;
@@ -295,6 +296,13 @@ pub struct FaultArgs {
     /// [[faults.node_resets]].
     #[arg(long, value_name = "NODE@S", value_parser = parse_node_reset)]
     pub node_reset: Vec<NodeReset>,
+    /// The rig itself changes at this simulated time, the plant keeping
+    /// its motion: KEY=VALUE@S, KEY = load_mass_kg (kg) or
+    /// supply_pressure_pa (Pa), e.g. load_mass_kg=40@3; repeatable. Added
+    /// to the rig file's [[faults.rig_changes]] (what servod's
+    /// [model_tracking] follows).
+    #[arg(long, value_name = "KEY=VALUE@S", value_parser = parse_rig_change)]
+    pub rig_change: Vec<RigChange>,
     /// A babbling node: a flood of 8-byte frames with a high-priority id
     /// making this bus load (fraction of the bit time, (0, 1]) from
     /// simulated time S for D seconds of wall time: LOAD@S[:D] (default D
@@ -359,6 +367,7 @@ impl FaultArgs {
             base.heartbeat_silence = Some(v);
         }
         base.node_resets.extend(self.node_reset.iter().copied());
+        base.rig_changes.extend(self.rig_change.iter().copied());
         if let Some(mut b) = self.babble {
             if let Some(id) = self.babble_id {
                 b.id = id;

@@ -4,7 +4,7 @@
 
 use firmware_model::readable::Readable;
 use hil_sim::fault_config::{
-    Babble, ErrorFrameKind, ErrorInjection, HeartbeatSilence, NodeReset, SilentNodes,
+    Babble, ErrorFrameKind, ErrorInjection, HeartbeatSilence, NodeReset, RigChange, SilentNodes,
 };
 
 pub(super) fn parse_error_frame_kind(text: &str) -> Result<ErrorFrameKind, String> {
@@ -25,6 +25,10 @@ pub(super) fn parse_heartbeat_silence(text: &str) -> Result<HeartbeatSilence, St
 }
 
 pub(super) fn parse_node_reset(text: &str) -> Result<NodeReset, String> {
+    text.parse()
+}
+
+pub(super) fn parse_rig_change(text: &str) -> Result<RigChange, String> {
     text.parse()
 }
 

@@ -13,9 +13,11 @@ use firmware_model::rig_file::KeyError;
 
 mod error_injection;
 mod node_reset;
+mod rig_change;
 
 pub use error_injection::{ErrorFrameKind, ErrorInjection};
 pub use node_reset::NodeReset;
+pub use rig_change::{RigChange, RigKey};
 
 /// Which simulated nodes fall silent at [`FaultConfig::silent_after_s`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -179,6 +181,16 @@ pub enum FaultConfigError {
     /// A number out of its kind's range (negative, not a fraction …).
     #[error(transparent)]
     Key(#[from] KeyError),
+    /// A rig change that leaves no valid rig.
+    #[error("rig change `{key}` = {}: the changed rig is not valid: {why}", Readable(*value))]
+    RigChange {
+        /// The rig key.
+        key: &'static str,
+        /// The new value.
+        value: f64,
+        /// The rig's complaint.
+        why: String,
+    },
     /// A number outside its own range.
     #[error("rig file key `{key}` must be in [{min}, {max}], got {}", Readable(*value))]
     OutOfRange {
@@ -249,6 +261,11 @@ pub enum FaultConfigError {
 /// [[faults.node_resets]]           # a node resets (supply dip)
 /// node = "valve"
 /// at_s = 3.0
+///
+/// [[faults.rig_changes]]           # the rig itself changes
+/// key = "load_mass_kg"             # or "supply_pressure_pa"
+/// value = 40.0
+/// at_s = 3.0
 /// ```
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -298,6 +315,9 @@ pub struct FaultConfig {
     pub babble: Option<Babble>,
     /// Node resets, each at its time (a device whose supply dipped).
     pub node_resets: Vec<NodeReset>,
+    /// Changes of the rig itself (load mass, supply pressure), each at its
+    /// time.
+    pub rig_changes: Vec<RigChange>,
 }
 
 impl FaultConfig {
@@ -325,6 +345,7 @@ impl FaultConfig {
         heartbeat_silence: None,
         babble: None,
         node_resets: Vec::new(),
+        rig_changes: Vec::new(),
     };
 
     /// Whether any fault is configured.
@@ -392,6 +413,17 @@ impl FaultConfig {
         }
         for r in &self.node_resets {
             r.validate()?;
+        }
+        for c in &self.rig_changes {
+            KeyError::non_negative("faults.rig_changes.at_s", c.at_s)?;
+        }
+        Ok(())
+    }
+
+    /// What only the rig can tell: every rig change leaves a valid rig.
+    pub fn validate_for(&self, rig: &firmware_model::rig::Rig) -> Result<(), FaultConfigError> {
+        for c in &self.rig_changes {
+            c.validate(rig)?;
         }
         Ok(())
     }

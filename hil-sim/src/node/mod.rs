@@ -350,6 +350,8 @@ pub struct Node {
     config: NodeConfig,
     codec: Codec,
     stroke_m: f64,
+    /// The hydraulic model of the rig file, for a rig change.
+    plant_config: firmware_model::plant::PlantConfig,
     state: NodeState,
     counters: Counters,
 }
@@ -386,6 +388,7 @@ impl Node {
             config,
             codec: Codec::new(config.nodes),
             stroke_m: file.hydraulics.spool_stroke_m,
+            plant_config: file.plant,
             state: NodeState {
                 plant,
                 valve: Valve::new(),

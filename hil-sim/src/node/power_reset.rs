@@ -1,10 +1,11 @@
 //! A node reset from inside, as a real device resets when its supply dips
 //! (hil-sim's `[[faults.node_resets]]`, `--node-reset`): the NMT reset node
-//! path of its CANopen stack (`canopen`), without the NMT frame on the bus.
+//! path of its CANopen stack (`canopen`), without the NMT frame on the bus;
+//! and the rig changing under the running plant (`[[faults.rig_changes]]`).
 
 use std::time::Duration;
 
-use crate::fault_config::NodeReset;
+use crate::fault_config::{NodeReset, RigChange};
 
 use super::{Node, Output};
 
@@ -22,5 +23,21 @@ impl Node {
             self.reset_from_inside(now, role, &mut out);
         }
         out
+    }
+}
+
+impl Node {
+    /// The rig changes under the running plant (`[[faults.rig_changes]]`,
+    /// `--rig-change`): the plant keeps its motion, only the parameter is
+    /// new. Nothing is sent.
+    pub fn change_rig(&mut self, change: &RigChange) {
+        let rig = change.applied_to(self.state.plant.rig());
+        tracing::warn!(
+            key = change.key.name(),
+            value = change.value,
+            "the rig changes"
+        );
+        let config = self.plant_config;
+        self.state.plant.change_rig(&rig, &config);
     }
 }

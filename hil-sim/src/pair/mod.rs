@@ -441,6 +441,9 @@ impl Pair {
             self.faults
                 .handle(self.now, sim_time_s, boot.frames(), &mut answers);
         }
+        while let Some(change) = self.faults.rig_change_due(self.nodes.sim_time_s()) {
+            self.nodes.change_rig(&change);
+        }
         for &frame in &answers {
             self.queue(Sender::Nodes, frame);
         }
