@@ -9,6 +9,7 @@ mod common_loop;
 use std::time::Duration;
 
 use common_loop::schedule_for;
+use firmware_model::analysis::transfer_function::alpha_beta;
 use firmware_model::control::config::ControlConfig;
 use firmware_model::control::cycle::{Controller, ReferenceSource};
 use firmware_model::control::reference::{Basic, Reference};
@@ -21,19 +22,6 @@ use hil_sim::fault_config::{FaultConfig, RigChange, RigKey};
 use hil_sim::faults::FaultLayer;
 use hil_sim::node::{Node, NodeConfig};
 use hil_sim::pair::{Pair, PairConfig};
-
-/// α and β exactly, for the trapezoid that stands for the dither.
-fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
-    use firmware_model::analysis::trapezoid::{height_ratio, Trapezoid};
-    let d = firmware_model::analysis::dither::Dither::with_trapezoid(Trapezoid {
-        ramp_angle_rad,
-        height_ratio: height_ratio(ramp_angle_rad),
-    });
-    (
-        d.alpha(m_omega).unwrap(),
-        firmware_model::analysis::static_load::beta(&d, m_omega).unwrap(),
-    )
-}
 
 fn tracker_for(config: &ControlConfig, schedule: &Schedule) -> Tracker {
     Tracker::new(
@@ -90,8 +78,8 @@ fn report(label: &str, e: &Estimate, model: &Schedule) {
 /// mid-run (hil-sim's `[[faults.rig_changes]]`, through the fault layer as
 /// hil-sim's shell carries it out). Measured (this test's output): 40 kg K_v 32.9 ± 0.3 1/s
 /// against Eq. 49's 28.1 (+17 %), T_v unresolved (model 0.95 ms, shorter
-/// than the 1 ms cycle resolves); 160 kg K_v 14.3 ± 0.6 1/s against 6.8
-/// (2.1×), T_v 2.7 ± 0.4 ms against 1.0 ms. So the tracker sees the
+/// than the 1 ms cycle resolves); 160 kg K_v 14.1 ± 0.6 1/s against 6.8
+/// (2.1×), T_v 2.6 ± 0.4 ms against 1.0 ms. So the tracker sees the
 /// change at once and settles, while Eq. 49 at the default dither
 /// under-predicts the small-signal gain of the heavier rig by a factor 2:
 /// the scheduled model, not the estimate, is what is off (docs/hil-sim.md

@@ -334,6 +334,19 @@ mod tests {
         assert_eq!(s.step(&good(0.0), &c).state, State::Ready);
     }
 
+    /// An operator reset with good feedback: back to init, with the error
+    /// reset EMCY.
+    fn reset_to_init(s: &mut Supervisor, c: &ControlConfig) {
+        let d = s.step(
+            &Observations {
+                reset: true,
+                ..good(0.0)
+            },
+            c,
+        );
+        assert_eq!((d.state, d.emcy), (State::Init, Some(EmcyCode::NO_ERROR)));
+    }
+
     #[test]
     fn bus_or_node_fault_in_init_is_latched() {
         let c = ControlConfig::DEFAULT;
@@ -354,14 +367,7 @@ mod tests {
         for _ in 0..10 * c.ready_cycles {
             assert_eq!(s.step(&good(0.0), &c).state, State::Fault);
         }
-        let d = s.step(
-            &Observations {
-                reset: true,
-                ..good(0.0)
-            },
-            &c,
-        );
-        assert_eq!((d.state, d.emcy), (State::Init, Some(EmcyCode::NO_ERROR)));
+        reset_to_init(&mut s, &c);
         assert_eq!(s.step(&good(0.0), &c).state, State::Ready);
     }
 
@@ -401,14 +407,7 @@ mod tests {
             let d = s.step(&good(0.0), &c);
             assert_eq!((d.state, d.emcy), (State::Fault, None));
         }
-        let d = s.step(
-            &Observations {
-                reset: true,
-                ..good(0.0)
-            },
-            &c,
-        );
-        assert_eq!((d.state, d.emcy), (State::Init, Some(EmcyCode::NO_ERROR)));
+        reset_to_init(&mut s, &c);
     }
 
     #[test]
