@@ -181,10 +181,11 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
     if a.vs_cyclictest {
         cyclictest.push(run_cyclictest("before", &cyclictest_args)?);
     }
-    let (bus, rig_thread) = loopback::pair(
+    let (bus, rig_thread) = loopback::pair_in_mode(
         prepared.loaded.rig.clone(),
         prepared.loaded.config.nodes,
         period_s,
+        prepared.loaded.config.can.fd,
     )?;
     let rig_sched_fifo = a.priority > 0 && raise_rig_thread(&rig_thread, a.priority);
     let settings = RtSettings {

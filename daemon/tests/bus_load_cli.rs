@@ -144,3 +144,73 @@ fn fd_options_are_checked() {
         "{err}"
     );
 }
+
+/// `servod check-config` of the example with `loop_hz` and the `[can]`
+/// lines `can` added after `[can]`, without dither.
+fn check_with(loop_hz: &str, can: &str) -> std::process::Output {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("servod.toml");
+    let example = include_str!("../../servod.example.toml");
+    let text = example
+        .replace("loop_hz = 1000.0", &format!("loop_hz = {loop_hz}"))
+        .replace("amplitude_a = ", "amplitude_a = 0.0 #")
+        .replace("fd = false ", &format!("{can}\n#"));
+    std::fs::write(&path, text).expect("write config");
+    servod()
+        .args(["check-config", "--config", path.to_str().expect("UTF-8")])
+        .output()
+        .expect("servod runs")
+}
+
+#[test]
+fn check_config_takes_two_khz_with_fd_and_refuses_it_without() {
+    let ok = check_with("2000.0", "fd = true\ndata_bitrate_bps = 5000000.0");
+    let stdout = String::from_utf8_lossy(&ok.stdout);
+    assert!(
+        ok.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let row = stdout
+        .lines()
+        .find(|l| l.contains("highest loop rate under the load limit"))
+        .unwrap_or_else(|| panic!("no bus-load row in {stdout}"));
+    assert!(row.trim_end().ends_with(" 2508"), "{row}");
+    let refused = check_with("2000.0", "fd = false");
+    assert!(!refused.status.success());
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("at most 1044 Hz fits"), "{stderr}");
+    assert!(stderr.contains("`can.fd = true` allows more"), "{stderr}");
+    // Above the FD figure, the FD message.
+    let refused = check_with("2509.0", "fd = true\ndata_bitrate_bps = 5e6");
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("at most 2508 Hz fits"), "{stderr}");
+    assert!(
+        stderr.contains("CAN FD at 1000000 bit/s arbitration"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn fd_keys_are_checked_and_named() {
+    for (can, needle) in [
+        ("fd = true", "`can.fd = true` needs `can.data_bitrate_bps`"),
+        (
+            "fd = false\ndata_bitrate_bps = 5e6",
+            "`can.data_bitrate_bps` = 5e6 is set but `can.fd` is false",
+        ),
+        (
+            "fd = true\ndata_bitrate_bps = 5e5",
+            "`can.data_bitrate_bps` = 500000 is out of range",
+        ),
+        (
+            "fd = true\ndata_bitrate_bps = 9e6",
+            "`can.data_bitrate_bps` = 9e6 is out of range",
+        ),
+    ] {
+        let out = check_with("1000.0", can);
+        assert!(!out.status.success(), "{can}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(needle), "{can}: {stderr}");
+    }
+}

@@ -20,6 +20,13 @@
 //!   1000, never retried in a loop.
 //! * An error frame the kernel refuses is replaced by the valve EMCY that
 //!   reports the same condition.
+//! * The socket is a CAN FD raw socket (`CAN_RAW_FD_FRAMES`) in both modes:
+//!   it reads classic and FD frames alike. Classic mode writes classic
+//!   frames; `--fd` writes the control cycle's frames (`Codec::sent_as_fd`)
+//!   in the FD format with bit-rate switching and the CANopen management
+//!   frames (heartbeat, EMCY, SDO) as classic frames (the interface's MTU
+//!   must be 72, else an FD write fails with EINVAL, counted as a send
+//!   error and logged).
 
 use std::io::{BufWriter, ErrorKind};
 use std::path::{Path, PathBuf};
@@ -32,10 +39,10 @@ use firmware_model::protocol::{Codec, Frame};
 use hil_sim::faults::{FaultLayer, WireFrame};
 use hil_sim::node::{Node, Output};
 use hil_sim::record::Recorder;
-use socketcan::id::{CAN_EFF_FLAG, CAN_RTR_FLAG, CAN_SFF_MASK};
+use socketcan::id::{FdFlags, CAN_EFF_FLAG, CAN_RTR_FLAG, CAN_SFF_MASK};
 use socketcan::{
-    CanAddr, CanDataFrame, CanErrorFrame, CanFilter, CanFrame, CanSocket, EmbeddedFrame, Socket,
-    SocketOptions, StandardId,
+    CanAddr, CanAnyFrame, CanDataFrame, CanErrorFrame, CanFdFrame, CanFdSocket, CanFilter,
+    CanFrame, CanSocket, EmbeddedFrame, Socket, SocketOptions, StandardId,
 };
 
 /// Longest single receive wait, so that signals and `--duration-s` are
@@ -71,14 +78,19 @@ pub struct Shell {
 }
 
 struct Io {
-    socket: CanSocket,
+    socket: CanFdSocket,
     codec: Codec,
+    fd: bool,
     counters: ShellCounters,
 }
 
 impl Io {
     fn write(&mut self, frame: &WireFrame) {
         let result = match frame {
+            WireFrame::Data(f) if self.fd && self.codec.sent_as_fd(f) => match to_socketcan_fd(f) {
+                Some(data) => self.socket.write_frame(&data),
+                None => return,
+            },
             WireFrame::Data(f) => match to_socketcan(f) {
                 Some(data) => self.socket.write_frame(&CanFrame::Data(data)),
                 None => return,
@@ -131,6 +143,11 @@ fn to_socketcan(frame: &Frame) -> Option<CanDataFrame> {
     CanDataFrame::new(StandardId::new(frame.id())?, frame.data())
 }
 
+/// `frame` as a CAN FD frame with bit-rate switching.
+fn to_socketcan_fd(frame: &Frame) -> Option<CanFdFrame> {
+    CanFdFrame::with_flags(StandardId::new(frame.id())?, frame.data(), FdFlags::BRS)
+}
+
 impl Shell {
     /// Runs until `stop` is set or `--duration-s` has passed.
     pub fn run(&self, node: Node, faults: FaultLayer, stop: Arc<AtomicBool>) -> Result<()> {
@@ -145,6 +162,7 @@ impl Shell {
             io: Io {
                 socket,
                 codec: *node.codec(),
+                fd: node.config().fd,
                 counters: ShellCounters::default(),
             },
             node,
@@ -161,9 +179,9 @@ impl Shell {
 const NO_SOCKETCAN: &str =
     "this kernel has no SocketCAN: modprobe can vcan, or use tests/vm/run-on-vcan";
 
-/// The raw CAN socket on `iface`, close-on-exec, with the receive filters
-/// of `node` and a 1 ms write timeout.
-fn open_socket(iface: &str, node: &Node) -> Result<CanSocket> {
+/// The raw CAN FD socket on `iface`, close-on-exec, with the receive
+/// filters of `node` and a 1 ms write timeout.
+fn open_socket(iface: &str, node: &Node) -> Result<CanFdSocket> {
     // A socket bound to every interface (ifindex 0), dropped at once: made
     // first because `CanSocket::open` looks the name up before it makes the
     // socket, and a kernel without CAN then reports a missing interface.
@@ -178,7 +196,7 @@ fn open_socket(iface: &str, node: &Node) -> Result<CanSocket> {
     let addr = CanAddr::from_iface(iface).with_context(|| {
         format!("no interface {iface}: ip link add dev {iface} type vcan && ip link set up {iface}")
     })?;
-    let socket = CanSocket::open_addr(&addr).map_err(|e| {
+    let socket = CanFdSocket::open_addr(&addr).map_err(|e| {
         if e.raw_os_error() == Some(libc::ENODEV) {
             anyhow::Error::new(e).context(format!(
                 "{iface} is not a CAN interface (`ip -details link show {iface}` shows its type)"
@@ -209,6 +227,7 @@ fn open_socket(iface: &str, node: &Node) -> Result<CanSocket> {
         command_timeout_s = node.config().command_timeout_s,
         filters = ?receive_ids.map(|id| format!("{id:#05x}")),
         nmt = ?node.config().nmt,
+        fd = node.config().fd,
         "hil-sim running"
     );
     Ok(socket)
@@ -265,7 +284,7 @@ impl Running {
                 .set_read_timeout(wait)
                 .context("setting the receive timeout")?;
             match self.io.socket.read_frame() {
-                Ok(CanFrame::Error(_)) => self.io.counters.rx_error_frames += 1,
+                Ok(CanAnyFrame::Error(_)) => self.io.counters.rx_error_frames += 1,
                 Ok(frame) => {
                     self.io.counters.rx_frames += 1;
                     let now = start.elapsed();

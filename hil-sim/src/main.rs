@@ -98,6 +98,7 @@ fn run_nodes(args: &RunArgs) -> Result<()> {
             NmtArg::AutoStart => NmtStartup::AutoStart,
             NmtArg::PreOperational => NmtStartup::PreOperational,
         },
+        fd: args.fd,
     };
     let node = Node::new(config, &file, Duration::ZERO).context("building the nodes")?;
     if let Some(timeout_syncs) = node.timeout_syncs() {

@@ -4,12 +4,12 @@
 //! rig ([`crate::run::loopback`]), so that `servod bench loop` runs the same
 //! cycle on a machine without CAN.
 
-use firmware_model::protocol::Frame;
+use firmware_model::protocol::{Frame, Payload, MAX_DATA_LEN};
 
 use crate::run::rt_sys::Nanos;
 
 /// A received frame: raw 11-bit id (or a marker for error/extended/remote
-/// frames) and up to 8 data bytes.
+/// frames) and up to 64 data bytes (8 for a classic frame).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RxFrame {
     /// The 11-bit id.
@@ -20,15 +20,16 @@ pub struct RxFrame {
     /// Data length.
     pub len: u8,
     /// Data bytes (past `len`: zero).
-    pub data: [u8; 8],
+    pub data: Payload,
     /// What kind of frame it was.
     pub kind: RxKind,
 }
 
-/// Frames other than classic 11-bit data frames are counted, not parsed.
+/// Frames other than 11-bit data frames (classic or FD) are counted, not
+/// parsed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RxKind {
-    /// A classic data frame with an 11-bit id.
+    /// A data frame (classic or FD) with an 11-bit id.
     Data,
     /// A CAN error frame (bus error, controller problem, bus-off …).
     Error,
@@ -39,7 +40,7 @@ pub enum RxKind {
 impl RxFrame {
     /// The data bytes.
     pub fn data(&self) -> &[u8] {
-        &self.data[..usize::from(self.len.min(8))]
+        &self.data[..usize::from(self.len).min(MAX_DATA_LEN)]
     }
 }
 

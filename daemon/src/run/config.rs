@@ -20,8 +20,16 @@ use crate::run::shown;
 pub struct CanConfig {
     /// Interface name (overridden by `--iface`).
     pub iface: String,
-    /// Bit rate of the bus, bit/s (for the bus-load check).
+    /// Bit rate of the bus, bit/s (for the bus-load check); with `fd` the
+    /// nominal (arbitration) rate.
     pub bitrate_bps: f64,
+    /// CAN FD mode: the control cycle's frames in the FD format with
+    /// bit-rate switching, the valve's answer in one `valve_feedback_fd`,
+    /// the command as `valve_command_fd` (docs/protocol.md, "CAN FD mode").
+    /// Off (classic CAN) by default.
+    pub fd: bool,
+    /// The FD data-phase bit rate, bit/s; set exactly when `fd` is on.
+    pub data_bitrate_bps: Option<f64>,
     /// Highest acceptable worst-case bus load, fraction (0, 1].
     pub bus_load_limit: f64,
     /// What clears a bus-off fault once the bus is on again
@@ -49,6 +57,8 @@ impl Default for CanConfig {
         CanConfig {
             iface: "can0".into(),
             bitrate_bps: 1_000_000.0,
+            fd: false,
+            data_bitrate_bps: None,
             bus_load_limit: 0.7,
             recover: CanRecover::Reset,
             tx_drop_fault_count: policy.tx_drop_fault_count,
@@ -286,6 +296,29 @@ impl ServodConfig {
                 shown(bitrate)
             );
         }
+        match (self.can.fd, self.can.data_bitrate_bps) {
+            (false, None) => {}
+            (false, Some(d)) => bail!(
+                "`can.data_bitrate_bps` = {} is set but `can.fd` is false: the data rate is CAN FD's; \
+                 set `can.fd = true` or leave the key out",
+                shown(d)
+            ),
+            (true, None) => bail!(
+                "`can.fd = true` needs `can.data_bitrate_bps`, the data-phase bit rate \
+                 ({} to {MAX_DATA_BITRATE_BPS} bit/s, e.g. 5000000.0)",
+                shown(bitrate)
+            ),
+            (true, Some(d)) => {
+                if !(d >= bitrate && d <= MAX_DATA_BITRATE_BPS) {
+                    bail!(
+                        "`can.data_bitrate_bps` = {} is out of range: CAN FD's data phase runs at \
+                         the nominal `can.bitrate_bps` ({}) up to {MAX_DATA_BITRATE_BPS} bit/s (ISO 11898-1:2015)",
+                        shown(d),
+                        shown(bitrate)
+                    );
+                }
+            }
+        }
         if !(self.can.bus_load_limit > 0.0 && self.can.bus_load_limit <= 1.0) {
             bail!(
                 "`can.bus_load_limit` = {} is out of range: must be in (0, 1]",
@@ -354,9 +387,13 @@ impl ServodConfig {
     }
 }
 
-/// The slowest and fastest classic CAN bit rates, bit/s.
+/// The slowest and fastest classic CAN bit rates, bit/s (and the range of
+/// CAN FD's nominal rate).
 const MIN_BITRATE_BPS: f64 = 1e3;
 const MAX_BITRATE_BPS: f64 = 1e6;
+/// The fastest CAN FD data-phase rate, bit/s (what ISO 11898-2:2016
+/// transceivers with SIC are specified for).
+const MAX_DATA_BITRATE_BPS: f64 = 8e6;
 /// Longest interface name Linux takes (IFNAMSIZ − 1).
 const MAX_IFACE_NAME: usize = 15;
 /// Where Linux lists the CPUs present, e.g. `0-3`.

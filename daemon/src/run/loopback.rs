@@ -14,7 +14,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::Context;
-use firmware_model::protocol::{Frame, NodeIds};
+use firmware_model::protocol::{Frame, NodeIds, MAX_DATA_LEN};
 use firmware_model::rig_file::RigFile;
 use hil_sim::fault_config::FaultConfig;
 use hil_sim::faults::{FaultLayer, WireFrame};
@@ -115,6 +115,17 @@ pub fn pair(
     pair_with_faults(rig, nodes, period_s, FaultConfig::NONE)
 }
 
+/// [`pair`] with the nodes in CAN FD mode when `fd` (servod's `can.fd`):
+/// they answer with `valve_feedback_fd` and take `valve_command_fd`.
+pub fn pair_in_mode(
+    rig: RigFile,
+    nodes: NodeIds,
+    period_s: f64,
+    fd: bool,
+) -> anyhow::Result<(LoopbackBus, SimulatedRig)> {
+    pair_with(rig, nodes, period_s, FaultConfig::NONE, fd)
+}
+
 /// [`pair`] with hil-sim's fault layer (`faults`, which must be valid)
 /// between the node and the loop.
 pub fn pair_with_faults(
@@ -123,11 +134,22 @@ pub fn pair_with_faults(
     period_s: f64,
     faults: FaultConfig,
 ) -> anyhow::Result<(LoopbackBus, SimulatedRig)> {
+    pair_with(rig, nodes, period_s, faults, false)
+}
+
+fn pair_with(
+    rig: RigFile,
+    nodes: NodeIds,
+    period_s: f64,
+    faults: FaultConfig,
+    fd: bool,
+) -> anyhow::Result<(LoopbackBus, SimulatedRig)> {
     let (to_rig, rig_rx) = rtrb::RingBuffer::<Frame>::new(256);
     let (rig_tx, from_rig) = rtrb::RingBuffer::<WireFrame>::new(256);
     let config = NodeConfig {
         nodes,
         clock: Clock::Sync { period_s },
+        fd,
         ..NodeConfig::default()
     };
     let node = Node::new(config, &rig, Duration::ZERO)
@@ -240,7 +262,7 @@ impl Bus for LoopbackBus {
         loop {
             match self.from_rig.pop() {
                 Ok(WireFrame::Data(f)) => {
-                    let mut data = [0u8; 8];
+                    let mut data = [0u8; MAX_DATA_LEN];
                     data[..f.data().len()].copy_from_slice(f.data());
                     return Some(RxFrame {
                         id: f.id(),
@@ -251,13 +273,15 @@ impl Bus for LoopbackBus {
                     });
                 }
                 Ok(WireFrame::Error(e)) => {
+                    let mut data = [0u8; MAX_DATA_LEN];
+                    data[..8].copy_from_slice(&e.data);
                     return Some(RxFrame {
                         id: 0,
                         id_word: e.id_word(),
                         len: 8,
-                        data: e.data,
+                        data,
                         kind: RxKind::Error,
-                    })
+                    });
                 }
                 Err(_) => {}
             }

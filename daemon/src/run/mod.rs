@@ -128,17 +128,29 @@ pub fn schedule_for(
 /// Refuses a loop rate whose frames exceed the bus-load limit.
 pub fn check_bus_load(loaded: &Loaded) -> Result<firmware_model::protocol::bus_load::BusLoad> {
     let c = &loaded.config;
-    let mut p = BusLoadParams::new(c.control.loop_hz, c.can.bitrate_bps);
+    let mut p = match (c.can.fd, c.can.data_bitrate_bps) {
+        (true, Some(data)) => BusLoadParams::fd(c.control.loop_hz, c.can.bitrate_bps, data),
+        _ => BusLoadParams::new(c.control.loop_hz, c.can.bitrate_bps),
+    };
     p.load_limit = c.can.bus_load_limit;
     p.controller_status_every = c.control.status_every_cycles;
     let load = bus_load(&p)?;
     if !load.within_limit {
+        let bus = match p.data_bitrate_bps {
+            Some(data) => format!(
+                "CAN FD at {} bit/s arbitration and {data} bit/s data",
+                c.can.bitrate_bps
+            ),
+            None => format!(
+                "{} bit/s (classic CAN; `can.fd = true` allows more)",
+                c.can.bitrate_bps
+            ),
+        };
         bail!(
-            "control.loop_hz = {} Hz needs {:.1} % of the bus at {} bit/s in its worst cycle, above can.bus_load_limit = {:.0} %; \
+            "control.loop_hz = {} Hz needs {:.1} % of the bus on {bus} in its worst cycle, above can.bus_load_limit = {:.0} %; \
              at most {:.0} Hz fits",
             c.control.loop_hz,
             load.load_fraction * 100.0,
-            c.can.bitrate_bps,
             c.can.bus_load_limit * 100.0,
             load.max_loop_hz.floor()
         );
@@ -273,8 +285,12 @@ pub fn run(args: RunArgs) -> Result<()> {
     // Held until the run ends; opened here, never on the real-time thread.
     let _latency = rt_sys::hold_cpu_dma_latency(c.realtime.cpu_dma_latency_request_us());
     let summary = if args.loopback {
-        let (bus, rig) =
-            loopback::pair(prepared.loaded.rig.clone(), c.nodes, c.control.period_s())?;
+        let (bus, rig) = loopback::pair_in_mode(
+            prepared.loaded.rig.clone(),
+            c.nodes,
+            c.control.period_s(),
+            c.can.fd,
+        )?;
         info!(loop_hz = c.control.loop_hz, reference = %args.reference, "servod running on the loopback to the simulated rig");
         let summary = supervise(shared, prepared, bus, settings, record, args.duration_s);
         drop(rig);
@@ -285,7 +301,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         can_link::check(&iface, c.can.bitrate_bps)?;
         // The nodes booted, checked, configured and started before the first SYNC.
         let mut master = crate::canopen::master::Master::boot(&iface, &c.canopen, &c.nodes)?;
-        let bus = socketcan_bus::SocketCanBus::open(&iface, &c.nodes)?;
+        let bus = socketcan_bus::SocketCanBus::open(&iface, &c.nodes, c.can.fd)?;
         info!(iface, loop_hz = c.control.loop_hz, reference = %args.reference, "servod running");
         if let Some(m) = &mut master {
             m.watch(shared.clone())?;

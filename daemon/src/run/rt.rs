@@ -235,9 +235,11 @@ pub fn run_loop(
                 RxKind::Data => controller.on_frame(frame.id, frame.data()),
                 RxKind::Error => {
                     bus_counters.bus_errors += 1;
+                    let mut data = [0u8; 8];
+                    data.copy_from_slice(&frame.data[..8]);
                     let raw = RawErrorFrame {
                         id_word: frame.id_word,
-                        data: frame.data,
+                        data,
                     };
                     // A full ring: the supervisor misses it; counted.
                     if !bus_health.error_frame(raw, controller) {

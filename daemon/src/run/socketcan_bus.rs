@@ -10,12 +10,18 @@
 //! crate's read gives no ancillary data; `SO_RXQ_OVFL`'s drop count comes
 //! as one), then `ppoll` with a nanosecond timeout (`read_frame_timeout`
 //! would round to milliseconds).
+//!
+//! With `can.fd` the socket takes CAN FD frames too (`CAN_RAW_FD_FRAMES`;
+//! the interface's MTU must be 72): it reads `struct canfd_frame` (72 bytes;
+//! a classic frame still arrives as 16) and writes the control cycle's
+//! frames (`Codec::sent_as_fd`) as FD frames with bit-rate switching, the
+//! rest as classic frames.
 
 use std::os::fd::AsRawFd;
 
 use anyhow::{Context, Result};
 use embedded_can::Frame as _;
-use firmware_model::protocol::{Frame, NodeIds};
+use firmware_model::protocol::{Codec, Frame, NodeIds, MAX_DATA_LEN};
 use socketcan::{CanAddr, CanFilter, CanFrame, CanSocket, Socket, SocketOptions};
 
 use crate::run::bus::{Bus, RxFrame, RxKind, SendOutcome};
@@ -24,21 +30,55 @@ use crate::run::rt_sys::{self, Nanos};
 /// A raw CAN socket bound to one interface.
 pub struct SocketCanBus {
     socket: CanSocket,
+    /// `can.fd`: FD frames on, the cycle's frames sent as FD.
+    fd: bool,
+    codec: Codec,
     /// The kernel's count of frames dropped from our receive queue, as the
     /// last `SO_RXQ_OVFL` message said.
     rx_dropped: u32,
     iface: String,
 }
 
-/// `struct can_frame` of `linux/can.h` (`CAN_MTU`, 16 bytes).
+/// `struct canfd_frame` of `linux/can.h` (`CANFD_MTU`, 72 bytes); a
+/// classic `struct can_frame` (`CAN_MTU`, 16 bytes) is its first 16 bytes
+/// (`flags` is then `pad`, `res1` is `len8_dlc`).
 #[repr(C)]
-struct RawCanFrame {
+struct RawCanFdFrame {
     can_id: u32,
     len: u8,
-    pad: u8,
+    flags: u8,
     res0: u8,
-    len8_dlc: u8,
-    data: [u8; 8],
+    res1: u8,
+    data: [u8; MAX_DATA_LEN],
+}
+
+/// `CAN_MTU`: the size of a classic `struct can_frame`.
+const CAN_MTU: usize = 16;
+/// `CANFD_BRS` of `linux/can.h`: bit-rate switch.
+const CANFD_BRS: u8 = 0x01;
+/// `CANFD_FDF` of `linux/can.h`: the frame is an FD frame.
+const CANFD_FDF: u8 = 0x04;
+/// `CAN_RAW_FD_FRAMES` of `linux/can/raw.h`.
+const CAN_RAW_FD_FRAMES: libc::c_int = 5;
+
+/// Turns on `CAN_RAW_FD_FRAMES`: the socket reads and writes FD frames.
+fn enable_fd_frames(socket: &CanSocket) -> std::io::Result<()> {
+    let one: libc::c_int = 1;
+    // SAFETY: the fd is an open socket owned by `socket`; the option value
+    // points at a live c_int and its length is that of a c_int.
+    let r = unsafe {
+        libc::setsockopt(
+            socket.as_raw_fd(),
+            libc::SOL_CAN_RAW,
+            CAN_RAW_FD_FRAMES,
+            (&one as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    if r < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
 }
 
 /// Room for the `SO_RXQ_OVFL` control message (a `u32`), aligned for
@@ -71,21 +111,21 @@ fn enable_rx_overflow_count(socket: &CanSocket) -> std::io::Result<()> {
     Ok(())
 }
 
-/// One `recvmsg` of a classic CAN frame; `dropped` takes the drop count of
-/// an `SO_RXQ_OVFL` message. No allocation.
+/// One `recvmsg` of a classic or (on an FD socket) an FD frame; `dropped`
+/// takes the drop count of an `SO_RXQ_OVFL` message. No allocation.
 fn recv_frame(fd: std::os::fd::RawFd, dropped: &mut u32) -> std::io::Result<RxFrame> {
-    let mut frame = RawCanFrame {
+    let mut frame = RawCanFdFrame {
         can_id: 0,
         len: 0,
-        pad: 0,
+        flags: 0,
         res0: 0,
-        len8_dlc: 0,
-        data: [0; 8],
+        res1: 0,
+        data: [0; MAX_DATA_LEN],
     };
     let mut control = ControlBuffer([0; 64]);
     let mut iov = libc::iovec {
-        iov_base: (&mut frame as *mut RawCanFrame).cast(),
-        iov_len: std::mem::size_of::<RawCanFrame>(),
+        iov_base: (&mut frame as *mut RawCanFdFrame).cast(),
+        iov_len: std::mem::size_of::<RawCanFdFrame>(),
     };
     // SAFETY: an all-zero msghdr is valid (no name, no buffers); the
     // fields set below point at live locals that outlive the call.
@@ -100,9 +140,11 @@ fn recv_frame(fd: std::os::fd::RawFd, dropped: &mut u32) -> std::io::Result<RxFr
     if n < 0 {
         return Err(std::io::Error::last_os_error());
     }
-    if (n as usize) < std::mem::size_of::<RawCanFrame>() {
+    let n = n as usize;
+    if n != CAN_MTU && n != std::mem::size_of::<RawCanFdFrame>() {
         return Err(std::io::ErrorKind::InvalidData.into());
     }
+    let max_len = if n == CAN_MTU { 8 } else { MAX_DATA_LEN };
     // SAFETY: `msg` was filled by recvmsg: CMSG_FIRSTHDR/NXTHDR walk the
     // control messages within `msg_controllen` of `control`, and the data
     // read is a u32 only where the message is long enough to hold one.
@@ -128,10 +170,11 @@ fn recv_frame(fd: std::os::fd::RawFd, dropped: &mut u32) -> std::io::Result<RxFr
     } else {
         RxKind::Data
     };
-    let _ = (frame.pad, frame.res0, frame.len8_dlc);
-    let len = frame.len.min(8);
-    let mut data = [0u8; 8];
-    data[..usize::from(len)].copy_from_slice(&frame.data[..usize::from(len)]);
+    let _ = (frame.flags, frame.res0, frame.res1);
+    let len = usize::from(frame.len).min(max_len);
+    let mut data = [0u8; MAX_DATA_LEN];
+    data[..len].copy_from_slice(&frame.data[..len]);
+    let len = len as u8;
     Ok(RxFrame {
         id: if kind == RxKind::Data {
             (id_word & 0x7FF) as u16
@@ -146,9 +189,16 @@ fn recv_frame(fd: std::os::fd::RawFd, dropped: &mut u32) -> std::io::Result<RxFr
 }
 
 impl SocketCanBus {
-    /// Opens `iface` with filters for the frames addressed to servod.
-    pub fn open(iface: &str, nodes: &NodeIds) -> Result<Self> {
+    /// Opens `iface` with filters for the frames addressed to servod; with
+    /// `fd` (`can.fd`) for CAN FD frames too.
+    pub fn open(iface: &str, nodes: &NodeIds, fd: bool) -> Result<Self> {
         let socket = open_raw(iface)?;
+        if fd {
+            enable_fd_frames(&socket).with_context(|| {
+                format!("enabling CAN FD frames on {iface} (CAN_RAW_FD_FRAMES)")
+            })?;
+            check_fd_mtu(iface)?;
+        }
         socket
             .set_nonblocking(true)
             .context("setting the CAN socket non-blocking")?;
@@ -158,6 +208,7 @@ impl SocketCanBus {
             let node = u32::from(node);
             filters.push(CanFilter::new(0x180 + node, sdo_mask)); // TPDO1
             filters.push(CanFilter::new(0x280 + node, sdo_mask)); // TPDO2
+            filters.push(CanFilter::new(0x380 + node, sdo_mask)); // TPDO3 (FD)
             filters.push(CanFilter::new(0x080 + node, sdo_mask)); // EMCY
             filters.push(CanFilter::new(0x700 + node, sdo_mask)); // heartbeat
         }
@@ -176,6 +227,8 @@ impl SocketCanBus {
         enable_rx_overflow_count(&socket).context("enabling SO_RXQ_OVFL on the CAN socket")?;
         Ok(SocketCanBus {
             socket,
+            fd,
+            codec: Codec::new(*nodes),
             rx_dropped: 0,
             iface: iface.to_owned(),
         })
@@ -190,6 +243,8 @@ impl SocketCanBus {
         enable_rx_overflow_count(&socket)?;
         Ok(SocketCanBus {
             socket,
+            fd: false,
+            codec: Codec::default(),
             rx_dropped: 0,
             iface: iface.to_owned(),
         })
@@ -226,6 +281,24 @@ pub(crate) fn open_raw(iface: &str) -> Result<CanSocket> {
     Ok(CanSocket::from(std::os::fd::OwnedFd::from(socket)))
 }
 
+/// Refuses an interface whose MTU cannot carry CAN FD frames (a classic
+/// vcan has MTU 16; CAN FD needs 72).
+fn check_fd_mtu(iface: &str) -> Result<()> {
+    let path = format!("/sys/class/net/{iface}/mtu");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        // No sysfs entry to read: the first FD write will tell.
+        return Ok(());
+    };
+    let mtu: usize = text.trim().parse().unwrap_or(0);
+    if mtu < std::mem::size_of::<RawCanFdFrame>() {
+        anyhow::bail!(
+            "`can.fd = true` but {iface} has MTU {mtu}: CAN FD needs 72 \
+             (`ip link set {iface} mtu 72` on a vcan; `ip link set {iface} type can ... fd on` on hardware)"
+        );
+    }
+    Ok(())
+}
+
 /// What to say when the kernel has no SocketCAN.
 const NO_CAN_KERNEL: &str =
     "this kernel has no SocketCAN (socket(AF_CAN) fails with EAFNOSUPPORT): \
@@ -243,8 +316,42 @@ fn is_no_can_kernel(e: &anyhow::Error) -> bool {
     })
 }
 
+impl SocketCanBus {
+    /// `frame` as a CAN FD frame with bit-rate switching: one `write` of a
+    /// `struct canfd_frame`. No allocation.
+    fn send_fd(&mut self, frame: &Frame) -> SendOutcome {
+        let mut raw = RawCanFdFrame {
+            can_id: u32::from(frame.id()),
+            len: frame.len(),
+            flags: CANFD_BRS | CANFD_FDF,
+            res0: 0,
+            res1: 0,
+            data: [0; MAX_DATA_LEN],
+        };
+        raw.data[..frame.data().len()].copy_from_slice(frame.data());
+        let size = std::mem::size_of::<RawCanFdFrame>();
+        // SAFETY: the fd is an open socket owned by `self.socket`; the
+        // buffer is `raw`, a live repr(C) struct of exactly `size` bytes.
+        let n = unsafe {
+            libc::write(
+                self.socket.as_raw_fd(),
+                (&raw as *const RawCanFdFrame).cast(),
+                size,
+            )
+        };
+        if n == size as isize {
+            SendOutcome::Sent
+        } else {
+            SendOutcome::Dropped
+        }
+    }
+}
+
 impl Bus for SocketCanBus {
     fn send(&mut self, frame: &Frame) -> SendOutcome {
+        if self.fd && self.codec.sent_as_fd(frame) {
+            return self.send_fd(frame);
+        }
         let Some(id) = socketcan::StandardId::new(frame.id()) else {
             return SendOutcome::Dropped;
         };

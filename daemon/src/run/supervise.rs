@@ -182,6 +182,7 @@ fn controller_for(loaded: &Loaded, schedule: Schedule, reference: &ReferenceSpec
         ReferenceSpec::Trajectory(_) => ReferenceSource::External,
     };
     Controller::new(loaded.config.nodes, loaded.config.control, schedule, source)
+        .with_fd(loaded.config.can.fd)
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -284,12 +284,33 @@ pub enum MessageKind {
     ValveFeedbackFd,
 }
 
+impl MessageKind {
+    /// Whether a frame of this message goes out in the CAN FD format (with
+    /// bit-rate switching) on a bus in FD mode: the frames of the control
+    /// cycle (`sync`, `valve_command_fd`, `valve_feedback_fd`,
+    /// `actuator_position`, `controller_status`). CANopen's management
+    /// frames (heartbeat, EMCY, NMT, SDO) and `position_setpoint` stay
+    /// classic frames in either mode, readable by any CiA 301 tool; they are
+    /// not part of the bus-load budget either.
+    pub const fn fd_in_fd_mode(self) -> bool {
+        matches!(
+            self,
+            MessageKind::Sync
+                | MessageKind::ValveCommandFd
+                | MessageKind::ValveFeedbackFd
+                | MessageKind::ActuatorPosition
+                | MessageKind::ControllerStatus
+        )
+    }
+}
+
 /// The frame format a message is defined in: the DBC's `VFrameFormat`
 /// (`StandardCAN` or `StandardCAN_FD`).
 ///
 /// A [`FrameFormat::Classic`] message fits a classic frame; on a bus run in
-/// FD mode (`can.fd = true`) it goes out with the same id and bytes in the
-/// FD format, with bit-rate switching. A [`FrameFormat::Fd`] message exists
+/// FD mode (`can.fd = true`) the cycle's ones go out with the same id and
+/// bytes in the FD format, with bit-rate switching
+/// ([`MessageKind::fd_in_fd_mode`]). A [`FrameFormat::Fd`] message exists
 /// only in FD mode: it is longer than 8 bytes, or it takes the place of
 /// classic messages that FD mode does not send.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

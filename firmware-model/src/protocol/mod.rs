@@ -52,8 +52,10 @@
 //!
 //! # Classic CAN and CAN FD
 //!
-//! Classic CAN is the default. In FD mode (`can.fd = true`) every frame goes
-//! out in the FD format with bit-rate switching; the valve answers a SYNC
+//! Classic CAN is the default. In FD mode (`can.fd = true`) the frames of
+//! the control cycle go out in the FD format with bit-rate switching
+//! ([`Codec::sent_as_fd`]; CANopen's management frames stay classic); the
+//! valve answers a SYNC
 //! with `valve_feedback_fd` instead of `valve_status` and
 //! `valve_pressures`, and the controller commands it with
 //! `valve_command_fd` instead of `valve_command` ([`layout::FrameFormat`]).
@@ -160,6 +162,16 @@ impl Codec {
         None
     }
 
+    /// Whether `frame` goes out in the CAN FD format on a bus in FD mode:
+    /// one longer than 8 bytes, or one of the control cycle's
+    /// ([`MessageKind::fd_in_fd_mode`]); the rest stay classic frames.
+    pub fn sent_as_fd(&self, frame: &Frame) -> bool {
+        frame.needs_fd()
+            || self
+                .lookup(frame.id())
+                .is_some_and(|(m, _)| m.kind.fd_in_fd_mode())
+    }
+
     /// Parses any `embedded_can` frame.
     pub fn parse_frame<F: embedded_can::Frame>(&self, frame: &F) -> Result<Message, ParseError> {
         let id = match frame.id() {
@@ -258,6 +270,30 @@ mod tests {
             // 9 single messages + 2 per-node messages × 3 nodes.
             assert_eq!(seen, 15);
         }
+    }
+
+    #[test]
+    fn the_cycle_goes_fd_and_canopen_management_stays_classic() {
+        let c = Codec::new(NodeIds::DEFAULT);
+        let frame = |id: u16, len: usize| Frame::new(id, &[0u8; 64][..len]).expect("valid");
+        for (id, len) in [(0x080, 1), (0x410, 12), (0x390, 16), (0x1A0, 5), (0x181, 8)] {
+            assert!(c.sent_as_fd(&frame(id, len)), "{id:#x}");
+        }
+        // Heartbeat, EMCY, SDO, NMT, position_setpoint and the classic
+        // command and answers stay classic; any frame above 8 bytes is FD.
+        for (id, len) in [
+            (0x710, 1),
+            (0x090, 8),
+            (0x590, 8),
+            (0x000, 2),
+            (0x301, 4),
+            (0x210, 7),
+            (0x190, 7),
+            (0x290, 6),
+        ] {
+            assert!(!c.sent_as_fd(&frame(id, len)), "{id:#x}");
+        }
+        assert!(c.sent_as_fd(&frame(0x123, 12)));
     }
 
     #[test]

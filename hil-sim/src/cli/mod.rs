@@ -208,6 +208,13 @@ pub struct RunArgs {
     /// wait.
     #[arg(long, value_enum, default_value_t = NmtArg::PreOperational)]
     pub nmt: NmtArg,
+    /// CAN FD mode, as servod's `can.fd = true`: the valve's answer to a
+    /// SYNC in one `valve_feedback_fd` frame and `actuator_position`, both
+    /// in the FD format with bit-rate switching (heartbeats, EMCY and SDO
+    /// stay classic), its command taken as `valve_command_fd`. The interface's MTU must be 72
+    /// (`ip link set IFACE mtu 72` on a vcan).
+    #[arg(long)]
+    pub fd: bool,
     /// Heartbeat producer time of both nodes, ms (wall time; 1..=65535,
     /// CiA 301's 16-bit producer heartbeat time).
     #[arg(long, value_name = "MS", default_value_t = 100, value_parser = whole_in::<u64>(1, 65_535))]

@@ -62,6 +62,7 @@
 //! earlier SYNC on, i.e. to the whole cycle it belongs to.
 
 mod canopen;
+mod counters;
 mod objects;
 mod power_reset;
 mod sync_answer;
@@ -80,6 +81,7 @@ use firmware_model::protocol::{
 use firmware_model::rig_file::{RigFile, RigFileError};
 use thiserror::Error;
 
+pub use counters::Counters;
 pub use objects::{Pdo, PdoState};
 pub use valve::{DeviceState, Valve};
 
@@ -160,6 +162,11 @@ pub struct NodeConfig {
     pub fault_reset: FaultReset,
     /// Operational at once, or pre-operational until an NMT start.
     pub nmt: NmtStartup,
+    /// CAN FD mode (`hil-sim --fd`, servod's `can.fd`): the valve answers a
+    /// SYNC with `valve_feedback_fd` (status, spool and pressures in one
+    /// frame) instead of `valve_status` and `valve_pressures`, and takes its
+    /// command as `valve_command_fd`. Off: classic CAN, the default.
+    pub fd: bool,
 }
 
 impl Default for NodeConfig {
@@ -171,6 +178,7 @@ impl Default for NodeConfig {
             heartbeat_period: DEFAULT_HEARTBEAT_PERIOD,
             fault_reset: FaultReset::Command,
             nmt: NmtStartup::AutoStart,
+            fd: false,
         }
     }
 }
@@ -239,36 +247,6 @@ pub struct LastPdos {
     pub position: Option<ActuatorPosition>,
     /// The last `valve_pressures` sent.
     pub pressures: Option<ValvePressures>,
-}
-
-/// Diagnostic counts. They change on every frame, bad ones included.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Counters {
-    /// SYNCs answered.
-    pub syncs: u64,
-    /// Valve commands applied (or received while latched in FAULT).
-    pub commands: u64,
-    /// Commands whose counter was not that of the last SYNC.
-    pub command_counter_mismatches: u64,
-    /// Frames rejected for their length.
-    pub wrong_length: u64,
-    /// Frames with an id the protocol does not use.
-    pub unknown_id: u64,
-    /// Frames rejected otherwise (out-of-range value, reserved bits,
-    /// remote or extended frame).
-    pub malformed: u64,
-    /// Valid frames of the protocol the nodes do not consume.
-    pub ignored: u64,
-    /// SYNCs left unanswered and commands not applied because the node
-    /// was not operational or the PDO was disabled over SDO.
-    pub pdo_ignored: u64,
-    /// NMT and SDO frames taken (requests, commands; their effect is the
-    /// stacks').
-    pub canopen_frames: u64,
-    /// Values that could not be put in a frame (NaN): frame not sent.
-    pub emit_errors: u64,
-    /// Receive timeouts (FAULT trips).
-    pub timeouts: u64,
 }
 
 /// The true state at one SYNC, for `--record`.
@@ -465,7 +443,11 @@ impl Node {
         let nodes = self.config.nodes;
         [
             function_code::SYNC_EMCY,
-            function_code::RPDO1 + u16::from(nodes.valve()),
+            if self.config.fd {
+                function_code::RPDO3
+            } else {
+                function_code::RPDO1
+            } + u16::from(nodes.valve()),
             canopen_fc::NMT,
             canopen_fc::SDO_RX + u16::from(nodes.valve()),
             canopen_fc::SDO_RX + u16::from(nodes.sensor()),
@@ -521,9 +503,13 @@ impl Node {
                 self.boot(now, &mut out);
                 self.on_sync(now, sync.counter, &mut out);
             }
-            Message::ValveCommand(command) => {
+            Message::ValveCommand(command) if !self.config.fd => {
                 self.boot(now, &mut out);
                 self.on_command(now, command, &mut out);
+            }
+            Message::ValveCommandFd(fd) if self.config.fd => {
+                self.boot(now, &mut out);
+                self.on_command(now, fd.command, &mut out);
             }
             _ => self.counters.ignored += 1,
         }

@@ -1,13 +1,15 @@
 //! The answer to a SYNC: the plant sampled at the SYNC's time, and the
 //! valve's and the sensor's feedback frames with the SYNC's counter, each
 //! value within its signal's DBC range; the LIMIT bit of the status word.
+//! In FD mode the valve's two frames are one, `valve_feedback_fd`.
 
 use std::time::Duration;
 
 use firmware_model::plant::{Inputs, Outputs};
 use firmware_model::protocol::layout;
 use firmware_model::protocol::{
-    ActuatorPosition, Message, StatusWord, SyncCounter, ValvePressures, ValveStatus,
+    ActuatorPosition, Message, StatusWord, SyncCounter, ValveFeedbackFd, ValvePressures,
+    ValveStatus,
 };
 
 use super::{Clock, Node, Output, Pdo, SyncSample};
@@ -46,14 +48,30 @@ impl Node {
         let m = outputs.measured;
         let status_word = self.status_word(&outputs, &inputs);
         use layout::{actuator_position as ap, valve_pressures as vp, valve_status as vs};
+        let status = ValveStatus {
+            status_word,
+            spool_position_m: clamp(m.spool_m, &vs::SPOOL_POSITION),
+            sync_counter: counter,
+        };
+        let pressures = ValvePressures {
+            supply_pressure_pa: clamp(m.supply_pressure_pa, &vp::SUPPLY_PRESSURE),
+            pressure_a_pa: clamp(m.pressure_a_pa, &vp::PRESSURE_A),
+            pressure_b_pa: clamp(m.pressure_b_pa, &vp::PRESSURE_B),
+        };
+        let fd = self.config.fd;
         if valve_on && pdos[Pdo::ValveStatus as usize].enabled() {
-            let status = ValveStatus {
-                status_word,
-                spool_position_m: clamp(m.spool_m, &vs::SPOOL_POSITION),
-                sync_counter: counter,
-            };
             self.state.last_pdos.status = Some(status);
-            self.emit(&Message::ValveStatus(status), out);
+            if fd {
+                // FD mode: the whole answer in one frame, as soon as the
+                // status is due (the pressures' PDO state is not asked).
+                self.state.last_pdos.pressures = Some(pressures);
+                self.emit(
+                    &Message::ValveFeedbackFd(ValveFeedbackFd { status, pressures }),
+                    out,
+                );
+            } else {
+                self.emit(&Message::ValveStatus(status), out);
+            }
         }
         if sensor_on && pdos[Pdo::Position as usize].enabled() {
             let position = ActuatorPosition {
@@ -63,12 +81,7 @@ impl Node {
             self.state.last_pdos.position = Some(position);
             self.emit(&Message::ActuatorPosition(position), out);
         }
-        if valve_on && pdos[Pdo::Pressures as usize].enabled() {
-            let pressures = ValvePressures {
-                supply_pressure_pa: clamp(m.supply_pressure_pa, &vp::SUPPLY_PRESSURE),
-                pressure_a_pa: clamp(m.pressure_a_pa, &vp::PRESSURE_A),
-                pressure_b_pa: clamp(m.pressure_b_pa, &vp::PRESSURE_B),
-            };
+        if !fd && valve_on && pdos[Pdo::Pressures as usize].enabled() {
             self.state.last_pdos.pressures = Some(pressures);
             self.emit(&Message::ValvePressures(pressures), out);
         }

@@ -1,9 +1,9 @@
-//! The bus between the two sides: instant, or classic CAN at a bit rate
-//! with arbitration by id (see the [module docs](super)).
+//! The bus between the two sides: instant, or classic CAN or CAN FD at a
+//! bit rate with arbitration by id (see the [module docs](super)).
 
 use std::time::Duration;
 
-use firmware_model::protocol::bus_load::frame_bits;
+use firmware_model::protocol::bus_load::{fd_frame_bits, frame_bits};
 use firmware_model::protocol::{Codec, Message, ParseError};
 
 use crate::faults::WireFrame;
@@ -20,19 +20,54 @@ pub enum BusTiming {
         /// Bit rate, bit/s (> 0).
         bitrate_bps: f64,
     },
+    /// CAN FD with bit-rate switching: a frame that goes out in the FD
+    /// format (`Codec::sent_as_fd`: the control cycle's) takes its
+    /// worst-case arbitration phase at the nominal rate and its data phase
+    /// at the data rate (`protocol::bus_load::fd_frame_bits`); the others
+    /// (heartbeats, EMCY, SDO) are classic frames at the nominal rate. One
+    /// frame at a time.
+    Fd {
+        /// Nominal (arbitration) bit rate, bit/s (> 0).
+        bitrate_bps: f64,
+        /// Data-phase bit rate, bit/s (> 0).
+        data_bitrate_bps: f64,
+    },
 }
 
 impl BusTiming {
     /// servod's default bus, 1 Mbit/s.
     pub const DEFAULT: BusTiming = BusTiming::Bitrate { bitrate_bps: 1.0e6 };
 
-    /// The time `frame` occupies the bus.
-    pub fn frame_time(&self, frame: &WireFrame) -> Duration {
+    /// CAN FD at 1 Mbit/s arbitration and 5 Mbit/s data.
+    pub const FD_1M_5M: BusTiming = BusTiming::Fd {
+        bitrate_bps: 1.0e6,
+        data_bitrate_bps: 5.0e6,
+    };
+
+    /// The time `frame` occupies the bus; `codec` tells FD frames from
+    /// classic ones on an FD bus.
+    pub fn frame_time(&self, frame: &WireFrame, codec: &Codec) -> Duration {
         match (self, frame) {
             (BusTiming::Instant, _) | (_, WireFrame::Error(_)) => Duration::ZERO,
             (BusTiming::Bitrate { bitrate_bps }, WireFrame::Data(f)) => {
                 let bits = f64::from(frame_bits(f.len()));
                 Duration::from_nanos((bits * 1e9 / bitrate_bps).round() as u64)
+            }
+            (BusTiming::Fd { bitrate_bps, .. }, WireFrame::Data(f)) if !codec.sent_as_fd(f) => {
+                let bits = f64::from(frame_bits(f.len()));
+                Duration::from_nanos((bits * 1e9 / bitrate_bps).round() as u64)
+            }
+            (
+                BusTiming::Fd {
+                    bitrate_bps,
+                    data_bitrate_bps,
+                },
+                WireFrame::Data(f),
+            ) => {
+                let bits = fd_frame_bits(f.len());
+                let s =
+                    f64::from(bits.nominal) / bitrate_bps + f64::from(bits.data) / data_bitrate_bps;
+                Duration::from_nanos((s * 1e9).round() as u64)
             }
         }
     }
@@ -92,15 +127,17 @@ impl Queued {
 #[derive(Debug, Clone)]
 pub(super) struct Wire {
     timing: BusTiming,
+    codec: Codec,
     waiting: Vec<Queued>,
     on_wire: Option<(Duration, Transmission)>,
     seq: u64,
 }
 
 impl Wire {
-    pub(super) fn new(timing: BusTiming) -> Wire {
+    pub(super) fn new(timing: BusTiming, codec: Codec) -> Wire {
         Wire {
             timing,
+            codec,
             waiting: Vec::with_capacity(16),
             on_wire: None,
             seq: 0,
@@ -138,7 +175,7 @@ impl Wire {
             return;
         };
         let q = self.waiting.swap_remove(winner);
-        let done = now + self.timing.frame_time(&q.sent.frame);
+        let done = now + self.timing.frame_time(&q.sent.frame, &self.codec);
         self.on_wire = Some((done, q.sent));
     }
 

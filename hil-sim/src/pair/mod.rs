@@ -25,8 +25,9 @@
 //!   [`Node::on_frame`], what they answer goes through
 //!   [`FaultLayer::handle`] onto the bus, and [`Node::on_tick`] and the fault
 //!   layer's timer run at their `poll_timeout`s.
-//! * **The bus** ([`BusTiming`]) is either instant or classic CAN at a bit
-//!   rate: one frame at a time, each occupying the bus for its worst-case
+//! * **The bus** ([`BusTiming`]) is either instant, or classic CAN or CAN FD
+//!   (the cycle's frames with bit-rate switching) at a bit rate: one frame
+//!   at a time, each occupying the bus for its worst-case
 //!   stuffed length (`protocol::bus_load::frame_bits`); each sender's frames leave in the
 //!   order it sent them (a SocketCAN transmit queue is FIFO), and when the
 //!   bus falls idle the lowest id among the senders' first frames wins the
@@ -245,7 +246,7 @@ impl Pair {
             counters: PairCounters::default(),
             phase: Phase::Stopped,
             slot: 0,
-            wire: Wire::new(config.bus),
+            wire: Wire::new(config.bus, codec),
             answers: Vec::with_capacity(16),
             last_sample: None,
             last_cycle: None,

@@ -6,18 +6,21 @@ use crate::control::dither_signal;
 use crate::control::law::{self, LawInput};
 use crate::control::reference::Reference;
 use crate::control::schedule::Schedule;
+mod command;
 mod report;
 
 pub use report::{Counters, CycleOutput, CycleRecord};
 
 use crate::control::supervisor::{Decision, Observations, State, Supervisor};
 use crate::protocol::layout::controller_status::{DITHER_M_OMEGA, SCHEDULED_GAIN};
-use crate::protocol::layout::{actuator_position, valve_pressures, valve_status};
+use crate::protocol::layout::{
+    actuator_position, valve_feedback_fd, valve_pressures, valve_status,
+};
 use crate::protocol::message::saturate;
 use crate::protocol::{
-    Codec, ControlWord, ControllerStatus, Emcy, EmcyCode, EmitError, ErrorRegister, Frame,
-    Freshness, FreshnessTracker, Heartbeat, Message, MessageKind, MessageRepr, NmtState, NodeIds,
-    NodeRole, ParseError, StatusWord, SyncCounter, SyncObject, ValveCommand,
+    Codec, ControllerStatus, Emcy, EmcyCode, EmitError, ErrorRegister, Frame, Freshness,
+    FreshnessTracker, Heartbeat, Message, MessageKind, MessageRepr, NmtState, NodeIds, NodeRole,
+    ParseError, StatusWord, SyncCounter, SyncObject, ValveFeedbackFd,
 };
 
 /// Where the reference comes from.
@@ -67,7 +70,8 @@ pub struct Controller {
     restart_reference: bool,
     counters: Counters,
     last_encode_error: Option<EmitError>,
-    feedback_ids: [(u16, MessageKind, NodeRole); 3],
+    feedback_ids: [(u16, MessageKind, NodeRole); 4],
+    fd: bool,
 }
 
 impl Controller {
@@ -114,7 +118,24 @@ impl Controller {
             },
             last_encode_error: None,
             feedback_ids: feedback_ids(&Codec::new(nodes), nodes),
+            fd: false,
         }
+    }
+
+    /// The same controller for a bus in CAN FD mode (`can.fd = true`): it
+    /// commands the valve with `valve_command_fd` (the dither's part and
+    /// half period beside the current) instead of `valve_command`. It takes
+    /// the valve's answer in either form (`valve_feedback_fd`, or
+    /// `valve_status` and `valve_pressures`) in both modes.
+    #[must_use]
+    pub fn with_fd(mut self, fd: bool) -> Self {
+        self.fd = fd;
+        self
+    }
+
+    /// Whether the controller sends the CAN FD command ([`Controller::with_fd`]).
+    pub fn is_fd(&self) -> bool {
+        self.fd
     }
 
     /// Starts the cycle of SYNC slot `tick` (the k of the loop: the slot
@@ -182,6 +203,12 @@ impl Controller {
                 }
             }
             Message::ValvePressures(p) => self.supply_pressure_pa = Some(p.supply_pressure_pa),
+            Message::ValveFeedbackFd(ValveFeedbackFd { status, pressures }) => {
+                if self.count_freshness(false, status.sync_counter) {
+                    self.valve = Some((status.status_word, status.spool_position_m));
+                }
+                self.supply_pressure_pa = Some(pressures.supply_pressure_pa);
+            }
             Message::PositionSetpoint(p) => self.bus_setpoint_m = Some(p.position_m),
             Message::Emcy(e) if e.node != NodeRole::Controller => {
                 self.counters.emcy_received += 1;
@@ -258,7 +285,14 @@ impl Controller {
         } else {
             (0.0, 0.0)
         };
-        let frames = self.frames(&decision, current_a);
+        // The dither's part of the current, as the law added it (scaled as
+        // the whole current is during the shutdown ramp).
+        let dither_a = if decision.run_law {
+            dither_sign * self.config.dither.amplitude_a * decision.current_scale
+        } else {
+            0.0
+        };
+        let frames = self.frames(&decision, current_a, dither_a);
         let record = CycleRecord {
             cycle: self.cycle,
             sync_counter: self.counter.get(),
@@ -348,7 +382,7 @@ impl Controller {
 
     /// valve_command, then EMCY, controller_status and heartbeat as due,
     /// packed from the front (a frame that failed to encode leaves no gap).
-    fn frames(&mut self, decision: &Decision, current_a: f64) -> [Option<Frame>; 4] {
+    fn frames(&mut self, decision: &Decision, current_a: f64, dither_a: f64) -> [Option<Frame>; 4] {
         let mut frames = [None; 4];
         let mut next = 0;
         let mut push = |frame: Option<Frame>| {
@@ -357,7 +391,7 @@ impl Controller {
                 next += 1;
             }
         };
-        push(self.emit_command(decision.control_word, current_a));
+        push(self.emit_command(decision.control_word, current_a, dither_a));
         // The fault's own EMCY first; an announced one waits a cycle then.
         let emcy = decision.emcy.or_else(|| self.announced.take());
         if let Some(code) = emcy {
@@ -398,30 +432,6 @@ impl Controller {
             push(Some(frame));
         }
         frames
-    }
-
-    /// The valve command. One that cannot be encoded (a non-finite current:
-    /// the law's clamps keep finite inputs in range) is counted in
-    /// [`Counters::encode_errors`] and replaced by the disabled command with
-    /// zero current, so the valve goes safe at once rather than at its
-    /// receive timeout.
-    fn emit_command(&mut self, control_word: ControlWord, current_a: f64) -> Option<Frame> {
-        let command = ValveCommand {
-            control_word,
-            current_setpoint_a: current_a,
-            sync_counter: self.counter,
-        };
-        match self.codec.emit_repr(&command) {
-            Ok(frame) => Some(frame),
-            Err(e) => {
-                self.count_encode_error(e);
-                self.emit_or_count(&ValveCommand {
-                    control_word: ControlWord::DISABLED,
-                    current_setpoint_a: 0.0,
-                    ..command
-                })
-            }
-        }
     }
 
     /// The frame of `message`, or `None` with the error counted in
@@ -556,11 +566,12 @@ impl Controller {
 /// on them, looked up once: [`Controller::on_frame`] parses those without
 /// the codec's search. An id the codec resolves to another message is
 /// left to it (u16::MAX, which no 11-bit id equals).
-fn feedback_ids(codec: &Codec, nodes: NodeIds) -> [(u16, MessageKind, NodeRole); 3] {
+fn feedback_ids(codec: &Codec, nodes: NodeIds) -> [(u16, MessageKind, NodeRole); 4] {
     [
         (&valve_status::MESSAGE, NodeRole::Valve),
         (&actuator_position::MESSAGE, NodeRole::Sensor),
         (&valve_pressures::MESSAGE, NodeRole::Valve),
+        (&valve_feedback_fd::MESSAGE, NodeRole::Valve),
     ]
     .map(|(layout, node)| {
         let id = layout.id(&nodes, node);

@@ -4,7 +4,7 @@ use super::*;
 use crate::control::reference::{Basic, Reference};
 use crate::control::schedule;
 use crate::protocol::MessageKind;
-use crate::protocol::{ActuatorPosition, ValveStatus};
+use crate::protocol::{ActuatorPosition, ControlWord, ValveCommand, ValveStatus};
 use crate::RigFile;
 
 fn controller(kp: f64, gain_a_per_m: f64) -> Controller {
@@ -80,6 +80,31 @@ fn an_unencodable_command_is_counted_and_replaced_by_the_disabled_one() {
     // The next cycle again: every failure is counted.
     let _ = cycle(&mut c, 1);
     assert_eq!(c.counters().encode_errors, 2);
+}
+
+#[test]
+fn in_fd_mode_the_command_is_valve_command_fd_and_its_failure_is_replaced_too() {
+    let mut c = controller(f64::NAN, 100.0).with_fd(true);
+    assert!(c.is_fd());
+    let out = cycle(&mut c, 0);
+    let f = out.frames[0].expect("a command");
+    let sent = match Codec::new(NodeIds::DEFAULT).parse(f.id(), f.data()) {
+        Ok(Message::ValveCommandFd(c)) => c,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!((f.id(), f.len()), (0x410, 12));
+    assert_eq!(sent.command.control_word, ControlWord::DISABLED);
+    assert_eq!(sent.command.current_setpoint_a, 0.0);
+    assert_eq!(sent.dither_current_a, 0.0);
+    assert_eq!(sent.dither_half_period_cycles, 0);
+    assert_eq!(c.counters().encode_errors, 1);
+    assert_eq!(
+        c.last_encode_error(),
+        Some(EmitError::NotFinite {
+            message: "valve_command_fd",
+            signal: "current_setpoint"
+        })
+    );
 }
 
 #[test]

@@ -8,7 +8,8 @@
 //! interframe space included ([`frame_bits`]).
 //!
 //! **CAN FD** ([`BusLoadParams::data_bitrate_bps`] set, `can.fd = true`):
-//! every frame goes out in the FD format with bit-rate switching; the cycle
+//! the cycle's frames go out in the FD format with bit-rate switching
+//! ([`super::Codec::sent_as_fd`]); the cycle
 //! is `sync`, `valve_command_fd`, `valve_feedback_fd` (status, spool and
 //! the three pressures in one frame), `actuator_position` and, every N-th
 //! cycle, `controller_status`. Each frame has an arbitration phase at the
