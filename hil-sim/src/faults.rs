@@ -15,6 +15,8 @@
 //! the controller sees. The order applied to a feedback frame is: silence,
 //! drop, stuck position, noise, corruption, delay.
 
+mod corrupt;
+
 use std::collections::VecDeque;
 use std::time::Duration;
 
@@ -416,7 +418,10 @@ impl FaultLayer {
         let kind = message_layout.kind;
         let feedback = matches!(
             kind,
-            MessageKind::ValveStatus | MessageKind::ActuatorPosition | MessageKind::ValvePressures
+            MessageKind::ValveStatus
+                | MessageKind::ActuatorPosition
+                | MessageKind::ValvePressures
+                | MessageKind::ValveFeedbackFd
         );
         if !feedback {
             out.push(WireFrame::Data(frame));
@@ -483,6 +488,31 @@ impl FaultLayer {
                 self.counters.noised += 1;
                 Message::ValveStatus(s)
             }
+            Message::ValveFeedbackFd(mut f)
+                if continuous && (spool_noise_std_m > 0.0 || pressure_noise_std_pa > 0.0) =>
+            {
+                use layout::valve_feedback_fd as fd;
+                let s = &mut f.status;
+                s.spool_position_m = clamp(
+                    s.spool_position_m + spool_noise_std_m * self.noise.next_standard(),
+                    &fd::SPOOL_POSITION,
+                );
+                let (p, sd) = (&mut f.pressures, pressure_noise_std_pa);
+                p.supply_pressure_pa = clamp(
+                    p.supply_pressure_pa + sd * self.noise.next_standard(),
+                    &fd::SUPPLY_PRESSURE,
+                );
+                p.pressure_a_pa = clamp(
+                    p.pressure_a_pa + sd * self.noise.next_standard(),
+                    &fd::PRESSURE_A,
+                );
+                p.pressure_b_pa = clamp(
+                    p.pressure_b_pa + sd * self.noise.next_standard(),
+                    &fd::PRESSURE_B,
+                );
+                self.counters.noised += 1;
+                Message::ValveFeedbackFd(f)
+            }
             Message::ValvePressures(mut p) if continuous && pressure_noise_std_pa > 0.0 => {
                 use layout::valve_pressures as vp;
                 let sd = pressure_noise_std_pa;
@@ -504,42 +534,6 @@ impl FaultLayer {
             _ => return frame,
         };
         self.codec.emit(&changed).unwrap_or(frame)
-    }
-
-    /// A malformed stand-in for `frame`: one byte short or one too many,
-    /// or (for the frames that have a value the codec rejects) a sync
-    /// counter of 0, a reserved status bit or a position beyond ±10 m.
-    fn corrupt(&mut self, frame: Frame, kind: MessageKind) -> Frame {
-        let pick = self.draws.next_u64();
-        let mut data = [0u8; 8];
-        data[..frame.data().len()].copy_from_slice(frame.data());
-        let len = frame.data().len();
-        let wrong_length = |pick: u64| -> Frame {
-            let new_len = if pick & 2 == 0 || len >= 8 {
-                len.saturating_sub(1)
-            } else {
-                len + 1
-            };
-            // id ≤ 0x7FF and new_len ≤ 8, so the frame always exists.
-            Frame::new(frame.id(), &data[..new_len]).unwrap_or(frame)
-        };
-        if pick & 1 == 0 || kind == MessageKind::ValvePressures {
-            return wrong_length(pick);
-        }
-        match (kind, pick & 4 == 0) {
-            (MessageKind::ValveStatus, true) => {
-                layout::valve_status::SYNC_COUNTER.insert_raw(0, &mut data)
-            }
-            (MessageKind::ValveStatus, false) => {
-                let word = layout::valve_status::STATUS_WORD.extract_raw(&data);
-                layout::valve_status::STATUS_WORD.insert_raw(word | 0x8000, &mut data)
-            }
-            (MessageKind::ActuatorPosition, true) => {
-                layout::actuator_position::SYNC_COUNTER.insert_raw(0, &mut data)
-            }
-            _ => layout::actuator_position::POSITION.insert_raw(i64::from(i32::MAX), &mut data),
-        }
-        Frame::new(frame.id(), &data[..len]).unwrap_or(frame)
     }
 }
 

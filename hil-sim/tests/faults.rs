@@ -20,11 +20,17 @@ use hil_sim::pair::Pair;
 const MS: Duration = Duration::from_millis(1);
 
 fn run(faults: FaultConfig, cycles: usize) -> Pair {
+    run_in_mode(faults, cycles, false)
+}
+
+/// [`run`] with the nodes in CAN FD mode when `fd`.
+fn run_in_mode(faults: FaultConfig, cycles: usize, fd: bool) -> Pair {
     let mut file = RigFile::FIG11;
     file.sensors = SensorConfig::IDEAL;
     faults.validate().unwrap();
     let config = NodeConfig {
         clock: Clock::Sync { period_s: 1e-3 },
+        fd,
         ..NodeConfig::default()
     };
     let mut h = Pair::open_loop_rig(config, &file, faults).unwrap();
@@ -243,6 +249,52 @@ fn corrupted_frames_are_rejected_by_the_codec() {
     let fraction = corrupted as f64 / 3000.0;
     assert!((fraction - 0.3).abs() < 0.03, "{fraction}");
     assert_eq!(good + corrupted, 3000 + 2 + 2 * 10);
+}
+
+/// In FD mode the valve's one answer, `valve_feedback_fd`, is dropped,
+/// corrupted (an FD length below or above 16, a sync counter of 0, a
+/// reserved status bit) and noised like the classic answers.
+#[test]
+fn fd_feedback_takes_the_same_faults() {
+    let faults = FaultConfig {
+        corrupt_fraction: 0.3,
+        drop_fraction: 0.1,
+        spool_noise_std_m: 1e-6,
+        pressure_noise_std_pa: 1e4,
+        ..FaultConfig::NONE
+    };
+    let h = run_in_mode(faults, 1000, true);
+    let codec = h.codec;
+    let (mut wrong_length, mut bad_value, mut good) = (0, 0, 0);
+    for r in &h.received() {
+        let WireFrame::Data(f) = r.frame else {
+            continue;
+        };
+        if f.id() != 0x390 {
+            continue;
+        }
+        match codec.parse(f.id(), f.data()) {
+            Ok(Message::ValveFeedbackFd(_)) => good += 1,
+            Err(ParseError::WrongLength { actual, .. }) => {
+                assert!(actual == 12 || actual == 20, "{actual}");
+                wrong_length += 1
+            }
+            Err(ParseError::OutOfRange { .. } | ParseError::ReservedBits { .. }) => bad_value += 1,
+            other => panic!("{other:?}"),
+        }
+    }
+    // No classic answer of the valve in FD mode.
+    assert_eq!(count(&h, 0x190) + count(&h, 0x290), 0);
+    let sent = good + wrong_length + bad_value;
+    let dropped = 1000 - sent;
+    assert!(
+        wrong_length > 0 && bad_value > 0,
+        "{wrong_length} {bad_value}"
+    );
+    let corrupted = (wrong_length + bad_value) as f64 / sent as f64;
+    assert!((corrupted - 0.3).abs() < 0.05, "{corrupted}");
+    assert!((dropped as f64 / 1000.0 - 0.1).abs() < 0.04, "{dropped}");
+    assert!(h.faults.counters().noised > 0);
 }
 
 /// The error frames received, with their times.

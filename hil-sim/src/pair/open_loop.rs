@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use crate::fault_config::FaultConfig;
 use firmware_model::protocol::{
-    ControlWord, EmitError, Frame, Message, SyncCounter, SyncObject, ValveCommand,
+    ControlWord, EmitError, Frame, Message, SyncCounter, SyncObject, ValveCommand, ValveCommandFd,
 };
 use firmware_model::rig_file::RigFile;
 
@@ -64,7 +64,8 @@ impl Pair {
         counter
     }
 
-    /// Open loop: injects a `valve_command` for the cycle of SYNC `counter`.
+    /// Open loop: injects a `valve_command` (`valve_command_fd` to nodes in
+    /// FD mode) for the cycle of SYNC `counter`.
     /// Panics if it cannot be encoded (a current beyond the signal's range,
     /// NaN: a mistake of the test).
     pub fn inject_command(
@@ -73,11 +74,21 @@ impl Pair {
         control_word: ControlWord,
         current_a: f64,
     ) {
-        let message = Message::ValveCommand(ValveCommand {
+        let command = ValveCommand {
             control_word,
             current_setpoint_a: current_a,
             sync_counter: counter,
-        });
+        };
+        // Nodes in FD mode take their command as valve_command_fd (no dither).
+        let message = if self.nodes.config().fd {
+            Message::ValveCommandFd(ValveCommandFd {
+                command,
+                dither_current_a: 0.0,
+                dither_half_period_cycles: 0,
+            })
+        } else {
+            Message::ValveCommand(command)
+        };
         if let Err(e) = self.inject_message(&message) {
             panic!("Pair::inject_command: cannot encode {message:?}: {e}");
         }
