@@ -71,11 +71,13 @@ class Frame:
         self.eff, self.rtr, self.err, self.text = eff, rtr, err, text
 
 
-LOG_LINE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]+)#(R\d?|[0-9A-Fa-f]*)$")
+# ID#DATA, or ID##FDATA for a CAN FD frame (F: its flags nibble, 1 = BRS).
+LOG_LINE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]+)#(#[0-9A-Fa-f])?(R\d?|[0-9A-Fa-f]*)$")
 
 
 def read_log(path):
-    """candump -L lines, parsed by hand: (timestamp) iface ID#DATA."""
+    """candump -L lines, parsed by hand: (timestamp) iface ID#DATA (or
+    ID##FDATA, an FD frame: its text keeps the `##F`)."""
     frames = []
     with open(path) as f:
         for n, line in enumerate(f, 1):
@@ -85,13 +87,13 @@ def read_log(path):
             m = LOG_LINE.match(line)
             if not m:
                 raise Fail(f"{os.path.basename(path)}:{n}: not a candump -L line: {line!r}")
-            t, _, ident, payload = m.groups()
+            t, _, ident, fd, payload = m.groups()
             eff = len(ident) == 8
             fid = int(ident, 16)
             err = eff and bool(fid & 0x20000000)
             rtr = payload.startswith("R")
             data = b"" if rtr else bytes.fromhex(payload)
-            frames.append(Frame(float(t), fid & 0x1FFFFFFF, data, eff, rtr, err, f"{ident}#{payload}"))
+            frames.append(Frame(float(t), fid & 0x1FFFFFFF, data, eff, rtr, err, f"{ident}#{fd or ''}{payload}"))
     return frames
 
 
@@ -1171,6 +1173,10 @@ evaluate_ops.register(globals())
 import evaluate_soak  # noqa: E402
 
 evaluate_soak.register(globals())
+# CAN FD mode (issue 16): the FD frames decoded against the DBC.
+import evaluate_fd  # noqa: E402
+
+evaluate_fd.register(globals())
 
 
 def main():

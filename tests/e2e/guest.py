@@ -396,6 +396,10 @@ ALL += guest_ops.register(globals())
 import guest_soak  # noqa: E402
 
 ALL += guest_soak.register(globals())
+# CAN FD mode (issue 16): vcan0 at MTU 72, hil-sim --fd, servod can.fd.
+import guest_fd  # noqa: E402
+
+ALL += guest_fd.register(globals())
 
 
 def main():
