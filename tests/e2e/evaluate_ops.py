@@ -6,8 +6,10 @@ record and summary, and the bus as candump -L recorded it (decoded with
 cantools against the DBC); servod's MCAP record's frame channel, read with
 the python `mcap` package, against candump's log."""
 
+import datetime
 import json
 import math
+import re
 import subprocess
 from collections import Counter
 
@@ -230,4 +232,52 @@ def register(g):
                 f"{frames_text}")
         return verdict(text, errs, interop_text(figs))
 
-    g["SCENARIOS"].update({"operate": sc_operate})
+    def log_times(text, needle):
+        """Epoch seconds of servod's log lines that contain `needle`."""
+        out = []
+        for line in g["strip_ansi"](text).splitlines():
+            m = re.match(r"^(\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d+)Z", line)
+            if m and needle in line:
+                t = datetime.datetime.fromisoformat(m.group(1)).replace(tzinfo=datetime.timezone.utc)
+                out.append(t.timestamp())
+        return out
+
+    def sc_model_drift(ctx, name, figs):
+        frames, s, rows, _ = judged_run(ctx, name, figs)
+        events = read_text(ctx.path(name, "events"))
+        log = read_text(ctx.path(name, "servod.log"))
+        m = re.search(r"rig change at wall=(\d+\.\d+)", events)
+        syncs = [f.t for f in frames if f.id == g["SYNC"] and not f.err]
+        if not m or not syncs:
+            raise Fail("no rig-change time in the events, or no SYNC on the bus")
+        change_wall = float(m.group(1))
+        change_s = change_wall - syncs[0]
+        errs = []
+        kv = [(r["time_s"], r["model_kv_per_s"]) for r in rows if not math.isnan(r.get("model_kv_per_s", math.nan))]
+        before = [k for t, k in kv if change_s - 1.0 <= t < change_s]
+        after = [k for t, k in kv if t >= rows[-1]["time_s"] - 1.0]
+        if not before or not after:
+            raise Fail(f"the record has {len(before)} estimates in the second before the change at "
+                       f"{change_s:.1f} s and {len(after)} in the last second")
+        k0, k1 = before[-1], after[-1]
+        drifts = [t for t in log_times(log, "model drift: the estimate") if t > change_wall]
+        reschedules = [t for t in log_times(log, "new gain schedule: model estimate") if t > change_wall]
+        figs.update(kv_before=k0, kv_after=k1, drift_after_s=(drifts[0] - change_wall) if drifts else None,
+                    reschedules_after=len(reschedules), final_schedule_kv=s["kv_per_s"])
+        text = (f"load mass 10 -> 40 kg at {change_s:.1f} s of the loop: estimated K_v {k0:.1f} -> {k1:.1f} 1/s "
+                f"(record columns), final schedule K_v {s['kv_per_s']:.1f} 1/s")
+        if not k1 <= 0.7 * k0:
+            errs.append(f"the estimate did not fall with 4x the mass ({k0:.1f} -> {k1:.1f} 1/s)")
+        if not drifts:
+            errs.append("no 'model drift' warning after the change")
+        else:
+            text += f"; drift warned {drifts[0] - change_wall:.1f} s after the change"
+        if not reschedules:
+            errs.append("no new schedule from the estimate after the change")
+        else:
+            text += f", {len(reschedules)} new schedule(s) from the estimate"
+        if not (0.5 * k1 <= s["kv_per_s"] <= 2.0 * k1):
+            errs.append(f"the last schedule's K_v {s['kv_per_s']:.1f} is not the estimate's {k1:.1f}")
+        return verdict(text, errs, g["timing_text"](figs))
+
+    g["SCENARIOS"].update({"operate": sc_operate, "model-drift": sc_model_drift})

@@ -9,8 +9,9 @@ window of the candump log (from just before it to just before the next):
                  0x0000) that follows the restart, EMCY 0x8140 within 5
                  SYNCs of the restart, active again before the next episode;
   valve-reset,   the node's boot-up, EMCY 0x8130, the node started again by
-  sensor-reset   servod (NMT start) after re-configuring it, active again
-                 after the reset;
+  sensor-reset   servod (NMT start) after re-configuring it, never active
+                 between the boot-up and that start (a reset meanwhile
+                 leaves the loop in init), active again after both;
   enobufs        either no fault, or fault 0x8110 and active again after the
                  reset;
   babble         either no fault, or a clean fault (every command disabled
@@ -160,10 +161,17 @@ def register(g):
                     bound["node_fault_ms"].append((ts[fault] - ts[boot]) * 1e3)
                 if start is None:
                     errs.append(f"{where}: servod did not start node {node:#04x} again (NMT start)")
-                reset = next((i for i, c in em if c == 0 and i > (start or boot)), None)
-                if reset is None:
-                    errs.append(f"{where}: no reset (EMCY 0x0000) after the re-configuration")
                     continue
+                early = active_after(boot, start)
+                if early is not None:
+                    errs.append(f"{where}: active {(ts[early] - ts[boot]) * 1e3:.0f} ms after the boot-up, "
+                                f"before servod started the node again")
+                reset = next((i for i, c in em if c == 0 and i > (fault or boot)), None)
+                if reset is None:
+                    errs.append(f"{where}: no reset (EMCY 0x0000) after the fault")
+                    continue
+                # Active again only once both the reset and the start are done.
+                reset = max(reset, start)
             elif kind in ("enobufs", "babble"):
                 others = [c for _, c in faults if c not in (EMCY_TX_DROPS, g["FEEDBACK_TIMEOUT"])]
                 if others:

@@ -19,6 +19,12 @@ What it leaves in $OUT beside the usual NAME.log/csv/json: NAME.ctl.jsonl
 NAME.ctl-status.rc (`servod ctl status`), NAME.mcap (servod's --record: the
 host reads its frame channel with the python `mcap` package; NAME.csv is its
 cycles, by `servod record export --csv`).
+
+  model-drift  servod ([model_tracking] reschedule = true) follows a small
+            sine (0.1 mm at 1 Hz + 20 µm at 7 Hz) while hil-sim's load mass
+            goes from 10 to 40 kg at plant time MODEL_CHANGE_S
+            (--rig-change): the estimate in the record's columns, the drift
+            warning and the new schedule in servod's log; SIGTERM.
 """
 
 import json
@@ -30,7 +36,9 @@ import urllib.request
 
 import can
 
-SCENARIOS = ["operate"]
+SCENARIOS = ["operate", "model-drift"]
+# hil-sim's plant time of the mass change (servod is active from 3-5 s on).
+MODEL_CHANGE_S = 12.0
 METRICS = "127.0.0.1:9464"
 # An EMCY of the valve (0x080 + 0x10): generic hardware error 0x5000,
 # error register bit 0 (CiA 301 EMCY: code LE, register, 5 bytes).
@@ -151,5 +159,21 @@ def register(g):
                              stderr=subprocess.STDOUT)
         s.ev(f"servod record export --csv: exit {rc}")
 
-    g.update(sc_operate=sc_operate)
+    def sc_model_drift(s):
+        cfg = s.path("toml")
+        with open(g["CFG"]) as f:
+            text = f.read()
+        # The estimate is compared after 3 s (300 cycles at 100 Hz).
+        text += ("\n[model_tracking]\nreschedule = true\ndrift_fraction = 0.25\nmin_samples = 300\n"
+                 "memory_s = 2.0\n")
+        with open(cfg, "w") as f:
+            f.write(text)
+        with s.bus("--rig-change", f"load_mass_kg=40@{MODEL_CHANGE_S}"):
+            s.start_servod_with(cfg, "--reference", "sine:0.0001:1+sine:0.00002:7")
+            s.wait_active()
+            time.sleep(max(0.0, s.sim_started_wall + MODEL_CHANGE_S + 8.0 - time.time()))
+            s.stop_servod()
+        s.ev(f"rig change at wall={s.sim_started_wall + MODEL_CHANGE_S:.6f}")
+
+    g.update(sc_operate=sc_operate, sc_model_drift=sc_model_drift)
     return SCENARIOS

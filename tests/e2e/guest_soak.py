@@ -2,8 +2,12 @@
 registered into tests/e2e/guest.py by `register(globals())`, it uses its
 Scenario (candump, hil-sim, servod as processes).
 
-  soak   servod (NMT master, `can.recover = "reset"`) follows a slow sine
-         against hil-sim for SOAK_S seconds of episodes (default 45: every kind once) drawn
+  soak   servod (NMT master, `can.recover = "reset"`, `--reference bus`)
+         follows a slow sine of absolute position setpoints (0x301, every
+         50 ms from this script: 2 mm at 0.5 Hz, so that the faults'
+         disturbances do not add up as they would with a reference
+         relative to each activation) against hil-sim for SOAK_S seconds
+         of episodes (default 45: every kind once) drawn
          from SOAK_SEED (default 7): every 3-4 s one fault of a kind, each
          kind once in a shuffled order first, then drawn with bus off twice
          as likely. hil-sim injects the error frames of every class as the
@@ -21,9 +25,11 @@ schedule's seed and length first) and, in soak.events, servod's resident
 set after the warm-up and at the end (`rss_kib=`). evaluate_soak.py judges.
 """
 
+import math
 import os
 import random
 import signal
+import struct
 import subprocess
 import time
 
@@ -41,6 +47,8 @@ FOLLOW = {"bus-off": "restarted", "warning": "error-active", "error-passive": "e
 FIRST_S = 12.0
 SPACING_S = (3.0, 4.0)
 ENOBUFS_S = 0.15
+# The absolute reference: position_setpoint (0x301, int32 LE x 1e-7 m).
+SETPOINT, SETPOINT_M, SETPOINT_HZ, SETPOINT_EVERY_S = 0x301, 0.002, 0.5, 0.05
 STATE_FAULT = 4
 
 
@@ -100,7 +108,7 @@ def register(g):
                 f.write(f"{sim_start + babble[0]:.6f} babble {babble[1]:.3f}\n")
                 for t, kind, follow in episodes:
                     f.write(f"{sim_start + t:.6f} {kind} {'' if follow is None else f'{follow:.3f}'}\n")
-            s.start_servod("--reference", "sine:0.002:0.5@0.2")
+            s.start_servod("--reference", "bus")
             s.wait_active()
             if time.time() > sim_start + FIRST_S - 1.0:
                 s.ev(f"servod active only {time.time() - sim_start:.1f} s after hil-sim started, "
@@ -120,11 +128,20 @@ def register(g):
         blocks at their times."""
         watch = [{"can_id": ctrl_status, "can_mask": 0x7FF, "extended": False}]
         fault_since = reset_at = None
-        with can.Bus(channel="vcan0", interface="socketcan", can_filters=watch) as bus:
+        t0, next_setpoint = time.time(), 0.0
+        with can.Bus(channel="vcan0", interface="socketcan", can_filters=watch) as bus, \
+                can.Bus(channel="vcan0", interface="socketcan", can_filters=g["SEND_ONLY"]) as out:
             while time.time() < end and s.servod.poll() is None:
                 if enobufs and time.time() >= enobufs[0]:
                     enobufs.pop(0)
                     block(s)
+                if time.time() >= next_setpoint:
+                    next_setpoint = time.time() + SETPOINT_EVERY_S
+                    counts = round(SETPOINT_M * math.sin(2 * math.pi * SETPOINT_HZ * (time.time() - t0)) / 1e-7)
+                    try:
+                        out.send(g["std"](SETPOINT, struct.pack("<i", counts)))
+                    except can.CanError:
+                        pass  # the transmit block: ENOBUFS for this script too
                 m = bus.recv(timeout=0.05)
                 now = time.time()
                 if m is None or m.data[:1] != bytes([STATE_FAULT]):
