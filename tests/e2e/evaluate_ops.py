@@ -266,6 +266,9 @@ def register(g):
                     reschedules_after=len(reschedules), final_schedule_kv=s["kv_per_s"])
         text = (f"load mass 10 -> 40 kg at {change_s:.1f} s of the loop: estimated K_v {k0:.1f} -> {k1:.1f} 1/s "
                 f"(record columns), final schedule K_v {s['kv_per_s']:.1f} 1/s")
+        early = [t for t in log_times(log, "model drift: the estimate") if t <= change_wall]
+        if early:
+            errs.append(f"a drift warning {change_wall - early[0]:.1f} s before the rig changed")
         if not k1 <= 0.7 * k0:
             errs.append(f"the estimate did not fall with 4x the mass ({k0:.1f} -> {k1:.1f} 1/s)")
         if not drifts:

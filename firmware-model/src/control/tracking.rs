@@ -61,6 +61,10 @@ pub const MIN_POLE: f64 = 0.01;
 /// fraction of it.
 pub const RESOLVED_FRACTION: f64 = 0.25;
 
+/// How many of its standard deviations an estimate must be away from the
+/// model to count as drift ([`Estimate::drifted_from`]).
+pub const DRIFT_SIGMAS: f64 = 2.0;
+
 /// Bound on the trace of the (dimensionless) covariance, against wind-up.
 const MAX_COVARIANCE_TRACE: f64 = 1e4;
 
@@ -104,11 +108,18 @@ pub struct Estimate {
 impl Estimate {
     /// Whether the estimate differs from the model (`kv_per_s`, `tv_s`) by
     /// more than `fraction` in K_v, or in T_v where T_v is resolved and the
-    /// model's T_v is resolvable at `loop_hz`.
+    /// model's T_v is resolvable at `loop_hz`, and in either case by more
+    /// than [`DRIFT_SIGMAS`] of its own standard deviation: an estimate
+    /// still too uncertain to tell (early, or after a change, when the
+    /// forgotten samples leave it loose) is not a drift.
     pub fn drifted_from(&self, kv_per_s: f64, tv_s: f64, loop_hz: f64, fraction: f64) -> bool {
-        let off = |est: f64, model: f64| libm::fabs(est - model) > fraction * libm::fabs(model);
+        let off = |est: f64, std: f64, model: f64| {
+            let by = libm::fabs(est - model);
+            by > fraction * libm::fabs(model) && by > DRIFT_SIGMAS * std
+        };
         let tv_visible = libm::exp(-1.0 / (loop_hz * tv_s)) >= MIN_POLE;
-        off(self.kv_per_s, kv_per_s) || (tv_visible && self.tv_s.is_some_and(|t| off(t, tv_s)))
+        off(self.kv_per_s, self.kv_std_per_s, kv_per_s)
+            || (tv_visible && self.tv_s.is_some_and(|t| off(t, self.tv_std_s, tv_s)))
     }
 }
 
@@ -413,5 +424,23 @@ mod tests {
         assert_eq!(e.tv_s, None);
         assert!(!e.drifted_from(kv, tv, 1000.0, 0.05));
         assert!(e.drifted_from(kv * 1.2, tv, 1000.0, 0.05));
+    }
+
+    #[test]
+    fn an_estimate_within_two_sigmas_of_the_model_is_no_drift() {
+        let e = Estimate {
+            kv_per_s: 494.5,
+            kv_std_per_s: 273.7,
+            tv_s: None,
+            tv_std_s: 0.0,
+            samples: 1148,
+        };
+        // 46 % off, but 0.57 sigma: the tracker cannot tell yet.
+        assert!(!e.drifted_from(338.7, 0.8e-3, 100.0, 0.25));
+        let sure = Estimate {
+            kv_std_per_s: 17.9,
+            ..e
+        };
+        assert!(sure.drifted_from(338.7, 0.8e-3, 100.0, 0.25));
     }
 }
