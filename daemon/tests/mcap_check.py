@@ -9,7 +9,8 @@ import sys
 from mcap.reader import make_reader
 
 FIELDS = ["time_s", "cycle", "sync_counter", "state", "reference_m", "position_m", "spool_m", "spool_demand_m",
-          "current_a", "dither_sign", "gain_a_per_m", "wakeup_latency_us", "receive_latency_us", "compute_us"]
+          "current_a", "dither_sign", "gain_a_per_m", "wakeup_latency_us", "receive_latency_us", "compute_us",
+          "model_kv_per_s", "model_kv_std_per_s", "model_tv_s", "model_tv_std_s", "model_samples"]
 
 record, summary_path, config_path = sys.argv[1:4]
 summary = json.load(open(summary_path))
@@ -33,7 +34,7 @@ with open(record, "rb") as f:
     topics = {c.topic: c for c in s.channels.values()}
     if "/servod/cycle" not in topics or topics["/servod/cycle"].message_encoding != "json":
         errs.append(f"channels {list(topics)}")
-    cycles, times = [], []
+    cycles, times, last = [], [], None
     for _schema, _channel, msg in reader.iter_messages(topics=["/servod/cycle"]):
         d = json.loads(msg.data)
         missing = [k for k in FIELDS if k not in d]
@@ -41,6 +42,7 @@ with open(record, "rb") as f:
             errs.append(f"message {msg.sequence} lacks {missing}")
             break
         cycles.append(d["cycle"])
+        last = d
         times.append(msg.log_time)
     want = summary["loop_figures"]["cycles"]
     lost = summary["loop_figures"]["records_lost"]
@@ -50,6 +52,15 @@ with open(record, "rb") as f:
         errs.append("cycles out of order or repeated")
     if times != sorted(times):
         errs.append("log times not increasing")
+    # The last message's model estimate is the summary's (the estimate at the end).
+    model = summary.get("model")
+    if last is not None and model is not None:
+        got = (last["model_kv_per_s"], last["model_kv_std_per_s"], last["model_tv_s"], last["model_samples"])
+        want_model = (model["kv_per_s"], model["kv_std_per_s"], model["tv_s"], model["samples"])
+        if got != want_model:
+            errs.append(f"the last cycle's model estimate {got}, the summary's {want_model}")
+    elif last is not None and last["model_kv_per_s"] is not None:
+        errs.append("a model estimate in the record, none in the summary")
     cycle_channel = topics.get("/servod/cycle")
     counted = s.statistics.channel_message_counts.get(cycle_channel.id) if cycle_channel else None
     if counted != len(cycles):
@@ -64,7 +75,10 @@ with open(record, "rb") as f:
     elif float(meta["servod.schedule"]["gain_a_per_m"]) != summary["scheduled_gain_a_per_m"]:
         errs.append(f"schedule gain {meta['servod.schedule']['gain_a_per_m']} vs {summary['scheduled_gain_a_per_m']}")
 frames_text = "no frame channel" if frames is None else f"{frames} frame messages"
-print(f"{len(cycles)} cycle messages in {len(s.chunk_indexes)} zstd chunks, metadata {sorted(meta)}, {frames_text}")
+model_text = "no model estimate" if last is None or last["model_kv_per_s"] is None else \
+    f"model K_v {last['model_kv_per_s']:.1f} 1/s at the end"
+print(f"{len(cycles)} cycle messages in {len(s.chunk_indexes)} zstd chunks, metadata {sorted(meta)}, {frames_text}, "
+      f"{model_text}")
 if errs:
     print("; ".join(errs))
     sys.exit(1)

@@ -72,14 +72,24 @@ fn an_mcap_record_has_every_cycle_for_the_python_reader() {
         .starts_with("time_s,cycle,sync_counter,state,"));
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), messages);
-    // 17 columns; the model estimate's three are empty (an MCAP record
-    // does not carry it).
+    // 17 columns; the model estimate's (K_v, its sigma, T_v) from the
+    // MCAP record: empty until the piston moved while active, then a
+    // finite K_v and sigma.
     assert!(
-        rows.iter()
-            .all(|r| r.split(',').count() == 17 && r.ends_with(",,,")),
+        rows.iter().all(|r| r.split(',').count() == 17),
         "{}",
         rows[0]
     );
+    let kv: Vec<&str> = rows.iter().map(|r| r.split(',').nth(14).unwrap()).collect();
+    let first = kv
+        .iter()
+        .position(|k| !k.is_empty())
+        .expect("no model estimate in the record");
+    // Finite throughout (wild in the first samples, with a sigma to
+    // match), positive at the end.
+    let kv: Vec<f64> = kv[first..].iter().map(|k| k.parse().unwrap()).collect();
+    assert!(kv.iter().all(|k| k.is_finite()), "{kv:?}");
+    assert!(kv[kv.len() - 1] > 0.0, "{kv:?}");
     // plot-record reads the MCAP record as it reads the CSV.
     let svg = dir.path().join("run.svg");
     let out = servod()

@@ -2,7 +2,8 @@
 //! zstd-compressed chunks), which Foxglove and PlotJuggler open: channel
 //! `/servod/cycle` with a JSON schema, one message per cycle carrying every
 //! field of the CSV record, log time the cycle's scheduled time on the
-//! wall clock (ns since the Unix epoch); metadata records `servod.config`
+//! wall clock (ns since the Unix epoch), and the online model estimate
+//! (`[model_tracking]`) as it stood after the cycle; metadata records `servod.config`
 //! (the configuration file as given), `servod.schedule` and
 //! `servod.reference`. On a CAN interface also channel `/servod/can`:
 //! every frame on the bus, sent and received (see
@@ -16,6 +17,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use firmware_model::control::tracking::Estimate;
 use serde::{Deserialize, Serialize};
 
 use crate::run::frame_recorder::SeenFrame;
@@ -43,7 +45,12 @@ const CYCLE_SCHEMA: &str = r#"{
     "gain_a_per_m": {"type": "number"},
     "wakeup_latency_us": {"type": "number"},
     "receive_latency_us": {"type": "number", "description": "negative: no feedback"},
-    "compute_us": {"type": "number"}
+    "compute_us": {"type": "number"},
+    "model_kv_per_s": {"type": ["number", "null"], "description": "online estimate of K_v (with dither K_v alpha), 1/s; null: none yet"},
+    "model_kv_std_per_s": {"type": ["number", "null"], "description": "its standard deviation, 1/s"},
+    "model_tv_s": {"type": ["number", "null"], "description": "online estimate of T_v (with dither T_v beta), s; null: unresolved or none yet"},
+    "model_tv_std_s": {"type": ["number", "null"], "description": "its standard deviation, s"},
+    "model_samples": {"type": ["integer", "null"], "description": "samples in the estimate"}
   },
   "required": ["time_s", "cycle", "sync_counter", "state", "reference_m", "position_m", "spool_m",
                "spool_demand_m", "current_a", "dither_sign", "gain_a_per_m", "wakeup_latency_us",
@@ -101,6 +108,31 @@ struct Cycle {
     wakeup_latency_us: f64,
     receive_latency_us: f64,
     compute_us: f64,
+    /// The model estimate (absent in records written before it was
+    /// recorded: read as none).
+    #[serde(default)]
+    model_kv_per_s: Option<f64>,
+    #[serde(default)]
+    model_kv_std_per_s: Option<f64>,
+    #[serde(default)]
+    model_tv_s: Option<f64>,
+    #[serde(default)]
+    model_tv_std_s: Option<f64>,
+    #[serde(default)]
+    model_samples: Option<u64>,
+}
+
+impl Cycle {
+    /// The estimate the message carries, if whole.
+    fn model(&self) -> Option<Estimate> {
+        Some(Estimate {
+            kv_per_s: self.model_kv_per_s?,
+            kv_std_per_s: self.model_kv_std_per_s?,
+            tv_s: self.model_tv_s,
+            tv_std_s: self.model_tv_std_s.unwrap_or(0.0),
+            samples: self.model_samples?,
+        })
+    }
 }
 
 /// An MCAP record being written.
@@ -157,8 +189,8 @@ impl McapRecord {
             .with_context(|| format!("writing record file {}", self.path.display()))
     }
 
-    /// Writes one cycle.
-    pub fn write(&mut self, r: &TimedRecord) -> Result<()> {
+    /// Writes one cycle and the model estimate after it.
+    pub fn write(&mut self, r: &TimedRecord, model: Option<&Estimate>) -> Result<()> {
         let rec = &r.record;
         let message = Cycle {
             time_s: r.time_s,
@@ -175,6 +207,11 @@ impl McapRecord {
             wakeup_latency_us: r.wakeup_latency_ns as f64 / 1000.0,
             receive_latency_us: r.receive_latency_ns as f64 / 1000.0,
             compute_us: r.compute_ns as f64 / 1000.0,
+            model_kv_per_s: model.map(|e| e.kv_per_s),
+            model_kv_std_per_s: model.map(|e| e.kv_std_per_s),
+            model_tv_s: model.and_then(|e| e.tv_s),
+            model_tv_std_s: model.and_then(|e| e.tv_s.map(|_| e.tv_std_s)),
+            model_samples: model.map(|e| e.samples),
         };
         // Numbers only: serde_json cannot fail on them.
         let data = serde_json::to_vec(&message).expect("a cycle serializes");
@@ -279,8 +316,8 @@ fn null_is_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> 
 }
 
 /// The cycles of the MCAP record at `path` (channel [`CYCLE_TOPIC`]), in
-/// file order.
-pub fn read_cycles(path: &Path) -> Result<Vec<TimedRecord>> {
+/// file order, each with the model estimate recorded after it.
+pub fn read_cycles(path: &Path) -> Result<Vec<(TimedRecord, Option<Estimate>)>> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let mut cycles = Vec::new();
     for message in mcap::MessageStream::new(&bytes)
@@ -299,7 +336,8 @@ pub fn read_cycles(path: &Path) -> Result<Vec<TimedRecord>> {
             )
         })?;
         let us_to_ns = |us: f64| (us * 1000.0).round() as i64;
-        cycles.push(TimedRecord {
+        let model = c.model();
+        let record = TimedRecord {
             record: firmware_model::control::cycle::CycleRecord {
                 cycle: c.cycle,
                 sync_counter: c.sync_counter,
@@ -317,7 +355,8 @@ pub fn read_cycles(path: &Path) -> Result<Vec<TimedRecord>> {
             receive_latency_ns: us_to_ns(c.receive_latency_us),
             compute_ns: us_to_ns(c.compute_us).max(0) as u64,
             overrun: false,
-        });
+        };
+        cycles.push((record, model));
     }
     if cycles.is_empty() {
         anyhow::bail!(
@@ -333,10 +372,8 @@ pub fn to_csv(path: &Path) -> Result<String> {
     let mut out = Vec::new();
     std::io::Write::write_all(&mut out, crate::run::telemetry::RECORD_HEADER.as_bytes())?;
     out.push(b'\n');
-    for r in read_cycles(path)? {
-        // The MCAP record does not carry the model estimate (yet): its
-        // columns stay empty.
-        crate::run::telemetry::write_csv_row(&mut out, &r, None)?;
+    for (r, model) in read_cycles(path)? {
+        crate::run::telemetry::write_csv_row(&mut out, &r, model.as_ref())?;
     }
     // Only ASCII digits, signs, points and commas were written.
     Ok(String::from_utf8(out).expect("ASCII"))
@@ -345,6 +382,53 @@ pub fn to_csv(path: &Path) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_model_estimate_is_read_back_as_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.mcap");
+        let mut m = McapRecord::create(&path).unwrap();
+        let row = |cycle| TimedRecord {
+            record: firmware_model::control::cycle::CycleRecord {
+                cycle,
+                position_m: 1e-3,
+                spool_m: 0.0,
+                ..Default::default()
+            },
+            time_s: cycle as f64 * 1e-3,
+            ..Default::default()
+        };
+        let resolved = Estimate {
+            kv_per_s: 32.5,
+            kv_std_per_s: 0.25,
+            tv_s: Some(2.5e-3),
+            tv_std_s: 0.125e-3,
+            samples: 700,
+        };
+        let unresolved = Estimate {
+            tv_s: None,
+            tv_std_s: 0.0,
+            ..resolved
+        };
+        m.write(&row(0), None).unwrap();
+        m.write(&row(1), Some(&unresolved)).unwrap();
+        m.write(&row(2), Some(&resolved)).unwrap();
+        m.finish().unwrap();
+        let models: Vec<_> = read_cycles(&path)
+            .unwrap()
+            .into_iter()
+            .map(|(_, e)| e)
+            .collect();
+        assert_eq!(models, [None, Some(unresolved), Some(resolved)]);
+        // The CSV export carries them in its three model columns.
+        let csv = to_csv(&path).unwrap();
+        let ends: Vec<_> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.splitn(15, ',').nth(14).unwrap().to_string())
+            .collect();
+        assert_eq!(ends, [",,", "32.5000,0.2500,", "32.5000,0.2500,0.0025000"]);
+    }
 
     #[test]
     fn a_frame_is_written_as_its_json_on_the_frame_channel() {

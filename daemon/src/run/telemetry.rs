@@ -270,12 +270,12 @@ impl Telemetry {
                 let active = rec.state == ControllerState::Active.raw();
                 t.add(rec.position_m, rec.spool_demand_m, active);
             }
+            let model = self.model.as_ref().and_then(Tracker::estimate);
             if let Some(m) = self.mcap.as_mut() {
-                m.write(&r)?;
+                m.write(&r, model.as_ref())?;
             }
             if let Some(csv) = self.csv.as_mut() {
                 csv.rows += 1;
-                let model = self.model.as_ref().and_then(Tracker::estimate);
                 write_csv_row(&mut csv.writer, &r, model.as_ref())
                     .with_context(|| format!("writing record file {}", csv.path.display()))?;
             }
