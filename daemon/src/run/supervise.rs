@@ -9,6 +9,7 @@
 
 mod answer;
 mod describe;
+mod reload;
 mod reschedule;
 
 use std::path::PathBuf;
@@ -32,12 +33,12 @@ use crate::metrics::http::MetricsEndpoint;
 use crate::metrics::Metrics;
 use crate::run::bus::Bus;
 use crate::run::bus_watch::{self, BusReporter, BusWatch};
-use crate::run::config::{self, Loaded};
-use crate::run::reference_arg::{Limits, Reach, ReferenceSpec};
+use crate::run::config::Loaded;
+use crate::run::reference_arg::{Reach, ReferenceSpec};
 use crate::run::rt::{self, Reconfigure, RtSettings, Shared, TimedRecord};
 use crate::run::summary::Summary;
 use crate::run::telemetry::Telemetry;
-use crate::run::{log_schedule, schedule_for, Prepared};
+use crate::run::{log_schedule, Prepared};
 
 /// How often the supervisor looks at the loop between signals.
 const TICK: Duration = Duration::from_millis(10);
@@ -392,7 +393,7 @@ impl Supervisor {
     }
 
     fn reload(&mut self) {
-        match reload(&self.loaded, &self.running.control, &self.reach) {
+        match reload::reload(&self.loaded, &self.running.control, &self.reach) {
             Ok((control, schedule, rig)) => {
                 log_schedule("reload (SIGHUP)", &schedule);
                 if self.install(control, schedule) {
@@ -524,55 +525,4 @@ fn report_realtime(shared: &Shared, settings: &RtSettings) {
         pinned = %describe(pinned),
         "real-time thread running"
     );
-}
-
-/// Re-reads the config (and its rig, or the `--rig` given at start):
-/// the new control settings, their schedule and the rig that later
-/// re-schedules (supply drift) must use.
-fn reload(
-    loaded: &Loaded,
-    running: &ControlConfig,
-    reach: &Reach,
-) -> Result<(ControlConfig, Schedule, RigFile)> {
-    let Some(path) = loaded.path.as_deref() else {
-        anyhow::bail!("servod was started without --config: nothing to reload");
-    };
-    let fresh = config::load(Some(path), loaded.rig_override.as_deref())?;
-    if fresh.config.control.loop_hz != running.loop_hz {
-        anyhow::bail!(
-            "control.loop_hz changed from {} to {}: the loop rate cannot change while running; restart servod",
-            running.loop_hz,
-            fresh.config.control.loop_hz
-        );
-    }
-    reach
-        .check(&Limits::of(&fresh.config.control, &fresh.rig))
-        .context("the running --reference does not fit the new configuration")?;
-    let schedule = schedule_for(&fresh.rig, &fresh.config.control, None)?;
-    Ok((fresh.config.control, schedule, fresh.rig))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_reload_that_the_running_reference_leaves_is_refused() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("servod.toml");
-        std::fs::write(&path, "").unwrap();
-        let loaded = config::load(Some(&path), None).unwrap();
-        let running = loaded.config.control;
-        let reach = Reach {
-            peak_offset_m: 0.04,
-            fastest_ramp_m_s: 0.0,
-        };
-        reload(&loaded, &running, &reach).unwrap();
-        std::fs::write(&path, "[control]\nposition_limit_m = 0.03\n").unwrap();
-        let e = format!("{:#}", reload(&loaded, &running, &reach).unwrap_err());
-        assert!(
-            e.contains("does not fit") && e.contains("0.04 m") && e.contains("= 0.03 m"),
-            "{e}"
-        );
-    }
 }
