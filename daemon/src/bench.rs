@@ -187,7 +187,7 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         period_s,
         prepared.loaded.config.can.fd,
     )?;
-    let rig_sched_fifo = a.priority > 0 && raise_rig_thread(&rig_thread, a.priority);
+    let rig_sched_fifo = a.priority > 0 && rig_thread.raise_below(a.priority);
     let settings = RtSettings {
         priority: (a.priority > 0).then_some(a.priority),
         cpu: a.cpu,
@@ -272,21 +272,6 @@ fn prepare(a: &LoopArgs) -> Result<run::Prepared> {
     Ok(prepared)
 }
 
-/// Puts the simulated rig's thread under SCHED_FIFO one below the loop's
-/// `priority`; whether that worked (a warning when not).
-fn raise_rig_thread(rig: &loopback::SimulatedRig, priority: i32) -> bool {
-    match set_fifo(rig.thread_id(), (priority - 1).max(1)) {
-        Ok(()) => true,
-        Err(e) => {
-            tracing::warn!(
-                "the simulated rig's thread stays under the normal scheduler ({e}); \
-                 on a loaded machine its answers may miss the receive window"
-            );
-            false
-        }
-    }
-}
-
 /// Ours over the mean of cyclictest's runs, when there were any.
 fn ratios(l: &LoopFigures, cyclictest: &[CyclictestFigures]) -> Option<Ratios> {
     if cyclictest.is_empty() {
@@ -367,19 +352,6 @@ fn print_report(report: &Report) {
             f(r.max)
         );
     }
-}
-
-/// Puts thread `tid` of this process under SCHED_FIFO at `priority`.
-fn set_fifo(tid: libc::pid_t, priority: i32) -> std::io::Result<()> {
-    let param = libc::sched_param {
-        sched_priority: priority,
-    };
-    // SAFETY: `param` is a valid sched_param; a `tid` that is not ours is
-    // refused by the kernel (ESRCH/EPERM), which is reported.
-    if unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) } != 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    Ok(())
 }
 
 /// What cyclictest is run with: the loop's own settings.

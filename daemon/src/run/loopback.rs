@@ -87,10 +87,24 @@ pub struct SimulatedRig {
 }
 
 impl SimulatedRig {
-    /// The kernel's id of the rig's thread (its `gettid`), e.g. to give it
-    /// a real-time priority.
-    pub fn thread_id(&self) -> libc::pid_t {
-        self.thread_id
+    /// Puts the rig's thread under SCHED_FIFO one below the loop's
+    /// `priority` (as a real valve's electronics answer at once); whether
+    /// that worked (a warning when not).
+    pub fn raise_below(&self, priority: i32) -> bool {
+        let param = libc::sched_param {
+            sched_priority: (priority - 1).max(1),
+        };
+        // SAFETY: `param` is a valid sched_param and `thread_id` this
+        // process's rig thread, alive until `self` is dropped.
+        if unsafe { libc::sched_setscheduler(self.thread_id, libc::SCHED_FIFO, &param) } == 0 {
+            return true;
+        }
+        tracing::warn!(
+            "the simulated rig's thread stays under the normal scheduler ({}); \
+             on a loaded machine its answers may miss the receive window",
+            std::io::Error::last_os_error()
+        );
+        false
     }
 }
 

@@ -291,6 +291,9 @@ pub fn run(args: RunArgs) -> Result<()> {
             c.control.period_s(),
             c.can.fd,
         )?;
+        if c.realtime.priority > 0 {
+            rig.raise_below(c.realtime.priority);
+        }
         info!(loop_hz = c.control.loop_hz, reference = %args.reference, "servod running on the loopback to the simulated rig");
         let summary = supervise(shared, prepared, bus, settings, record, args.duration_s);
         drop(rig);
