@@ -37,35 +37,8 @@ fn the_highest_loop_rate_is_floored() {
 
 #[test]
 fn the_advertised_rate_is_accepted_and_one_more_is_refused() {
-    let check = |loop_hz: &str| {
-        let dir = tempfile::tempdir().expect("temp dir");
-        let path = dir.path().join("servod.toml");
-        let example = include_str!("../../servod.example.toml");
-        let line = "loop_hz = 1000.0";
-        assert!(example.contains(line), "the example sets {line}");
-        // Without dither: its frequency must divide the loop rate.
-        let text = example
-            .replace(line, &format!("loop_hz = {loop_hz}"))
-            .replace("amplitude_a = ", "amplitude_a = 0.0 #");
-        std::fs::write(&path, text).expect("write config");
-        servod()
-            .args(["check-config", "--config", path.to_str().expect("UTF-8")])
-            .output()
-            .expect("servod runs")
-    };
-    let ok = check("1044.0");
-    let stdout = String::from_utf8_lossy(&ok.stdout);
-    assert!(
-        ok.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&ok.stderr)
-    );
-    let row = stdout
-        .lines()
-        .find(|l| l.contains("highest loop rate under the load limit"))
-        .unwrap_or_else(|| panic!("no bus-load row in {stdout}"));
-    assert!(row.trim_end().ends_with(" 1044"), "{row}");
-    let refused = check("1045.0");
+    assert!(highest_rate_row(&check_with("1044.0", "fd = false")).ends_with(" 1044"));
+    let refused = check_with("1045.0", "fd = false");
     assert!(!refused.status.success());
     let stderr = String::from_utf8_lossy(&refused.stderr);
     assert!(stderr.contains("at most 1044 Hz fits"), "{stderr}");
@@ -145,12 +118,31 @@ fn fd_options_are_checked() {
     );
 }
 
+/// The "highest loop rate under the load limit" row of a successful
+/// `check-config`, trimmed.
+fn highest_rate_row(out: &std::process::Output) -> String {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let row = stdout
+        .lines()
+        .find(|l| l.contains("highest loop rate under the load limit"))
+        .unwrap_or_else(|| panic!("no bus-load row in {stdout}"));
+    row.trim_end().to_string()
+}
+
 /// `servod check-config` of the example with `loop_hz` and the `[can]`
 /// lines `can` added after `[can]`, without dither.
 fn check_with(loop_hz: &str, can: &str) -> std::process::Output {
     let dir = tempfile::tempdir().expect("temp dir");
     let path = dir.path().join("servod.toml");
     let example = include_str!("../../servod.example.toml");
+    for line in ["loop_hz = 1000.0", "amplitude_a = ", "fd = false "] {
+        assert!(example.contains(line), "the example sets {line}");
+    }
     let text = example
         .replace("loop_hz = 1000.0", &format!("loop_hz = {loop_hz}"))
         .replace("amplitude_a = ", "amplitude_a = 0.0 #")
@@ -165,17 +157,7 @@ fn check_with(loop_hz: &str, can: &str) -> std::process::Output {
 #[test]
 fn check_config_takes_two_khz_with_fd_and_refuses_it_without() {
     let ok = check_with("2000.0", "fd = true\ndata_bitrate_bps = 5000000.0");
-    let stdout = String::from_utf8_lossy(&ok.stdout);
-    assert!(
-        ok.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&ok.stderr)
-    );
-    let row = stdout
-        .lines()
-        .find(|l| l.contains("highest loop rate under the load limit"))
-        .unwrap_or_else(|| panic!("no bus-load row in {stdout}"));
-    assert!(row.trim_end().ends_with(" 2508"), "{row}");
+    assert!(highest_rate_row(&ok).ends_with(" 2508"));
     let refused = check_with("2000.0", "fd = false");
     assert!(!refused.status.success());
     let stderr = String::from_utf8_lossy(&refused.stderr);

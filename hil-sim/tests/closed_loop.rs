@@ -5,6 +5,7 @@
 mod common_loop;
 
 use common_loop::{closed_loop, schedule_for};
+use firmware_model::analysis::transfer_function::alpha_beta;
 use firmware_model::control::config::ControlConfig;
 use firmware_model::control::cycle::ReferenceSource;
 use firmware_model::control::model::{predict_step, StepMetrics};
@@ -59,19 +60,6 @@ fn five_mm_step_without_dither_settles_as_predicted() {
         "overshoot {}",
         r.measured.overshoot()
     );
-}
-
-/// α and β exactly, for the trapezoid that stands for the dither.
-fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
-    use firmware_model::analysis::trapezoid::{height_ratio, Trapezoid};
-    let d = firmware_model::analysis::dither::Dither::with_trapezoid(Trapezoid {
-        ramp_angle_rad,
-        height_ratio: height_ratio(ramp_angle_rad),
-    });
-    (
-        d.alpha(m_omega).unwrap(),
-        firmware_model::analysis::static_load::beta(&d, m_omega).unwrap(),
-    )
 }
 
 fn step_response_with(

@@ -8,6 +8,7 @@ mod common_loop;
 use std::time::Duration;
 
 use common_loop::schedule_for;
+use firmware_model::analysis::transfer_function::alpha_beta;
 use firmware_model::control::config::ControlConfig;
 use firmware_model::control::cycle::{Controller, ReferenceSource};
 use firmware_model::control::model::{predict_step, StepMetrics};
@@ -29,19 +30,6 @@ fn two_khz() -> ControlConfig {
         loop_hz: 2000.0,
         ..ControlConfig::DEFAULT
     }
-}
-
-/// α and β exactly, for the trapezoid that stands for the dither.
-fn alpha_beta(m_omega: f64, ramp_angle_rad: f64) -> (f64, f64) {
-    use firmware_model::analysis::trapezoid::{height_ratio, Trapezoid};
-    let d = firmware_model::analysis::dither::Dither::with_trapezoid(Trapezoid {
-        ramp_angle_rad,
-        height_ratio: height_ratio(ramp_angle_rad),
-    });
-    (
-        d.alpha(m_omega).unwrap(),
-        firmware_model::analysis::static_load::beta(&d, m_omega).unwrap(),
-    )
 }
 
 fn pair(fd: bool, bus: BusTiming) -> Pair {

@@ -58,7 +58,18 @@ impl MessageRepr for ValveCommand {
     type EmitError = EmitError;
 
     fn decode(_node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
-        let r = Reader::new(&MESSAGE, data);
+        ValveCommand::read(&Reader::new(&MESSAGE, data))
+    }
+
+    fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
+        self.write(&mut Writer::new(&MESSAGE, data))
+    }
+}
+
+impl ValveCommand {
+    /// The three signals, from bytes 0..7 of `valve_command` or of
+    /// `valve_command_fd`, which starts with them.
+    pub(super) fn read(r: &Reader<'_>) -> Result<Self, ParseError> {
         Ok(ValveCommand {
             control_word: ControlWord(r.word(&CONTROL_WORD, RESERVED)?),
             current_setpoint_a: r.physical(&CURRENT_SETPOINT)?,
@@ -66,8 +77,8 @@ impl MessageRepr for ValveCommand {
         })
     }
 
-    fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
-        let mut w = Writer::new(&MESSAGE, data);
+    /// The three signals into bytes 0..7.
+    pub(super) fn write(&self, w: &mut Writer<'_>) -> Result<(), EmitError> {
         w.word(&CONTROL_WORD, u64::from(self.control_word.0), RESERVED)?;
         w.physical(&CURRENT_SETPOINT, self.current_setpoint_a)?;
         w.exact(&SYNC_COUNTER, u64::from(self.sync_counter.get()));

@@ -12,7 +12,7 @@ use crate::protocol::layout::{
     function_code, unsigned, ByteOrder, CobId, FrameFormat, MessageKind, MessageLayout, Sender,
     SignalLayout,
 };
-use crate::protocol::{ControlWord, EmitError, NodeRole, ParseError, ValveCommand};
+use crate::protocol::{EmitError, NodeRole, ParseError, ValveCommand};
 
 /// `control_word`: as in `valve_command`.
 pub const CONTROL_WORD: SignalLayout = valve_command::CONTROL_WORD;
@@ -78,26 +78,15 @@ impl MessageRepr for ValveCommandFd {
     fn decode(_node: NodeRole, data: &Payload) -> Result<Self, ParseError> {
         let r = Reader::new(&MESSAGE, data);
         Ok(ValveCommandFd {
-            command: ValveCommand {
-                control_word: ControlWord(r.word(&CONTROL_WORD, valve_command::RESERVED)?),
-                current_setpoint_a: r.physical(&CURRENT_SETPOINT)?,
-                sync_counter: r.counter(&SYNC_COUNTER)?,
-            },
+            command: ValveCommand::read(&r)?,
             dither_current_a: r.physical(&DITHER_CURRENT)?,
             dither_half_period_cycles: r.unsigned(&DITHER_HALF_PERIOD)?,
         })
     }
 
     fn encode(&self, data: &mut Payload) -> Result<(), EmitError> {
-        let c = &self.command;
         let mut w = Writer::new(&MESSAGE, data);
-        w.word(
-            &CONTROL_WORD,
-            u64::from(c.control_word.0),
-            valve_command::RESERVED,
-        )?;
-        w.physical(&CURRENT_SETPOINT, c.current_setpoint_a)?;
-        w.exact(&SYNC_COUNTER, u64::from(c.sync_counter.get()));
+        self.command.write(&mut w)?;
         w.physical(&DITHER_CURRENT, self.dither_current_a)?;
         w.exact(
             &DITHER_HALF_PERIOD,
