@@ -2,14 +2,13 @@
 
 mod common_loop;
 
-use common_loop::{closed_loop, schedule_for};
+use common_loop::{closed_loop, measured_step, schedule_for};
 use firmware_model::analysis::transfer_function::alpha_beta;
 use firmware_model::control::config::{ControlConfig, DitherConfig};
 use firmware_model::control::cycle::Controller;
 use firmware_model::control::cycle::ReferenceSource;
 use firmware_model::control::dither_tuning::{self, Request};
-use firmware_model::control::model::{predict_step, StepMetrics};
-use firmware_model::control::reference::{Basic, Reference};
+use firmware_model::control::reference::Reference;
 use firmware_model::control::supervisor::State;
 use firmware_model::protocol::NodeIds;
 use firmware_model::rig_file::RigFile;
@@ -105,42 +104,7 @@ fn ripple_on(
 
 fn step_t63(rig: &RigFile, config: ControlConfig, step_m: f64) -> (f64, f64) {
     let schedule = schedule_for(rig, &config, &alpha_beta);
-    let at_s = 0.1;
-    let duration_s = 0.5;
-    let reference = Reference::single(Basic::Step {
-        amplitude_m: step_m,
-        at_s,
-    });
-    let mut pair = closed_loop(rig, config, schedule, ReferenceSource::Program(reference));
-    pair.keep = false;
-    let period_s = config.period_s();
-    let mut measured = None;
-    let mut active_cycles = 0u64;
-    let total = ((at_s + duration_s + 1.0) * config.loop_hz) as u64;
-    for _ in 0..total {
-        let cycle = pair.run_cycle().expect("the controller cycles");
-        let (out, truth) = (cycle.output, cycle.sample.expect("sampled").outputs);
-        if out.state == State::Active {
-            let t = active_cycles as f64 * period_s;
-            active_cycles += 1;
-            if t >= at_s {
-                let m = measured
-                    .get_or_insert_with(|| StepMetrics::new(truth.piston_position_m, step_m, 0.01));
-                m.add(t - at_s, truth.piston_position_m);
-            }
-        }
-        if active_cycles as f64 * period_s > at_s + duration_s {
-            break;
-        }
-    }
-    let m: StepMetrics = measured.expect("active");
-    let p = predict_step(
-        &schedule,
-        step_m,
-        config.loop_hz,
-        config.delay_cycles,
-        duration_s,
-    );
+    let (m, p) = measured_step(rig, config, schedule, step_m, 0.5);
     (m.t63_s().unwrap_or(f64::NAN), p.t63_s().unwrap_or(f64::NAN))
 }
 
