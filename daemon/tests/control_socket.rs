@@ -322,6 +322,55 @@ async fn records_go_into_the_state_directory() {
     assert!(text.starts_with("time_s,cycle,"));
     assert_eq!(text.lines().count() as u64, rows + 1);
     assert!(rows >= 200, "{rows} rows");
+    // An MCAP record started mid-run: its metadata, its cycles, and log
+    // times on the wall clock of the loop's time 0, as a --record's.
+    refused(
+        &c.ask(r#"{"cmd": "record", "action": "stop", "format": "mcap"}"#)
+            .await,
+        "`format` is for `start`",
+    );
+    let v = c
+        .ask(r#"{"cmd": "record", "action": "start", "format": "mcap"}"#)
+        .await;
+    assert_eq!(v["ok"], true, "{v}");
+    let path = PathBuf::from(v["record"]["path"].as_str().unwrap());
+    assert_eq!(path.extension().unwrap(), "mcap", "{v}");
+    let start = d.cycles();
+    wait_until(|| d.cycles() > start + 200);
+    let v = c.ask(r#"{"cmd": "record", "action": "stop"}"#).await;
+    let stopped_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    let rows = v["record"]["rows"].as_u64().unwrap();
+    assert!(rows >= 200, "{v}");
+    let bytes = std::fs::read(&path).unwrap();
+    let messages: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.topic == "/servod/cycle")
+        .collect();
+    assert_eq!(messages.len() as u64, rows);
+    let first: serde_json::Value = serde_json::from_slice(&messages[0].data).unwrap();
+    assert!(first["time_s"].as_f64().unwrap() > 0.1, "{first}");
+    let last = messages.last().unwrap().log_time;
+    assert!(
+        last <= stopped_ns && stopped_ns - last < 2_000_000_000,
+        "the last cycle logged {} ms before the stop",
+        (stopped_ns as f64 - last as f64) / 1e6
+    );
+    let summary = mcap::read::Summary::read(&bytes).unwrap().unwrap();
+    assert!(summary.schemas.values().any(|s| s.name == "servod.Cycle"));
+    let mut metadata: Vec<&str> = summary
+        .metadata_indexes
+        .iter()
+        .map(|m| m.name.as_str())
+        .collect();
+    metadata.sort_unstable();
+    assert_eq!(
+        metadata,
+        ["servod.config", "servod.reference", "servod.schedule"]
+    );
 }
 
 #[tokio::test]

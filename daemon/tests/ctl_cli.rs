@@ -120,9 +120,17 @@ fn status_step_and_bad_requests_over_the_cli() {
             "{spec}: {stderr}"
         );
     }
-    let out = run.ctl(&["record", "start"]);
+    for record in [&["record", "start"][..], &["record", "start", "--mcap"]] {
+        let out = run.ctl(record);
+        assert_eq!(out.status.code(), Some(1));
+        assert!(text(&out).1.contains("no state directory"), "{out:?}");
+    }
+    let out = run.ctl(&["record", "stop", "--mcap"]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(text(&out).1.contains("no state directory"), "{out:?}");
+    assert!(
+        text(&out).1.contains("--mcap is for `record start`"),
+        "{out:?}"
+    );
     let s = run.wait_for(|s| s["position_m"].is_number());
     assert_eq!(s["state"], "active", "{s}");
     // A 2 mm step from the measured position; the position follows.

@@ -9,7 +9,9 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 
-use crate::control::protocol::{RecordAction, Request, Response, Status, MAX_LINE_BYTES};
+use crate::control::protocol::{
+    RecordAction, RecordFormat, Request, Response, Status, MAX_LINE_BYTES,
+};
 use crate::control::DEFAULT_SOCKET;
 use crate::output::{sig, Table};
 
@@ -45,11 +47,15 @@ enum CtlCommand {
         #[arg(allow_hyphen_values = true)]
         spec: String,
     },
-    /// Start or stop a CSV record in servod's state directory.
+    /// Start or stop a record in servod's state directory (CSV, or MCAP
+    /// with --mcap: the cycles, the configuration and every CAN frame).
     Record {
         /// start or stop.
         #[arg(value_enum)]
         action: Action,
+        /// Start an MCAP record (record-TIME.mcap) instead of a CSV.
+        #[arg(long)]
+        mcap: bool,
     },
 }
 
@@ -66,12 +72,25 @@ pub fn run(args: Args) -> Result<()> {
         CtlCommand::Reset => Request::Reset {},
         CtlCommand::Hold => Request::Hold {},
         CtlCommand::Reference { spec } => Request::Reference { spec },
-        CtlCommand::Record { action } => Request::Record {
-            action: match action {
-                Action::Start => RecordAction::Start,
-                Action::Stop => RecordAction::Stop,
-            },
-        },
+        CtlCommand::Record { action, mcap } => {
+            match action {
+                Action::Start => Request::Record {
+                    action: RecordAction::Start,
+                    format: Some(if mcap {
+                        RecordFormat::Mcap
+                    } else {
+                        RecordFormat::Csv
+                    }),
+                },
+                Action::Stop if mcap => {
+                    anyhow::bail!("--mcap is for `record start`: `record stop` closes whatever is being written")
+                }
+                Action::Stop => Request::Record {
+                    action: RecordAction::Stop,
+                    format: None,
+                },
+            }
+        }
     };
     let line = exchange(&args.socket, &request)?;
     let response: Response = serde_json::from_str(&line)

@@ -7,6 +7,7 @@
 //! {"cmd": "hold"}
 //! {"cmd": "reference", "spec": "step:0.002"}
 //! {"cmd": "record", "action": "start"}          (or "stop")
+//! {"cmd": "record", "action": "start", "format": "mcap"}
 //! {"cmd": "subscribe", "every_cycles": 100}
 //! ```
 //!
@@ -41,10 +42,14 @@ pub enum Request {
         /// E.g. `step:0.002`, `sine:0.001:2+ramp:0.001@1`.
         spec: String,
     },
-    /// Start or stop a CSV record in the state directory.
+    /// Start or stop a record in the state directory.
     Record {
         /// `start` or `stop`.
         action: RecordAction,
+        /// The new record's format (`start` only): `csv` (the default)
+        /// or `mcap`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        format: Option<RecordFormat>,
     },
     /// A status line every `every_cycles` cycles from now on (a new
     /// subscribe on the same connection replaces the old one).
@@ -61,6 +66,27 @@ fn cycles_at_least_one<'de, D: serde::Deserializer<'de>>(d: D) -> Result<u64, D:
     v.as_u64().filter(|n| *n >= 1).ok_or_else(|| {
         serde::de::Error::custom(format!("every_cycles = {v} must be an integer >= 1"))
     })
+}
+
+/// A record's format, as `--record FILE.csv` or `FILE.mcap` writes it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecordFormat {
+    /// One row per cycle.
+    #[default]
+    Csv,
+    /// The cycles, the configuration and, on an interface, every frame.
+    Mcap,
+}
+
+impl RecordFormat {
+    /// The file name extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            RecordFormat::Csv => "csv",
+            RecordFormat::Mcap => "mcap",
+        }
+    }
 }
 
 /// `record`'s action.
@@ -309,12 +335,21 @@ mod tests {
                 r#"{"cmd": "record", "action": "start"}"#,
                 Request::Record {
                     action: RecordAction::Start,
+                    format: None,
+                },
+            ),
+            (
+                r#"{"cmd": "record", "action": "start", "format": "mcap"}"#,
+                Request::Record {
+                    action: RecordAction::Start,
+                    format: Some(RecordFormat::Mcap),
                 },
             ),
             (
                 r#"{"action": "stop", "cmd": "record"}"#,
                 Request::Record {
                     action: RecordAction::Stop,
+                    format: None,
                 },
             ),
             (

@@ -23,6 +23,13 @@ use serde::{Deserialize, Serialize};
 use crate::run::frame_recorder::SeenFrame;
 use crate::run::rt::TimedRecord;
 
+/// The wall clock now, ns since the Unix epoch (0 before it).
+pub fn wall_clock_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
 /// The per-cycle channel's topic.
 pub const CYCLE_TOPIC: &str = "/servod/cycle";
 
@@ -149,10 +156,19 @@ pub struct McapRecord {
 }
 
 impl McapRecord {
-    /// Creates `path` (replacing a file there) with its channel and schema.
-    pub fn create(path: &Path) -> Result<McapRecord> {
+    /// Creates `path` with its channel and schema: replacing a file there,
+    /// or with `new_only` refusing to (an `AlreadyExists` I/O error).
+    /// `epoch_ns` is the wall clock of the loop's time 0 ([`wall_clock_ns`]
+    /// when the loop started), so that a record started later has the same
+    /// log times as one started with the loop.
+    pub fn create(path: &Path, new_only: bool, epoch_ns: u64) -> Result<McapRecord> {
         let context = || format!("creating record file {}", path.display());
-        let file = File::create(path).with_context(context)?;
+        let file = if new_only {
+            File::create_new(path)
+        } else {
+            File::create(path)
+        }
+        .with_context(context)?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("")
@@ -165,9 +181,6 @@ impl McapRecord {
         let channel = writer
             .add_channel(schema, CYCLE_TOPIC, "json", &BTreeMap::new())
             .with_context(context)?;
-        let epoch_ns = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as u64);
         Ok(McapRecord {
             writer,
             channel,
@@ -387,7 +400,7 @@ mod tests {
     fn the_model_estimate_is_read_back_as_written() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("m.mcap");
-        let mut m = McapRecord::create(&path).unwrap();
+        let mut m = McapRecord::create(&path, false, 0).unwrap();
         let row = |cycle| TimedRecord {
             record: firmware_model::control::cycle::CycleRecord {
                 cycle,
@@ -434,7 +447,7 @@ mod tests {
     fn a_frame_is_written_as_its_json_on_the_frame_channel() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("f.mcap");
-        let mut m = McapRecord::create(&path).unwrap();
+        let mut m = McapRecord::create(&path, false, 0).unwrap();
         m.add_frame_channel().unwrap();
         let frame = SeenFrame {
             id: 0x190,

@@ -85,7 +85,12 @@ pub fn supervise<B: Bus + Send + 'static>(
         &prepared.schedule,
     );
     let mut telemetry = Telemetry::new(records_rx, record, model)?;
-    describe::describe_run(&mut telemetry, &prepared)?;
+    describe::describe_run(
+        &mut telemetry,
+        &prepared.loaded,
+        &prepared.schedule,
+        &prepared.reference_text,
+    )?;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -124,7 +129,8 @@ pub fn supervise<B: Bus + Send + 'static>(
     let reach = reference.reach();
     // The frame channel's socket opens before the loop sends its first
     // frame.
-    if let Some(iface) = bus.can_interface() {
+    let frames_iface = bus.can_interface().map(str::to_string);
+    if let Some(iface) = &frames_iface {
         telemetry.record_frames(iface)?;
     }
     let (reporter, watch) = bus_watch::channel(loaded.config.can.policy(), &nodes);
@@ -163,6 +169,7 @@ pub fn supervise<B: Bus + Send + 'static>(
         started: Instant::now(),
         duration_s,
         model_drifted: false,
+        frames_iface,
     };
     let supervised = runtime.block_on(supervisor.run(control));
     if supervised.is_err() {
@@ -303,6 +310,9 @@ struct Supervisor {
     duration_s: Option<f64>,
     /// The model estimate differs from the running schedule (logged once).
     model_drifted: bool,
+    /// The CAN interface whose frames an MCAP record carries (none on
+    /// the loopback).
+    frames_iface: Option<String>,
 }
 
 impl Supervisor {

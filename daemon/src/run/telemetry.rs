@@ -150,6 +150,9 @@ pub struct Telemetry {
     pub last: Option<TimedRecord>,
     /// The online model estimate, fed every record (`[model_tracking]`).
     model: Option<Tracker>,
+    /// The wall clock of the loop's time 0, ns since the epoch (an MCAP
+    /// record's log times count from it).
+    epoch_ns: u64,
 }
 
 /// The CSV header of `--record`.
@@ -199,8 +202,12 @@ impl Telemetry {
         record: Option<&Path>,
         model: Option<Tracker>,
     ) -> Result<Self> {
+        // The loop starts right after: its time 0 on the wall clock.
+        let epoch_ns = crate::run::mcap_record::wall_clock_ns();
         let (mcap, csv) = match record {
-            Some(p) if McapRecord::is_mcap(p) => (Some(McapRecord::create(p)?), None),
+            Some(p) if McapRecord::is_mcap(p) => {
+                (Some(McapRecord::create(p, false, epoch_ns)?), None)
+            }
             Some(p) => (None, Some(CsvRecord::create(p, false)?)),
             None => (None, None),
         };
@@ -227,6 +234,7 @@ impl Telemetry {
             last_state: None,
             last: None,
             model,
+            epoch_ns,
         })
     }
 
@@ -317,13 +325,19 @@ impl Telemetry {
         Ok(())
     }
 
-    /// Starts a CSV record into `path`, a file that must not exist yet
-    /// (the control socket's `record start`); refused while one is written.
+    /// Starts a record into `path` (MCAP when it ends in `.mcap`, else
+    /// CSV), a file that must not exist yet (the control socket's `record
+    /// start`); refused while one is written. An MCAP record's metadata and
+    /// frame channel are the caller's to add.
     pub fn start_record(&mut self, path: &Path) -> Result<()> {
         if let Some(p) = self.recording() {
             anyhow::bail!("already recording into {}", p.display());
         }
-        self.csv = Some(CsvRecord::create(path, true)?);
+        if McapRecord::is_mcap(path) {
+            self.mcap = Some(McapRecord::create(path, true, self.epoch_ns)?);
+        } else {
+            self.csv = Some(CsvRecord::create(path, true)?);
+        }
         Ok(())
     }
 

@@ -13,9 +13,10 @@ use firmware_model::control::cycle::ReferenceSource;
 use firmware_model::protocol::{ControllerState, EmcyCode};
 use tracing::info;
 
-use super::{state_name, Supervisor};
+use super::{describe, state_name, Supervisor};
 use crate::control::protocol::{
-    BusState, Fault, RecordAction, RecordFile, Request, Response, ScheduleFigures, Status,
+    BusState, Fault, RecordAction, RecordFile, RecordFormat, Request, Response, ScheduleFigures,
+    Status,
 };
 use crate::control::server::Call;
 use crate::run::reference_arg::{self, Limits, ReferenceSpec};
@@ -45,7 +46,7 @@ impl Supervisor {
             Request::Reset {} => done(self.reset_from_socket().map(Response::done)),
             Request::Hold {} => done(self.new_reference("hold")),
             Request::Reference { spec } => done(self.new_reference(&spec)),
-            Request::Record { action } => done(self.record(action)),
+            Request::Record { action, format } => done(self.record(action, format)),
             // Answered by `answer` before it comes here.
             Request::Subscribe { every_cycles } => Response::done(format!(
                 "subscribed: a status line every {every_cycles} cycles"
@@ -145,7 +146,10 @@ impl Supervisor {
             .filter(|p| p.is_finite())
     }
 
-    fn record(&mut self, action: RecordAction) -> Result<Response> {
+    fn record(&mut self, action: RecordAction, format: Option<RecordFormat>) -> Result<Response> {
+        if action == RecordAction::Stop && format.is_some() {
+            bail!("`format` is for `start`: `stop` closes whatever is being written");
+        }
         match action {
             RecordAction::Start => {
                 let Some(dir) = self.operator.state_dir.clone() else {
@@ -154,7 +158,7 @@ impl Supervisor {
                          (under systemd, StateDirectory=servod sets it)"
                     );
                 };
-                let path = self.start_record_in(&dir)?;
+                let path = self.start_record_in(&dir, format.unwrap_or_default())?;
                 info!(record = %path.display(), "control socket: recording");
                 Ok(Response {
                     record: Some(RecordFile {
@@ -187,8 +191,32 @@ impl Supervisor {
     }
 
     /// A new record file in `dir`, named for the UTC time (never an
-    /// existing file).
-    fn start_record_in(&mut self, dir: &Path) -> Result<PathBuf> {
+    /// existing file); an MCAP record with its metadata and, on an
+    /// interface, its frame channel.
+    fn start_record_in(&mut self, dir: &Path, format: RecordFormat) -> Result<PathBuf> {
+        let path = self.new_record_file(dir, format.extension())?;
+        if format == RecordFormat::Mcap {
+            let described = describe::describe_run(
+                &mut self.telemetry,
+                &self.loaded,
+                &self.running.schedule,
+                &self.reference_text,
+            )
+            .and_then(|()| match &self.frames_iface {
+                Some(iface) => self.telemetry.record_frames(iface),
+                None => Ok(()),
+            });
+            if let Err(e) = described {
+                // Not left half-written: closed, and the error said.
+                let _ = self.telemetry.stop_record();
+                return Err(e);
+            }
+        }
+        Ok(path)
+    }
+
+    /// Opens `record-TIME.EXT` (or `-N` after it) in `dir`.
+    fn new_record_file(&mut self, dir: &Path, extension: &str) -> Result<PathBuf> {
         if let Some(p) = self.telemetry.recording() {
             bail!("already recording into {}", p.display());
         }
@@ -198,8 +226,8 @@ impl Supervisor {
         let mut last_error = None;
         for n in 1..=100 {
             let name = match n {
-                1 => format!("record-{stamp}.csv"),
-                n => format!("record-{stamp}-{n}.csv"),
+                1 => format!("record-{stamp}.{extension}"),
+                n => format!("record-{stamp}-{n}.{extension}"),
             };
             let path = dir.join(name);
             match self.telemetry.start_record(&path) {

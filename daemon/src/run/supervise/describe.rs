@@ -3,13 +3,20 @@
 
 use anyhow::{Context, Result};
 
-use crate::run::telemetry::Telemetry;
-use crate::run::Prepared;
+use firmware_model::control::schedule::Schedule;
 
-/// The MCAP record's metadata: the configuration as given, the schedule
-/// and the reference (nothing for a CSV record).
-pub(super) fn describe_run(telemetry: &mut Telemetry, prepared: &Prepared) -> Result<()> {
-    let loaded = &prepared.loaded;
+use crate::run::config::Loaded;
+use crate::run::telemetry::Telemetry;
+
+/// The MCAP record's metadata: the configuration file (as it reads when
+/// the record starts), the running schedule and reference (nothing for a
+/// CSV record).
+pub(super) fn describe_run(
+    telemetry: &mut Telemetry,
+    loaded: &Loaded,
+    s: &Schedule,
+    reference_text: &str,
+) -> Result<()> {
     let mut config = std::collections::BTreeMap::new();
     if let Some(path) = loaded.path.as_deref() {
         config.insert("path".to_string(), path.display().to_string());
@@ -27,7 +34,6 @@ pub(super) fn describe_run(telemetry: &mut Telemetry, prepared: &Prepared) -> Re
         loaded.config.control.loop_hz.to_string(),
     );
     telemetry.mcap_metadata("servod.config", config)?;
-    let s = &prepared.schedule;
     let schedule = [
         ("gain_a_per_m", s.gain_a_per_m),
         ("kv_per_s", s.kv_per_s),
@@ -43,6 +49,6 @@ pub(super) fn describe_run(telemetry: &mut Telemetry, prepared: &Prepared) -> Re
     telemetry.mcap_metadata("servod.schedule", schedule)?;
     telemetry.mcap_metadata(
         "servod.reference",
-        [("spec".to_string(), prepared.reference_text.clone())].into(),
+        [("spec".to_string(), reference_text.to_string())].into(),
     )
 }
