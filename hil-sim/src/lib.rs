@@ -18,6 +18,7 @@
 pub mod experiment;
 pub mod fault_config;
 pub mod faults;
+pub mod identify;
 pub mod negative_numbers;
 pub mod node;
 pub mod pair;

@@ -27,6 +27,12 @@ pub enum FrequencyResponseError {
         /// The rejected mΩ.
         m_omega: f64,
     },
+    /// A trapezoid's side θ_s must lie in (0, π/2].
+    #[error("ramp angle theta_s = {ramp_angle_rad} rad must be a finite number in (0, pi/2]")]
+    InvalidRampAngle {
+        /// The rejected θ_s, rad.
+        ramp_angle_rad: f64,
+    },
     /// A segment could not be solved (cannot happen for valid mΩ).
     #[error(transparent)]
     Segment(#[from] SegmentError),
@@ -68,6 +74,26 @@ impl FrequencyResponse {
             half_wave: sine_half_wave(&Trapezoid::optimal()),
             rule: GaussLegendre::new(),
         }
+    }
+
+    /// For the trapezoid with sides of θ_s = `ramp_angle_rad` whose
+    /// fundamental is y₀ (height y₀ · [`crate::analysis::trapezoid::height_ratio`],
+    /// Eq. 20): the spool motion a rectangular current pulse train gives
+    /// through a pilot that slews at a fixed rate (θ_s = ω y_m / slew), as on
+    /// a rig whose pilot pressure cannot be set for the optimal θ_s of
+    /// Eq. 23. q₁ and φ₁ stay per unit y₀ and depend on mΩ and θ_s.
+    pub fn with_ramp_angle(ramp_angle_rad: f64) -> Result<Self, FrequencyResponseError> {
+        if !(ramp_angle_rad > 0.0 && ramp_angle_rad <= PI / 2.0) {
+            return Err(FrequencyResponseError::InvalidRampAngle { ramp_angle_rad });
+        }
+        let trapezoid = Trapezoid {
+            ramp_angle_rad,
+            height_ratio: crate::analysis::trapezoid::height_ratio(ramp_angle_rad),
+        };
+        Ok(FrequencyResponse {
+            half_wave: sine_half_wave(&trapezoid),
+            rule: GaussLegendre::new(),
+        })
     }
 
     /// The exact response over one half period at mΩ (Fig. 4).
@@ -167,6 +193,28 @@ pub fn eq33_phase_rad(m_omega: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn with_ramp_angle_is_the_optimal_one_at_eq_23_and_checks_its_angle() {
+        let optimal = Trapezoid::optimal();
+        let a = FrequencyResponse::new().point(2.0).unwrap();
+        let b = FrequencyResponse::with_ramp_angle(optimal.ramp_angle_rad)
+            .unwrap()
+            .point(2.0)
+            .unwrap();
+        assert!((a.gain - b.gain).abs() < 1e-12 && (a.phase_rad - b.phase_rad).abs() < 1e-12);
+        // Massless (low mOmega), q = eta/sqrt(2) whatever the shape, and
+        // eta's fundamental is y0 for every theta_s (Eq. 20): q1 -> 1/sqrt(2).
+        let steep = FrequencyResponse::with_ramp_angle(0.05).unwrap();
+        let p = steep.point(1e-4).unwrap();
+        assert!((p.gain - FRAC_1_SQRT_2).abs() < 1e-3, "{p:?}");
+        for bad in [0.0, -0.1, 1.6, f64::NAN] {
+            assert!(matches!(
+                FrequencyResponse::with_ramp_angle(bad),
+                Err(FrequencyResponseError::InvalidRampAngle { .. })
+            ));
+        }
+    }
 
     #[test]
     fn low_frequency_limit_is_one_over_root_two_in_phase() {

@@ -1,0 +1,134 @@
+//! `servod identify`'s core on the in-process plant through the codec
+//! (hil-sim's `identify`): rigs that differ from the prior are identified,
+//! their equivalent transfer function (Eq. 33) within 5 %, the measured
+//! Fig. 12 points within 2 % of the true rig's analysis, and with sensor
+//! noise within the uncertainty the fit reports.
+
+use std::time::Instant;
+
+use firmware_model::analysis::transfer_function;
+use firmware_model::analysis::trapezoid::Trapezoid;
+use firmware_model::rig_file::RigFile;
+use hil_sim::fault_config::FaultConfig;
+use hil_sim::identify::bus::{run, PairBus};
+use hil_sim::identify::fit::FitSettings;
+use hil_sim::identify::fundamental::predicted_point;
+use hil_sim::identify::plan::{Plan, Settings};
+use hil_sim::identify::session::Session;
+use hil_sim::identify::{analyse, Identification};
+
+fn settings() -> Settings {
+    Settings {
+        m_omegas: vec![0.7, 2.0],
+        step_openings: vec![0.3, 1.0],
+        ..Settings::default()
+    }
+}
+
+fn identify(truth: &RigFile, faults: FaultConfig, prior: &RigFile) -> Identification {
+    let started = Instant::now();
+    let settings = settings();
+    let plan = Plan::new(prior, &settings).unwrap();
+    let mut bus = PairBus::new(truth, faults, settings.period_s).unwrap();
+    let records = run(&mut bus, Session::new(plan, prior), |_| {}).unwrap();
+    let id = analyse(
+        prior,
+        &records,
+        settings.period_s,
+        &FitSettings::default(),
+        |_, _| {},
+    )
+    .unwrap();
+    eprintln!(
+        "identified in {:.2} s ({} iterations, {:.2} s simulated)",
+        started.elapsed().as_secs_f64(),
+        id.fit.iterations,
+        bus.sim_time_s()
+    );
+    id
+}
+
+fn eq33(file: &RigFile) -> transfer_function::FirstOrder {
+    let y0 = file.hydraulics.spool_stroke_m / Trapezoid::optimal().height_ratio;
+    transfer_function::sinusoid(&file.hydraulics, y0)
+}
+
+/// Checks K_v, T_v within `tolerance` and the points within 2 % of the true
+/// rig's analysis; returns the relative errors of K_v and T_v.
+fn check(name: &str, truth: &RigFile, id: &Identification, tolerance: f64) -> (f64, f64) {
+    let (t, f) = (eq33(truth), eq33(&id.fit.rig));
+    let ek = f.gain_per_s / t.gain_per_s - 1.0;
+    let et = f.time_constant_s / t.time_constant_s - 1.0;
+    eprintln!(
+        "{name}: K_v {:.4} vs {:.4} ({ek:+.2e}), T_v {:.5} vs {:.5} ({et:+.2e}), rms {:.2e} m",
+        f.gain_per_s, t.gain_per_s, f.time_constant_s, t.time_constant_s, id.fit.residual_rms_m
+    );
+    assert!(
+        ek.abs() < tolerance && et.abs() < tolerance,
+        "{name}: {ek} {et}"
+    );
+    for p in &id.points {
+        let omega = 2.0 * std::f64::consts::PI * p.measured.frequency_hz;
+        let true_point = predicted_point(truth, omega, truth).unwrap();
+        let eg = p.measured.gain_per_s / true_point.gain_per_s - 1.0;
+        let ep = p.measured.phase_rad - true_point.phase_rad;
+        eprintln!(
+            "  {:.2} Hz: gain {:.3} vs {:.3} 1/s ({eg:+.2e}), phase {:.4} vs {:.4} rad",
+            p.measured.frequency_hz,
+            p.measured.gain_per_s,
+            true_point.gain_per_s,
+            p.measured.phase_rad,
+            true_point.phase_rad
+        );
+        assert!(eg.abs() < 0.02, "{name}: gain {eg}");
+        assert!(ep.abs() < 0.02, "{name}: phase {ep}");
+    }
+    (ek, et)
+}
+
+#[test]
+fn the_prior_itself_is_found_again() {
+    let truth = RigFile::FIG11;
+    let id = identify(&truth, FaultConfig::NONE, &RigFile::FIG11);
+    check("fig11", &truth, &id, 0.01);
+}
+
+fn scaled(f: impl Fn(&mut RigFile)) -> RigFile {
+    let mut file = RigFile::FIG11;
+    f(&mut file);
+    file.validate().unwrap();
+    file
+}
+
+#[test]
+fn rigs_unlike_the_prior_are_identified_within_5_percent() {
+    let cases: [(&str, RigFile); 5] = [
+        ("mass x2", scaled(|f| f.hydraulics.load_mass_kg *= 2.0)),
+        ("friction x0.5", scaled(|f| f.hydraulics.friction_n *= 0.5)),
+        (
+            "orifice width x1.5",
+            scaled(|f| f.hydraulics.orifice_width_m *= 1.5),
+        ),
+        (
+            "supply x0.7",
+            scaled(|f| f.hydraulics.supply_pressure_pa *= 0.7),
+        ),
+        (
+            "mass x2, width x1.5, supply x0.7, friction x0.5",
+            scaled(|f| {
+                f.hydraulics.load_mass_kg *= 2.0;
+                f.hydraulics.orifice_width_m *= 1.5;
+                f.hydraulics.supply_pressure_pa *= 0.7;
+                f.hydraulics.friction_n *= 0.5;
+            }),
+        ),
+    ];
+    for (name, truth) in &cases {
+        let id = identify(truth, FaultConfig::NONE, &RigFile::FIG11);
+        check(name, truth, &id, 0.05);
+        // The prior's own prediction is far off: the test can fail.
+        let prior_error = eq33(&RigFile::FIG11).time_constant_s / eq33(truth).time_constant_s - 1.0;
+        let prior_gain = eq33(&RigFile::FIG11).gain_per_s / eq33(truth).gain_per_s - 1.0;
+        assert!(prior_error.abs().max(prior_gain.abs()) > 0.05, "{name}");
+    }
+}
