@@ -8,14 +8,16 @@ use std::time::Instant;
 
 use firmware_model::analysis::transfer_function;
 use firmware_model::analysis::trapezoid::Trapezoid;
+use firmware_model::protocol::{ControlWord, Message, ValveCommand};
 use firmware_model::rig_file::RigFile;
-use hil_sim::fault_config::FaultConfig;
-use hil_sim::identify::bus::{run, PairBus};
-use hil_sim::identify::fit::FitSettings;
+use hil_sim::fault_config::{FaultConfig, SilentNodes};
+use hil_sim::identify::bus::{run, PairBus, RunError};
+use hil_sim::identify::fit::{FitError, FitSettings};
 use hil_sim::identify::fundamental::predicted_point;
-use hil_sim::identify::plan::{Plan, Settings};
-use hil_sim::identify::session::Session;
-use hil_sim::identify::{analyse, Identification};
+use hil_sim::identify::plan::{Plan, PlanError, Settings};
+use hil_sim::identify::session::{Session, SessionError};
+use hil_sim::identify::{analyse, AnalysisError, Identification};
+use hil_sim::pair::Sender;
 
 fn settings() -> Settings {
     Settings {
@@ -131,4 +133,132 @@ fn rigs_unlike_the_prior_are_identified_within_5_percent() {
         let prior_gain = eq33(&RigFile::FIG11).gain_per_s / eq33(truth).gain_per_s - 1.0;
         assert!(prior_error.abs().max(prior_gain.abs()) > 0.05, "{name}");
     }
+}
+
+#[test]
+fn with_sensor_noise_the_error_is_within_the_reported_uncertainty() {
+    let truth = scaled(|f| {
+        f.hydraulics.load_mass_kg *= 2.0;
+        f.hydraulics.supply_pressure_pa *= 0.7;
+    });
+    let v_true = truth.hydraulics.tau_per_second();
+    let c_true = hil_sim::identify::fit::mass_time_s_per_m(&truth);
+    let mut largest: f64 = 0.0;
+    for seed in [1, 2, 3] {
+        let faults = FaultConfig {
+            seed,
+            position_noise_std_m: 5e-6,
+            ..FaultConfig::NONE
+        };
+        let id = identify(&truth, faults, &RigFile::FIG11);
+        let (v, c) = (id.fit.velocity_scale_per_s, id.fit.mass_time_s_per_m);
+        let zv = (v.value - v_true) / v.sigma;
+        let zc = (c.value - c_true) / c.sigma;
+        eprintln!(
+            "seed {seed}: V {:.3} +- {:.3} (true {v_true:.3}, z {zv:+.2}), c {:.4} +- {:.4} \
+             (true {c_true:.4}, z {zc:+.2}), rms {:.2e} m",
+            v.value, v.sigma, c.value, c.sigma, id.fit.residual_rms_m
+        );
+        // The noise is what the residuals show (5 µm on top of the sensor's).
+        assert!((id.fit.residual_rms_m / 5.03e-6 - 1.0).abs() < 0.1);
+        // Informative, and honest: within three reported sigmas.
+        assert!(v.sigma / v.value < 0.01 && c.sigma / c.value < 0.01);
+        assert!(zv.abs() < 3.0 && zc.abs() < 3.0, "seed {seed}: z {zv} {zc}");
+        largest = largest.max(zv.abs()).max(zc.abs());
+        check("noisy", &truth, &id, 0.05);
+    }
+    // The sigmas are not inflated far beyond the errors either.
+    assert!(largest > 0.05, "largest |z| = {largest}");
+}
+
+/// The last valve_command the session put on the bus.
+fn last_command(bus: &PairBus) -> ValveCommand {
+    bus.pair()
+        .messages_from(Sender::Tool)
+        .into_iter()
+        .rev()
+        .find_map(|(_, m)| match m {
+            Message::ValveCommand(c) => Some(c),
+            _ => None,
+        })
+        .unwrap()
+}
+
+#[test]
+fn a_test_that_leaves_the_position_limit_aborts_to_the_safe_state() {
+    let prior = RigFile::FIG11;
+    let mut s = settings();
+    let plan = Plan::new(&prior, &s).unwrap();
+    let widest = plan
+        .tests
+        .iter()
+        .map(|t| t.predicted_excursion_m)
+        .fold(0.0, f64::max);
+    s.position_limit_m = 0.7 * widest;
+    let plan = Plan::new(&prior, &s).unwrap();
+    let truth = scaled(|f| f.hydraulics.orifice_width_m *= 3.0);
+    let mut bus = PairBus::new(&truth, FaultConfig::NONE, s.period_s).unwrap();
+    let err = run(&mut bus, Session::new(plan, &prior), |_| {}).unwrap_err();
+    let RunError::Session(SessionError::PositionLimit { during, .. }) = &err else {
+        panic!("{err}");
+    };
+    assert!(during.contains("m_omega = 0.7 (Fig. 12)"), "{err}");
+    assert!(err.to_string().contains("safe state"), "{err}");
+    let c = last_command(&bus);
+    assert_eq!(
+        (c.control_word, c.current_setpoint_a),
+        (ControlWord::HOLD, 0.0)
+    );
+
+    // A plan that could not fit is refused before anything moves.
+    s.position_limit_m = 0.3 * widest;
+    let err = Plan::new(&prior, &s).unwrap_err();
+    assert!(matches!(err, PlanError::Excursion { .. }), "{err}");
+    assert!(err.to_string().contains("m_omega = 0.7 (Fig. 12)"), "{err}");
+}
+
+#[test]
+fn a_silent_sensor_aborts_naming_the_test() {
+    let prior = RigFile::FIG11;
+    let s = settings();
+    let faults = FaultConfig {
+        silent_after_s: Some(0.6),
+        silent_nodes: SilentNodes::Sensor,
+        ..FaultConfig::NONE
+    };
+    let mut bus = PairBus::new(&prior, faults, s.period_s).unwrap();
+    let plan = Plan::new(&prior, &s).unwrap();
+    let err = run(&mut bus, Session::new(plan, &prior), |_| {}).unwrap_err();
+    assert!(
+        matches!(err, RunError::Session(SessionError::SensorSilent { .. })),
+        "{err}"
+    );
+    assert!(err.to_string().contains("test `") || err.to_string().contains("hold"));
+    let c = last_command(&bus);
+    assert_eq!(
+        (c.control_word, c.current_setpoint_a),
+        (ControlWord::HOLD, 0.0)
+    );
+}
+
+#[test]
+fn a_fit_that_cannot_converge_says_so() {
+    let prior = RigFile::FIG11;
+    let truth = scaled(|f| f.hydraulics.load_mass_kg *= 2.0);
+    let s = settings();
+    let plan = Plan::new(&prior, &s).unwrap();
+    let mut bus = PairBus::new(&truth, FaultConfig::NONE, s.period_s).unwrap();
+    let records = run(&mut bus, Session::new(plan, &prior), |_| {}).unwrap();
+    let one = FitSettings {
+        max_iterations: 1,
+        ..FitSettings::default()
+    };
+    let err = analyse(&prior, &records, s.period_s, &one, |_, _| {}).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            AnalysisError::Fit(FitError::NotConverged { iterations: 1, .. })
+        ),
+        "{err}"
+    );
 }

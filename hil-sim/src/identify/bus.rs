@@ -110,6 +110,11 @@ impl PairBus {
         })
     }
 
+    /// The pair (what went on the bus in the last cycle is in its log).
+    pub fn pair(&self) -> &Pair {
+        &self.pair
+    }
+
     /// Simulated time, s.
     pub fn sim_time_s(&self) -> f64 {
         self.pair.nodes.sim_time_s()

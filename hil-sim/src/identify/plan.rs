@@ -204,7 +204,7 @@ impl Test {
             TestKind::Frequency {
                 half_period_cycles, ..
             } => {
-                if (cycle / half_period_cycles) % 2 == 0 {
+                if (cycle / half_period_cycles).is_multiple_of(2) {
                     self.current_a
                 } else {
                     -self.current_a
