@@ -5,7 +5,8 @@ use std::process::ExitCode;
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 use crate::{
-    analyze, bench, canopen, check_config, control, design, plot_record, record_cmd, run, top, tune,
+    analyze, bench, canopen, check_config, control, design, identify, plot_record, record_cmd, run,
+    top, tune,
 };
 
 /// Electro-hydraulic servo control over CAN, after Sawamura & Hanafusa (1961).
@@ -56,6 +57,13 @@ enum Command {
     /// Choose settings for a rig from the analysis: `servod tune dither`
     /// picks the dither amplitude and frequency for a loop rate.
     Tune(tune::Args),
+    /// Identify the rig: the paper's Fig. 12 experiment (a current pulse
+    /// train through the pilot at a list of m Omega) and step tests
+    /// (Eq. 15) through the bus, between closed-loop holds at mid-stroke;
+    /// the exact model fitted to the measured positions (the two
+    /// combinations of Eq. 2 that position determines); writes the fitted
+    /// rig file, prints the fit with one-sigma uncertainties.
+    Identify(identify::Args),
 }
 
 /// Parses the command line, runs the command, and maps errors to a message
@@ -79,6 +87,7 @@ pub fn main() -> ExitCode {
         Command::Canopen(args) => canopen::run(args),
         Command::Design(args) => design::run(args),
         Command::Tune(args) => tune::run(args),
+        Command::Identify(args) => identify::run(args),
         Command::PlotRecord(args) => plot_record::run(args),
     };
     match result {

@@ -12,6 +12,7 @@ pub mod cli;
 pub mod control;
 mod design;
 mod figure;
+mod identify;
 mod logging;
 pub mod metrics;
 mod output;

@@ -50,9 +50,22 @@ fn identify(truth: &RigFile, faults: FaultConfig, prior: &RigFile) -> Identifica
     id
 }
 
+/// Eq. 33 written out here: T_v = m/(3 tau-per-second), K_v = V/sqrt(2).
 fn eq33(file: &RigFile) -> transfer_function::FirstOrder {
     let y0 = file.hydraulics.spool_stroke_m / Trapezoid::optimal().height_ratio;
-    transfer_function::sinusoid(&file.hydraulics, y0)
+    let r = &file.hydraulics;
+    let kq = r.orifice_coefficient();
+    let a = r.piston_area_m2;
+    let v = kq * r.effective_pressure_pa().sqrt() / a;
+    let m = kq * kq * y0 * r.load_mass_kg / (a * a * a);
+    let t = transfer_function::FirstOrder {
+        gain_per_s: v / std::f64::consts::SQRT_2,
+        time_constant_s: m / (3.0 * v),
+    };
+    let lib = hil_sim::identify::eq33(file);
+    assert!((lib.gain_per_s / t.gain_per_s - 1.0).abs() < 1e-12);
+    assert!((lib.time_constant_s / t.time_constant_s - 1.0).abs() < 1e-12);
+    t
 }
 
 /// Checks K_v, T_v within `tolerance` and the points within 2 % of the true

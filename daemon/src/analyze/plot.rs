@@ -390,6 +390,7 @@ fn fig7(root: &Area) -> Result<()> {
                 Stroke::Solid
             },
             width: 2.0,
+            marker: None,
         });
     }
     let Axis::Linear(y_lo, y_hi) = y_range(&curves, Some(0.0)) else {

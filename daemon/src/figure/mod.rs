@@ -117,6 +117,9 @@ pub struct Curve {
     pub stroke: Stroke,
     /// Line width, display pixels.
     pub width: f64,
+    /// Drawn as separate markers (measured points: circles of this radius,
+    /// display pixels) rather than a line.
+    pub marker: Option<u32>,
 }
 
 impl Curve {
@@ -132,6 +135,15 @@ impl Curve {
             color,
             stroke,
             width: 2.0,
+            marker: None,
+        }
+    }
+
+    /// Measured points: circles, no line.
+    pub fn points(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor) -> Self {
+        Curve {
+            marker: Some(4),
+            ..Curve::new(label, points, color, Stroke::Solid)
         }
     }
 
@@ -143,6 +155,7 @@ impl Curve {
             color: RGBColor(90, 90, 90),
             stroke,
             width: 1.25,
+            marker: None,
         }
     }
 
@@ -197,7 +210,21 @@ pub fn chart(area: &Area, panel: &Panel) -> Result<()> {
             + LEGEND_ROW / 2
             + 4));
         let swatch = [(0.0, 0.0), (34.0, 0.0)];
-        for piece in dash(&swatch, curve.stroke.pattern()) {
+        if let Some(r) = curve.marker {
+            legend
+                .draw(&Circle::new(
+                    ((x0 + 17.0 * f64::from(SCALE)) as i32, y as i32),
+                    px(r),
+                    curve.style(),
+                ))
+                .map_err(drawing)?;
+        }
+        let pieces = if curve.marker.is_some() {
+            Vec::new()
+        } else {
+            dash(&swatch, curve.stroke.pattern())
+        };
+        for piece in pieces {
             let path: Vec<(i32, i32)> = piece
                 .iter()
                 .map(|&(u, _)| ((x0 + u * f64::from(SCALE)) as i32, y as i32))
@@ -264,6 +291,19 @@ where
     let to_px = |&(x, y): &(f64, f64)| (x_axis.unit(x) * w, y_axis.unit(y) * h);
     let to_data = |&(u, v): &(f64, f64)| (x_axis.value(u / w), y_axis.value(v / h));
     for curve in panel.curves {
+        if let Some(r) = curve.marker {
+            let inside = curve.points.iter().filter(|p| {
+                let (u, v) = to_px(p);
+                p.0.is_finite()
+                    && p.1.is_finite()
+                    && (0.0..=w).contains(&u)
+                    && (0.0..=h).contains(&v)
+            });
+            chart
+                .draw_series(inside.map(|&p| Circle::new(p, px(r), curve.style())))
+                .map_err(drawing)?;
+            continue;
+        }
         // A non-finite point (no measurement) is a gap in the curve.
         let runs = curve
             .points

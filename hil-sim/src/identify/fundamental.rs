@@ -176,3 +176,24 @@ pub fn step_figures(
     }
     None
 }
+
+/// [`predicted_point`] at `n` log-spaced frequencies from `lo_hz` to
+/// `hi_hz`, the top clipped where θ_s would pass π/2 (the spool could no
+/// longer cross its stroke in a half period); for drawing the curves.
+pub fn predicted_curve(
+    rig: &RigFile,
+    pilot_of: &RigFile,
+    lo_hz: f64,
+    hi_hz: f64,
+    n: usize,
+) -> Result<Vec<FrequencyPoint>, FrequencyResponseError> {
+    let top_hz = 0.25 * slew_m_s(pilot_of) / pilot_of.hydraulics.spool_stroke_m;
+    let hi = hi_hz.min(top_hz);
+    let n = n.max(2);
+    (0..n)
+        .map(|i| {
+            let f = lo_hz * (hi / lo_hz).powf(i as f64 / (n - 1) as f64);
+            predicted_point(rig, 2.0 * PI * f, pilot_of)
+        })
+        .collect()
+}

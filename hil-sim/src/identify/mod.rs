@@ -27,7 +27,9 @@ pub mod session;
 use firmware_model::analysis::frequency_response::FrequencyResponseError;
 use firmware_model::rig_file::RigFile;
 
-use fit::{Fit, FitError, FitSettings};
+use firmware_model::analysis::transfer_function::{self, FirstOrder};
+use firmware_model::analysis::trapezoid::Trapezoid;
+use fit::{Estimate, Fit, FitError, FitSettings};
 use fundamental::{FrequencyPoint, StepFigures};
 use session::TestRecord;
 
@@ -55,11 +57,32 @@ pub struct StepComparison {
     pub fitted: StepFigures,
 }
 
+/// The equivalent first-order transfer function of Eq. 33 for the
+/// full-stroke sinusoid (y₀ = y_m / 0.962 6, the optimal trapezoid's
+/// height ratio), with one-sigma uncertainties from the fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Equivalent {
+    /// K_v = V/√2, 1/s (σ from V's).
+    pub kv_per_s: Estimate,
+    /// T_v = c y₀/3, s (σ from c's).
+    pub tv_s: Estimate,
+}
+
+/// Eq. 33 of `file` at the full-stroke sinusoid.
+pub fn eq33(file: &RigFile) -> FirstOrder {
+    let y0 = file.hydraulics.spool_stroke_m / Trapezoid::optimal().height_ratio;
+    transfer_function::sinusoid(&file.hydraulics, y0)
+}
+
 /// Everything `servod identify` reports.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Identification {
     /// The fit.
     pub fit: Fit,
+    /// Eq. 33 of the fitted rig.
+    pub equivalent: Equivalent,
+    /// Eq. 33 of the prior.
+    pub prior_equivalent: FirstOrder,
     /// The frequency points.
     pub points: Vec<PointComparison>,
     /// The steps.
@@ -117,5 +140,24 @@ pub fn analyse(
             steps.push(StepComparison { measured, fitted });
         }
     }
-    Ok(Identification { fit, points, steps })
+    let e = eq33(&fit.rig);
+    let v = fit.velocity_scale_per_s;
+    let c = fit.mass_time_s_per_m;
+    let equivalent = Equivalent {
+        kv_per_s: Estimate {
+            value: e.gain_per_s,
+            sigma: e.gain_per_s * v.sigma / v.value,
+        },
+        tv_s: Estimate {
+            value: e.time_constant_s,
+            sigma: e.time_constant_s * c.sigma / c.value,
+        },
+    };
+    Ok(Identification {
+        fit,
+        equivalent,
+        prior_equivalent: eq33(prior),
+        points,
+        steps,
+    })
 }

@@ -1,0 +1,330 @@
+//! What `servod identify` prints (tables, or `--json`) and the fitted rig
+//! file's text.
+
+use anyhow::{Context, Result};
+use firmware_model::rig_file::RigFile;
+use hil_sim::identify::fit::Estimate;
+use hil_sim::identify::plan::Settings;
+use hil_sim::identify::session::TestRecord;
+use hil_sim::identify::Identification;
+use serde::Serialize;
+
+use super::Args;
+use crate::output::{sig, Table};
+
+/// The rig-file keys the fit writes.
+pub const FITTED_KEYS: [&str; 2] = ["hydraulics.orifice_width_m", "hydraulics.load_mass_kg"];
+
+/// The keys kept at the prior's values.
+pub const KEPT_KEYS: [&str; 7] = [
+    "hydraulics.discharge_coefficient",
+    "hydraulics.oil_density_kg_m3",
+    "hydraulics.piston_area_m2",
+    "hydraulics.supply_pressure_pa",
+    "hydraulics.friction_n",
+    "hydraulics.spool_stroke_m",
+    "hydraulics.static_load_n",
+];
+
+/// Why the other combinations are not fitted.
+pub const NOT_IDENTIFIABLE: &str = "position alone fixes V = K_q sqrt(p_s - F_l/A_a)/A_a and \
+     c = K_q M_l/(A_a^2 sqrt(p_s - F_l/A_a)) (Eq. 2); C_q, b, rho, A_a, p_s, F_l, M_l enter only \
+     through them, and without a static load (P_l = 0) the friction ratio F_l/(A_a p_s) cannot be \
+     told from p_s (Eqs. 43-46 need lambda != 0). [pilot], [plant] and [sensors] are the prior's.";
+
+#[derive(Serialize)]
+struct Value {
+    value: f64,
+    sigma: f64,
+    prior: f64,
+}
+
+impl Value {
+    fn new(e: Estimate, prior: f64) -> Value {
+        Value {
+            value: e.value,
+            sigma: e.sigma,
+            prior,
+        }
+    }
+
+    fn cells(&self, name: &str, unit: &str) -> Vec<String> {
+        vec![
+            name.into(),
+            sig(self.value, 6),
+            sig(self.sigma, 2),
+            sig(self.prior, 6),
+            unit.into(),
+        ]
+    }
+}
+
+#[derive(Serialize)]
+struct Fitted {
+    velocity_scale_per_s: Value,
+    mass_time_s_per_m: Value,
+    correlation: f64,
+}
+
+#[derive(Serialize)]
+struct Equivalent {
+    kv_per_s: Value,
+    tv_s: Value,
+}
+
+#[derive(Serialize)]
+struct Residuals {
+    rms_m: f64,
+    max_m: f64,
+    samples: usize,
+    degrees_of_freedom: usize,
+    iterations: u32,
+}
+
+#[derive(Serialize)]
+struct Point {
+    test: String,
+    m_omega_nominal: f64,
+    m_omega_fitted: f64,
+    frequency_hz: f64,
+    ramp_angle_deg: f64,
+    y0_m: f64,
+    measured_gain_per_s: f64,
+    fitted_gain_per_s: f64,
+    prior_gain_per_s: f64,
+    measured_phase_deg: f64,
+    fitted_phase_deg: f64,
+    prior_phase_deg: f64,
+}
+
+#[derive(Serialize)]
+struct Step {
+    opening: f64,
+    measured_steady_velocity_m_s: f64,
+    fitted_steady_velocity_m_s: f64,
+    measured_t63_s: f64,
+    fitted_t63_s: f64,
+}
+
+/// The report.
+#[derive(Serialize)]
+pub struct Report {
+    simulated_rig: String,
+    prior: String,
+    loop_hz: f64,
+    fitted: Fitted,
+    equivalent_eq33: Equivalent,
+    written_keys: Vec<(&'static str, f64)>,
+    kept_from_prior: Vec<&'static str>,
+    not_identifiable: &'static str,
+    residuals: Residuals,
+    frequency_points: Vec<Point>,
+    steps: Vec<Step>,
+    out: String,
+}
+
+impl Report {
+    pub fn new(
+        id: &Identification,
+        records: &[TestRecord],
+        prior: &RigFile,
+        settings: &Settings,
+        args: &Args,
+    ) -> Result<Report> {
+        let f = &id.fit;
+        let names = records
+            .iter()
+            .filter(|r| r.test.omega_rad_s(settings.period_s).is_some())
+            .map(|r| r.test.name());
+        let frequency_points = id
+            .points
+            .iter()
+            .zip(names)
+            .map(|(p, test)| Point {
+                test,
+                m_omega_nominal: p.m_omega_nominal,
+                m_omega_fitted: p.m_omega_fitted,
+                frequency_hz: p.measured.frequency_hz,
+                ramp_angle_deg: p.measured.ramp_angle_rad.to_degrees(),
+                y0_m: p.measured.y0_m,
+                measured_gain_per_s: p.measured.gain_per_s,
+                fitted_gain_per_s: p.fitted.gain_per_s,
+                prior_gain_per_s: p.prior.gain_per_s,
+                measured_phase_deg: p.measured.phase_rad.to_degrees(),
+                fitted_phase_deg: p.fitted.phase_rad.to_degrees(),
+                prior_phase_deg: p.prior.phase_rad.to_degrees(),
+            })
+            .collect();
+        let steps = id
+            .steps
+            .iter()
+            .map(|s| Step {
+                opening: s.measured.opening,
+                measured_steady_velocity_m_s: s.measured.steady_velocity_m_s,
+                fitted_steady_velocity_m_s: s.fitted.steady_velocity_m_s,
+                measured_t63_s: s.measured.t63_s,
+                fitted_t63_s: s.fitted.t63_s,
+            })
+            .collect();
+        Ok(Report {
+            simulated_rig: args.simulate.display().to_string(),
+            prior: args.rig.as_ref().map_or_else(
+                || "the config's rig (default: the built-in Fig. 11 rig)".into(),
+                |p| p.display().to_string(),
+            ),
+            loop_hz: 1.0 / settings.period_s,
+            fitted: Fitted {
+                velocity_scale_per_s: Value::new(
+                    f.velocity_scale_per_s,
+                    prior.hydraulics.tau_per_second(),
+                ),
+                mass_time_s_per_m: Value::new(
+                    f.mass_time_s_per_m,
+                    hil_sim::identify::fit::mass_time_s_per_m(prior),
+                ),
+                correlation: f.correlation,
+            },
+            equivalent_eq33: Equivalent {
+                kv_per_s: Value::new(id.equivalent.kv_per_s, id.prior_equivalent.gain_per_s),
+                tv_s: Value::new(id.equivalent.tv_s, id.prior_equivalent.time_constant_s),
+            },
+            written_keys: vec![
+                (FITTED_KEYS[0], f.rig.hydraulics.orifice_width_m),
+                (FITTED_KEYS[1], f.rig.hydraulics.load_mass_kg),
+            ],
+            kept_from_prior: KEPT_KEYS.to_vec(),
+            not_identifiable: NOT_IDENTIFIABLE,
+            residuals: Residuals {
+                rms_m: f.residual_rms_m,
+                max_m: f.residual_max_m,
+                samples: f.samples,
+                degrees_of_freedom: f.degrees_of_freedom,
+                iterations: f.iterations,
+            },
+            frequency_points,
+            steps,
+            out: args.out.display().to_string(),
+        })
+    }
+
+    /// The tables.
+    pub fn print(&self) {
+        println!(
+            "servod identify: true rig {} (simulated), prior {}, {} Hz",
+            self.simulated_rig,
+            self.prior,
+            sig(self.loop_hz, 6)
+        );
+        println!();
+        println!("fitted (one sigma from the Jacobian and the residual variance):");
+        let mut t = Table::new(&["quantity", "fitted", "sigma", "prior", "unit"]);
+        let fit = &self.fitted;
+        t.row(
+            fit.velocity_scale_per_s
+                .cells("V = K_q sqrt(p_s - F_l/A_a)/A_a (Eq. 2)", "1/s"),
+        );
+        t.row(
+            fit.mass_time_s_per_m
+                .cells("c = K_q M_l/(A_a^2 sqrt(p_s - F_l/A_a)) (Eq. 2)", "s/m"),
+        );
+        let e = &self.equivalent_eq33;
+        t.row(e.kv_per_s.cells("K_v (Eq. 33)", "1/s"));
+        t.row(e.tv_s.cells("T_v (Eq. 33, full-stroke sinusoid)", "s"));
+        t.print();
+        println!("correlation of V and c: {}", sig(fit.correlation, 3));
+        println!();
+        for (key, value) in &self.written_keys {
+            println!("written: {key} = {}", sig(*value, 6));
+        }
+        println!(
+            "kept at the prior's values: {}",
+            self.kept_from_prior.join(", ")
+        );
+        println!("not fitted: {}", self.not_identifiable);
+        println!();
+        let r = &self.residuals;
+        println!(
+            "residuals: rms {} m, max {} m, {} samples, {} degrees of freedom, {} iterations",
+            sig(r.rms_m, 3),
+            sig(r.max_m, 3),
+            r.samples,
+            r.degrees_of_freedom,
+            r.iterations
+        );
+        if !self.frequency_points.is_empty() {
+            println!();
+            println!("frequency response (Fig. 12): |V1|/y0 and phase of the piston velocity's fundamental");
+            let mut t = Table::new(&[
+                "m_omega",
+                "f Hz",
+                "theta_s deg",
+                "gain meas",
+                "gain fit",
+                "gain prior",
+                "phase meas",
+                "phase fit",
+                "phase prior",
+            ]);
+            for p in &self.frequency_points {
+                t.row(vec![
+                    sig(p.m_omega_fitted, 4),
+                    sig(p.frequency_hz, 4),
+                    sig(p.ramp_angle_deg, 3),
+                    sig(p.measured_gain_per_s, 5),
+                    sig(p.fitted_gain_per_s, 5),
+                    sig(p.prior_gain_per_s, 5),
+                    sig(p.measured_phase_deg, 4),
+                    sig(p.fitted_phase_deg, 4),
+                    sig(p.prior_phase_deg, 4),
+                ]);
+            }
+            t.print();
+        }
+        if !self.steps.is_empty() {
+            println!();
+            println!("steps (Eq. 15: the 63 % time grows with the opening)");
+            let mut t = Table::new(&[
+                "opening",
+                "v meas m/s",
+                "v fit m/s",
+                "t63 meas s",
+                "t63 fit s",
+            ]);
+            for s in &self.steps {
+                t.row(vec![
+                    sig(s.opening, 3),
+                    sig(s.measured_steady_velocity_m_s, 5),
+                    sig(s.fitted_steady_velocity_m_s, 5),
+                    sig(s.measured_t63_s, 4),
+                    sig(s.fitted_t63_s, 4),
+                ]);
+            }
+            t.print();
+        }
+        println!();
+        println!("wrote {}", self.out);
+    }
+}
+
+/// The fitted rig file: the prior with the fitted keys, and a header that
+/// says what was fitted.
+pub fn rig_file_text(id: &Identification, args: &Args) -> Result<String> {
+    let body = toml::to_string(&id.fit.rig).context("serializing the fitted rig file")?;
+    let e = &id.equivalent;
+    Ok(format!(
+        "# Fitted by `servod identify` against {} (simulated).\n\
+         # Fitted: V = {} +- {} 1/s, c = {} +- {} s/m (Eq. 2), written as {} and {};\n\
+         # K_v = {} +- {} 1/s, T_v = {} +- {} s (Eq. 33). Every other key is the prior's.\n\n{body}",
+        args.simulate.display(),
+        sig(id.fit.velocity_scale_per_s.value, 6),
+        sig(id.fit.velocity_scale_per_s.sigma, 2),
+        sig(id.fit.mass_time_s_per_m.value, 6),
+        sig(id.fit.mass_time_s_per_m.sigma, 2),
+        FITTED_KEYS[0],
+        FITTED_KEYS[1],
+        sig(e.kv_per_s.value, 6),
+        sig(e.kv_per_s.sigma, 2),
+        sig(e.tv_s.value, 6),
+        sig(e.tv_s.sigma, 2),
+    ))
+}
