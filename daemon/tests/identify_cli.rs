@@ -1,0 +1,196 @@
+//! `servod identify --simulate` as a user runs it: a rig unlike the prior
+//! identified end to end, the fitted file loaded back by `--rig`, `--json`,
+//! `--plot`, bad numbers named, and no file from a failed fit.
+
+mod common;
+
+use common::{fails_with, json, servod, stdout_of};
+use firmware_model::rig_file::FIG11_TOML;
+
+/// The Fig. 11 rig with twice the mass and 0.7 of the supply pressure.
+fn heavier_and_weaker(dir: &std::path::Path) -> std::path::PathBuf {
+    let path = dir.join("true.toml");
+    let text = FIG11_TOML
+        .replace("load_mass_kg = 10.0", "load_mass_kg = 20.0")
+        .replace(
+            "supply_pressure_pa = 1.96133e6",
+            "supply_pressure_pa = 1.372931e6",
+        );
+    assert_ne!(text, FIG11_TOML);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn a_rig_unlike_the_prior_is_identified_and_its_file_loads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = heavier_and_weaker(dir.path());
+    let out = dir.path().join("fitted.toml");
+    let plot = dir.path().join("fig12.svg");
+    let (t, o, p) = (
+        truth.to_str().unwrap(),
+        out.to_str().unwrap(),
+        plot.to_str().unwrap(),
+    );
+    let text = stdout_of(&["identify", "--simulate", t, "--out", o, "--plot", p]);
+    for needle in [
+        "V = K_q sqrt(p_s - F_l/A_a)/A_a (Eq. 2)",
+        "K_v (Eq. 33)",
+        "written: hydraulics.orifice_width_m",
+        "written: hydraulics.load_mass_kg",
+        "kept at the prior's values: hydraulics.discharge_coefficient",
+        "frequency response (Fig. 12)",
+        "steps (Eq. 15",
+        "residuals: rms",
+    ] {
+        assert!(text.contains(needle), "missing {needle}: {text}");
+    }
+    // The fitted file is a rig file: `check-config --rig` takes it, and
+    // its Eq. 33 K_v and T_v are the true rig's within 5 %.
+    let fitted = json(&["check-config", "--rig", o, "--json"]);
+    let truth_cc = json(&["check-config", "--rig", t, "--json"]);
+    let prior_cc = json(&["check-config", "--json"]);
+    for key in ["kv_per_s", "tv_s"] {
+        let (f, tr, pr) = (
+            fitted[key].as_f64().unwrap(),
+            truth_cc[key].as_f64().unwrap(),
+            prior_cc[key].as_f64().unwrap(),
+        );
+        assert!((f / tr - 1.0).abs() < 0.05, "{key}: fitted {f}, true {tr}");
+        assert!(
+            (pr / tr - 1.0).abs() > 0.1,
+            "{key}: the prior is already {pr}"
+        );
+    }
+    // The figure: well-formed SVG with the measured points as circles.
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let circles = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("circle"))
+        .count();
+    // Four points in each panel, and the two legend swatches.
+    assert_eq!(circles, 2 * 4 + 2, "{circles} circles");
+    assert!(svg.contains("fitted rig (exact analysis)"));
+}
+
+#[test]
+fn json_reports_the_fit_the_points_and_the_steps() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = heavier_and_weaker(dir.path());
+    let out = dir.path().join("fitted.toml");
+    let (t, o) = (truth.to_str().unwrap(), out.to_str().unwrap());
+    let r = json(&[
+        "identify",
+        "--simulate",
+        t,
+        "--out",
+        o,
+        "--json",
+        "--m-omega",
+        "1,3",
+        "--step-openings",
+        "0.5",
+    ]);
+    let kv = &r["equivalent_eq33"]["kv_per_s"];
+    assert!(kv["sigma"].as_f64().unwrap() > 0.0);
+    assert!(kv["value"].as_f64().unwrap() < kv["prior"].as_f64().unwrap());
+    let points = r["frequency_points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    for p in points {
+        let (m, f) = (
+            p["measured_gain_per_s"].as_f64().unwrap(),
+            p["fitted_gain_per_s"].as_f64().unwrap(),
+        );
+        assert!((m / f - 1.0).abs() < 0.02, "{p}");
+        assert!(p["test"].as_str().unwrap().contains("(Fig. 12)"));
+    }
+    assert_eq!(r["steps"].as_array().unwrap().len(), 1);
+    assert_eq!(r["written_keys"][1][0], "hydraulics.load_mass_kg");
+    assert!(r["residuals"]["rms_m"].as_f64().unwrap() < 2e-6);
+    assert!(out.exists());
+}
+
+#[test]
+fn bad_numbers_are_named_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = heavier_and_weaker(dir.path());
+    let out = dir.path().join("fitted.toml");
+    let (t, o) = (truth.to_str().unwrap(), out.to_str().unwrap());
+    let base = ["identify", "--simulate", t, "--out", o];
+    let with = |extra: &[&'static str]| -> Vec<&str> {
+        base.iter().copied().chain(extra.iter().copied()).collect()
+    };
+    fails_with(
+        &with(&["--m-omega", "1,-2"]),
+        "-2 must be a finite number > 0",
+    );
+    fails_with(&with(&["--step-openings", "1.5"]), "1.5 is above 1");
+    fails_with(
+        &with(&["--position-limit-m", "nan"]),
+        "nan must be a finite number > 0",
+    );
+    fails_with(
+        &with(&["--max-current-a", "0.5"]),
+        "--max-current-a 0.5 is above control.current_limit_a = 0.02",
+    );
+    // A test that the position limit cannot hold is refused before
+    // anything moves, naming the test and the figure.
+    fails_with(
+        &with(&["--m-omega", "0.05"]),
+        "test `frequency response at m_omega = 0.05 (Fig. 12)` would move the piston",
+    );
+    // --out over an input.
+    fails_with(
+        &["identify", "--simulate", t, "--out", t],
+        "is the same file as --simulate",
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_failed_fit_writes_no_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = heavier_and_weaker(dir.path());
+    let out = dir.path().join("fitted.toml");
+    let (t, o) = (truth.to_str().unwrap(), out.to_str().unwrap());
+    let failure = servod()
+        .args([
+            "identify",
+            "--simulate",
+            t,
+            "--out",
+            o,
+            "--max-iterations",
+            "1",
+        ])
+        .assert()
+        .failure()
+        .get_output()
+        .clone();
+    let stderr = String::from_utf8_lossy(&failure.stderr);
+    assert!(
+        stderr.contains("no rig file written")
+            && stderr.contains("did not converge in 1 iterations"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+    // A sensor that falls silent: the test is named, the valve made safe.
+    let silent = dir.path().join("silent.toml");
+    std::fs::write(
+        &silent,
+        format!("{FIG11_TOML}\n[faults]\nsilent_after_s = 0.5\nsilent_nodes = \"sensor\"\n"),
+    )
+    .unwrap();
+    fails_with(
+        &[
+            "identify",
+            "--simulate",
+            silent.to_str().unwrap(),
+            "--out",
+            o,
+        ],
+        "no actuator_position from the sensor for 3 cycles",
+    );
+    assert!(!out.exists());
+}
