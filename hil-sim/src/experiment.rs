@@ -294,6 +294,20 @@ impl DriveParams {
     }
 }
 
+/// The piston's travel over one half period of the trapezoid of
+/// `response` at mΩ on the rig of `n` (y₀ of `n`), m: the analytic
+/// displacement ∫q dθ of the half wave in units of y₀, θ time base,
+/// converted with dθ = Ω dτ (ξ = ∫q dτ = ∫q dθ · m/mΩ).
+pub fn half_period_excursion_m(
+    response: &FrequencyResponse,
+    n: &Normalization,
+    m_omega: f64,
+) -> Result<f64, FrequencyResponseError> {
+    let half = response.half_period(m_omega)?;
+    let xi_half: f64 = half.displacements().iter().sum::<f64>() * n.m() / m_omega;
+    Ok(n.displacement_from_xi(xi_half))
+}
+
 /// The most plant steps (samples plus internal steps) one point may take:
 /// about a minute of a release build (which does some 1.5e7 a second).
 pub const MAX_PLANT_STEPS_PER_POINT: f64 = 1e9;
@@ -364,11 +378,8 @@ pub fn measure_point_with_progress(
     let analytic = FrequencyResponse::new().point(m_omega)?;
     let pulses = PulseTrain::for_m_omega(file, m_omega);
 
-    // Excursion of a half period (the analytic displacement, θ time base,
-    // converted with dθ = Ω dτ) and the stroke it needs.
-    let half = FrequencyResponse::new().half_period(m_omega)?;
-    let xi_half: f64 = half.displacements().iter().sum::<f64>() * n.m() / m_omega;
-    let excursion_m = n.displacement_from_xi(xi_half);
+    // Excursion of a half period and the stroke it needs.
+    let excursion_m = half_period_excursion_m(&FrequencyResponse::new(), &n, m_omega)?;
     let mut sim_file = match config.drive {
         Drive::Override => file.clone(),
         Drive::Current => pulses.apply(file),

@@ -29,6 +29,8 @@ use firmware_model::analysis::trapezoid::height_ratio;
 use firmware_model::rig_file::RigFile;
 use thiserror::Error;
 
+use crate::experiment::half_period_excursion_m;
+
 /// What the operator sets (servod.toml's loop rate, the command line).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
@@ -367,13 +369,10 @@ impl Plan {
                 test: test.name(),
                 source: e,
             };
-            let half_wave = FrequencyResponse::with_ramp_angle(ramp)
+            let response = FrequencyResponse::with_ramp_angle(ramp).map_err(analysis)?;
+            let excursion = half_period_excursion_m(&response, &n, m_omega_actual)
                 .map_err(analysis)?
-                .half_period(m_omega_actual)
-                .map_err(analysis)?;
-            // ∫q dθ in units of y₀, θ = Ωτ: ξ = ∫q dτ = ∫q dθ · m/mΩ.
-            let xi: f64 = half_wave.displacements().iter().sum::<f64>() * n.m() / m_omega_actual;
-            let excursion = n.displacement_from_xi(xi).abs();
+                .abs();
             test.predicted_excursion_m = excursion;
             test.start_m = s.mid_m - 0.5 * excursion;
             if 0.5 * excursion > room {
