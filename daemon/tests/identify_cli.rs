@@ -46,7 +46,8 @@ fn a_rig_unlike_the_prior_is_identified_and_its_file_loads_back() {
         assert!(text.contains(needle), "missing {needle}: {text}");
     }
     // The fitted file is a rig file: `check-config --rig` takes it, and
-    // its Eq. 33 K_v and T_v are the true rig's within 5 %.
+    // the schedule's K_v and T_v it gives (Eq. 49 at the default dither)
+    // are the true rig's within 5 %.
     let fitted = json(&["check-config", "--rig", o, "--json"]);
     let truth_cc = json(&["check-config", "--rig", t, "--json"]);
     let prior_cc = json(&["check-config", "--json"]);
@@ -92,6 +93,12 @@ fn json_reports_the_fit_the_points_and_the_steps() {
         "--step-openings",
         "0.5",
     ]);
+    // The schedule's model at the configured dither (Eq. 49) is what
+    // check-config computes from the fitted file.
+    let fitted_cc = json(&["check-config", "--rig", o, "--json"]);
+    let d = &r["schedule_eq49"];
+    assert_eq!(d["kv_per_s"], fitted_cc["kv_per_s"]);
+    assert_eq!(d["tv_s"], fitted_cc["tv_s"]);
     let kv = &r["equivalent_eq33"]["kv_per_s"];
     assert!(kv["sigma"].as_f64().unwrap() > 0.0);
     assert!(kv["value"].as_f64().unwrap() < kv["prior"].as_f64().unwrap());

@@ -222,7 +222,14 @@ pub fn run(args: Args) -> Result<()> {
     line.clear();
     let identification =
         identification.context("fitting the model to the measurements (no rig file written)")?;
-    let report = report::Report::new(&identification, &records, &prior, &settings, &args)?;
+    let report = report::Report::new(
+        &identification,
+        &records,
+        &prior,
+        &settings,
+        &loaded.config.control,
+        &args,
+    )?;
     let text = report::rig_file_text(&identification, &args)?;
     std::fs::write(&args.out, text).with_context(|| format!("writing {}", args.out.display()))?;
     if let Some(path) = &args.plot {

@@ -2,6 +2,7 @@
 //! file's text.
 
 use anyhow::{Context, Result};
+use firmware_model::control::config::ControlConfig;
 use firmware_model::rig_file::RigFile;
 use hil_sim::identify::fit::Estimate;
 use hil_sim::identify::plan::Settings;
@@ -72,6 +73,17 @@ struct Equivalent {
     tv_s: Value,
 }
 
+/// The gain schedule's model at the configured dither (Eq. 49: K_v α,
+/// T_v β; Eq. 33 without dither), fitted and prior.
+#[derive(Serialize)]
+struct Scheduled {
+    kv_per_s: f64,
+    tv_s: f64,
+    prior_kv_per_s: f64,
+    prior_tv_s: f64,
+    dither_m_omega: f64,
+}
+
 #[derive(Serialize)]
 struct Residuals {
     rms_m: f64,
@@ -114,6 +126,7 @@ pub struct Report {
     loop_hz: f64,
     fitted: Fitted,
     equivalent_eq33: Equivalent,
+    schedule_eq49: Scheduled,
     written_keys: Vec<(&'static str, f64)>,
     kept_from_prior: Vec<&'static str>,
     not_identifiable: &'static str,
@@ -129,9 +142,14 @@ impl Report {
         records: &[TestRecord],
         prior: &RigFile,
         settings: &Settings,
+        control: &ControlConfig,
         args: &Args,
     ) -> Result<Report> {
         let f = &id.fit;
+        let fitted_schedule = crate::run::schedule_for(&f.rig, control, None)
+            .context("the gain schedule of the fitted rig")?;
+        let prior_schedule = crate::run::schedule_for(prior, control, None)
+            .context("the gain schedule of the prior rig")?;
         let names = records
             .iter()
             .filter(|r| r.test.omega_rad_s(settings.period_s).is_some())
@@ -188,6 +206,13 @@ impl Report {
                 kv_per_s: Value::new(id.equivalent.kv_per_s, id.prior_equivalent.gain_per_s),
                 tv_s: Value::new(id.equivalent.tv_s, id.prior_equivalent.time_constant_s),
             },
+            schedule_eq49: Scheduled {
+                kv_per_s: fitted_schedule.kv_per_s,
+                tv_s: fitted_schedule.tv_s,
+                prior_kv_per_s: prior_schedule.kv_per_s,
+                prior_tv_s: prior_schedule.tv_s,
+                dither_m_omega: fitted_schedule.m_omega,
+            },
             written_keys: vec![
                 (FITTED_KEYS[0], f.rig.hydraulics.orifice_width_m),
                 (FITTED_KEYS[1], f.rig.hydraulics.load_mass_kg),
@@ -232,6 +257,16 @@ impl Report {
         t.row(e.tv_s.cells("T_v (Eq. 33, full-stroke sinusoid)", "s"));
         t.print();
         println!("correlation of V and c: {}", sig(fit.correlation, 3));
+        let d = &self.schedule_eq49;
+        println!(
+            "gain schedule at the configured dither (Eq. 49, dither m Omega {}): K_v alpha {} 1/s \
+             (prior {}), T_v beta {} s (prior {})",
+            sig(d.dither_m_omega, 4),
+            sig(d.kv_per_s, 6),
+            sig(d.prior_kv_per_s, 6),
+            sig(d.tv_s, 6),
+            sig(d.prior_tv_s, 6)
+        );
         println!();
         for (key, value) in &self.written_keys {
             println!("written: {key} = {}", sig(*value, 6));
