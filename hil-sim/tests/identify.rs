@@ -275,3 +275,61 @@ fn a_fit_that_cannot_converge_says_so() {
         "{err}"
     );
 }
+
+#[test]
+fn the_63_percent_time_grows_with_the_opening_and_tests_swing_about_mid() {
+    let prior = RigFile::FIG11;
+    let s = Settings {
+        m_omegas: vec![1.0],
+        step_openings: vec![0.2, 0.5, 1.0],
+        mid_m: 0.004,
+        ..Settings::default()
+    };
+    let plan = Plan::new(&prior, &s).unwrap();
+    let mut bus = PairBus::new(&prior, FaultConfig::NONE, s.period_s).unwrap();
+    let records = run(&mut bus, Session::new(plan, &prior), |_| {}).unwrap();
+    let id = analyse(
+        &prior,
+        &records,
+        s.period_s,
+        &FitSettings::default(),
+        |_, _| {},
+    )
+    .unwrap();
+    let t63: Vec<f64> = id.steps.iter().map(|s| s.measured.t63_s).collect();
+    assert_eq!(t63.len(), 3);
+    assert!(t63[0] < t63[1] && t63[1] < t63[2], "{t63:?}");
+    // Eq. 15: T = 0.527 c y; the pilot's lag adds a little at small y.
+    for (st, opening) in id.steps.iter().zip([0.2, 0.5, 1.0]) {
+        let eq15 =
+            transfer_function::step(&prior.hydraulics, opening * prior.hydraulics.spool_stroke_m)
+                .time_constant_s;
+        let ratio = st.measured.t63_s / eq15;
+        assert!(
+            (0.95..1.15).contains(&ratio),
+            "{opening}: {} vs {eq15}",
+            st.measured.t63_s
+        );
+        eprintln!(
+            "{opening}: t63 {} measured, {} fitted model, Eq. 15 {eq15}",
+            st.measured.t63_s, st.fitted.t63_s
+        );
+        // Sampled at 1 ms with the sensor's 1 um steps: a few % at 1.6 ms.
+        assert!((st.fitted.t63_s / st.measured.t63_s - 1.0).abs() < 0.05);
+    }
+    for r in &records {
+        let lo = r.positions_m.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = r
+            .positions_m
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        let centre = 0.5 * (lo + hi);
+        assert!(
+            (centre - s.mid_m).abs() < 0.1 * (hi - lo) + 1e-5,
+            "{}: {lo}..{hi} about {}",
+            r.test.name(),
+            s.mid_m
+        );
+    }
+}
