@@ -201,3 +201,58 @@ fn a_failed_fit_writes_no_file() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn with_a_known_static_load_the_friction_is_fitted_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let loaded = format!("{FIG11_TOML}static_load_n = 60.0\n");
+    let prior = dir.path().join("prior.toml");
+    std::fs::write(&prior, &loaded).unwrap();
+    let truth = dir.path().join("true.toml");
+    std::fs::write(
+        &truth,
+        loaded.replace("friction_n = 58.8399", "friction_n = 29.41995"),
+    )
+    .unwrap();
+    let out = dir.path().join("fitted.toml");
+    let (p, t, o) = (
+        prior.to_str().unwrap(),
+        truth.to_str().unwrap(),
+        out.to_str().unwrap(),
+    );
+    // The drift against the load is predicted: at m_omega = 0.5 it would
+    // leave the limit, and the plan says so.
+    fails_with(
+        &["identify", "--simulate", t, "--rig", p, "--out", o],
+        "test `frequency response at m_omega = 0.5 (Fig. 12)` would move the piston",
+    );
+    let r = json(&[
+        "identify",
+        "--simulate",
+        t,
+        "--rig",
+        p,
+        "--out",
+        o,
+        "--json",
+        "--m-omega",
+        "1,2",
+    ]);
+    let friction = r["fitted"]["friction_n"]["value"].as_f64().unwrap();
+    assert!((friction / 29.41995 - 1.0).abs() < 0.01, "{friction}");
+    assert_eq!(r["written_keys"][2][0], "hydraulics.friction_n");
+    let kept: Vec<&str> = r["kept_from_prior"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| k.as_str().unwrap())
+        .collect();
+    assert!(!kept.contains(&"hydraulics.friction_n"), "{kept:?}");
+    // The file says so and loads back with the fitted friction.
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.contains("with the static load, F_l ="), "{text}");
+    let file: firmware_model::rig_file::RigFile = toml::from_str(&text).unwrap();
+    file.validate().unwrap();
+    assert_eq!(file.hydraulics.friction_n, friction);
+    assert_eq!(file.hydraulics.static_load_n, 60.0);
+}

@@ -333,3 +333,48 @@ fn the_63_percent_time_grows_with_the_opening_and_tests_swing_about_mid() {
         );
     }
 }
+
+#[test]
+fn a_known_static_load_makes_the_friction_identifiable() {
+    // A load of 60 N against positive motion (lambda = 0.29 on Fig. 11),
+    // known on the rig (a weight on a vertical cylinder): Eqs. 43-45.
+    let prior = scaled(|f| f.hydraulics.static_load_n = 60.0);
+    let truth = scaled(|f| {
+        f.hydraulics.static_load_n = 60.0;
+        f.hydraulics.friction_n *= 0.5;
+        f.hydraulics.load_mass_kg *= 2.0;
+    });
+    let id = identify(&truth, FaultConfig::NONE, &prior);
+    check("static load", &truth, &id, 0.05);
+    let friction = id.fit.friction_n.expect("fitted with a static load");
+    let delta = id.fit.effective_pressure_pa.unwrap();
+    eprintln!(
+        "friction {:.3} +- {:.3} N (true {:.3}, prior {:.3}), delta {:.4e} +- {:.2e} Pa (true {:.4e})",
+        friction.value,
+        friction.sigma,
+        truth.hydraulics.friction_n,
+        prior.hydraulics.friction_n,
+        delta.value,
+        delta.sigma,
+        truth.hydraulics.effective_pressure_pa()
+    );
+    assert!((friction.value / truth.hydraulics.friction_n - 1.0).abs() < 0.05);
+    assert!(
+        (id.fit.rig.hydraulics.load_mass_kg / truth.hydraulics.load_mass_kg - 1.0).abs() < 0.05
+    );
+    assert!(
+        (id.fit.rig.hydraulics.orifice_width_m / truth.hydraulics.orifice_width_m - 1.0).abs()
+            < 0.05
+    );
+    // Steps both ways: the one against the load is the slower.
+    let v: Vec<f64> = id
+        .steps
+        .iter()
+        .map(|s| s.measured.steady_velocity_m_s)
+        .collect();
+    assert_eq!(v.len(), 4);
+    assert!(v[0] > 0.0 && v[1] < 0.0 && v[0] < -v[1], "{v:?}");
+    // Without the load the friction is not fitted.
+    let plain = identify(&RigFile::FIG11, FaultConfig::NONE, &RigFile::FIG11);
+    assert!(plain.fit.friction_n.is_none());
+}

@@ -13,10 +13,14 @@ use serde::Serialize;
 use super::Args;
 use crate::output::{sig, Table};
 
-/// The rig-file keys the fit writes.
-pub const FITTED_KEYS: [&str; 2] = ["hydraulics.orifice_width_m", "hydraulics.load_mass_kg"];
+/// The rig-file keys the fit writes (the friction only with a static load).
+pub const FITTED_KEYS: [&str; 3] = [
+    "hydraulics.orifice_width_m",
+    "hydraulics.load_mass_kg",
+    "hydraulics.friction_n",
+];
 
-/// The keys kept at the prior's values.
+/// The keys kept at the prior's values (the friction unless fitted).
 pub const KEPT_KEYS: [&str; 7] = [
     "hydraulics.discharge_coefficient",
     "hydraulics.oil_density_kg_m3",
@@ -26,6 +30,11 @@ pub const KEPT_KEYS: [&str; 7] = [
     "hydraulics.spool_stroke_m",
     "hydraulics.static_load_n",
 ];
+
+/// Why the friction is fitted.
+pub const WITH_LOAD: &str = "with the prior's static load P_l > 0, lambda = P_l/(A_a (p_s - F_l/A_a)) \
+     (Eqs. 43-45) makes p_s - F_l/A_a identifiable: written as hydraulics.friction_n with the prior's \
+     p_s and A_a. C_q, rho, A_a, p_s and [pilot], [plant], [sensors] are the prior's.";
 
 /// Why the other combinations are not fitted.
 pub const NOT_IDENTIFIABLE: &str = "position alone fixes V = K_q sqrt(p_s - F_l/A_a)/A_a and \
@@ -64,6 +73,9 @@ impl Value {
 struct Fitted {
     velocity_scale_per_s: Value,
     mass_time_s_per_m: Value,
+    /// Δ = p_s − F_l/A_a and F_l, with a static load only.
+    effective_pressure_pa: Option<Value>,
+    friction_n: Option<Value>,
     correlation: f64,
 }
 
@@ -200,6 +212,12 @@ impl Report {
                     f.mass_time_s_per_m,
                     hil_sim::identify::fit::mass_time_s_per_m(prior),
                 ),
+                effective_pressure_pa: f
+                    .effective_pressure_pa
+                    .map(|e| Value::new(e, prior.hydraulics.effective_pressure_pa())),
+                friction_n: f
+                    .friction_n
+                    .map(|e| Value::new(e, prior.hydraulics.friction_n)),
                 correlation: f.correlation,
             },
             equivalent_eq33: Equivalent {
@@ -213,12 +231,27 @@ impl Report {
                 prior_tv_s: prior_schedule.tv_s,
                 dither_m_omega: fitted_schedule.m_omega,
             },
-            written_keys: vec![
-                (FITTED_KEYS[0], f.rig.hydraulics.orifice_width_m),
-                (FITTED_KEYS[1], f.rig.hydraulics.load_mass_kg),
-            ],
-            kept_from_prior: KEPT_KEYS.to_vec(),
-            not_identifiable: NOT_IDENTIFIABLE,
+            written_keys: {
+                let h = &f.rig.hydraulics;
+                let mut keys = vec![
+                    (FITTED_KEYS[0], h.orifice_width_m),
+                    (FITTED_KEYS[1], h.load_mass_kg),
+                ];
+                if f.friction_n.is_some() {
+                    keys.push((FITTED_KEYS[2], h.friction_n));
+                }
+                keys
+            },
+            kept_from_prior: KEPT_KEYS
+                .iter()
+                .copied()
+                .filter(|k| f.friction_n.is_none() || *k != FITTED_KEYS[2])
+                .collect(),
+            not_identifiable: if f.friction_n.is_some() {
+                WITH_LOAD
+            } else {
+                NOT_IDENTIFIABLE
+            },
             residuals: Residuals {
                 rms_m: f.residual_rms_m,
                 max_m: f.residual_max_m,
@@ -252,6 +285,12 @@ impl Report {
             fit.mass_time_s_per_m
                 .cells("c = K_q M_l/(A_a^2 sqrt(p_s - F_l/A_a)) (Eq. 2)", "s/m"),
         );
+        if let Some(d) = &fit.effective_pressure_pa {
+            t.row(d.cells("p_s - F_l/A_a (Eqs. 43-45, static load)", "Pa"));
+        }
+        if let Some(friction) = &fit.friction_n {
+            t.row(friction.cells("F_l (with the prior's p_s, A_a)", "N"));
+        }
         let e = &self.equivalent_eq33;
         t.row(e.kv_per_s.cells("K_v (Eq. 33)", "1/s"));
         t.row(e.tv_s.cells("T_v (Eq. 33, full-stroke sinusoid)", "s"));
@@ -275,7 +314,7 @@ impl Report {
             "kept at the prior's values: {}",
             self.kept_from_prior.join(", ")
         );
-        println!("not fitted: {}", self.not_identifiable);
+        println!("identifiable: {}", self.not_identifiable);
         println!();
         let r = &self.residuals;
         println!(
@@ -348,7 +387,7 @@ pub fn rig_file_text(id: &Identification, args: &Args) -> Result<String> {
     let e = &id.equivalent;
     Ok(format!(
         "# Fitted by `servod identify` against {} (simulated).\n\
-         # Fitted: V = {} +- {} 1/s, c = {} +- {} s/m (Eq. 2), written as {} and {};\n\
+         # Fitted: V = {} +- {} 1/s, c = {} +- {} s/m (Eq. 2), written as {} and {}{};\n\
          # K_v = {} +- {} 1/s, T_v = {} +- {} s (Eq. 33). Every other key is the prior's.\n\n{body}",
         args.simulate.display(),
         sig(id.fit.velocity_scale_per_s.value, 6),
@@ -357,6 +396,12 @@ pub fn rig_file_text(id: &Identification, args: &Args) -> Result<String> {
         sig(id.fit.mass_time_s_per_m.sigma, 2),
         FITTED_KEYS[0],
         FITTED_KEYS[1],
+        id.fit.friction_n.map_or(String::new(), |f| format!(
+            ";\n# with the static load, F_l = {} +- {} N as {}",
+            sig(f.value, 6),
+            sig(f.sigma, 2),
+            FITTED_KEYS[2]
+        )),
         sig(e.kv_per_s.value, 6),
         sig(e.kv_per_s.sigma, 2),
         sig(e.tv_s.value, 6),

@@ -121,6 +121,36 @@ impl FrequencyResponse {
         })
     }
 
+    /// q₁ and φ₁ at mΩ with a static load λ (Eqs. 43–45): the half wave
+    /// on η > 0 meets κ = 1 − λ, the one on η < 0 (mirrored) κ = 1 + λ, so
+    /// the response is no longer half-wave antisymmetric and the
+    /// fundamental's coefficients are (1/π) of the sum of both halves'
+    /// ∫₀^π q (sin θ, cos θ) dθ. The mean velocity (the drift against the
+    /// load) is not part of the fundamental. λ = 0 is [`Self::point`].
+    pub fn point_with_load(
+        &self,
+        m_omega: f64,
+        load_ratio: f64,
+    ) -> Result<FrequencyPoint, FrequencyResponseError> {
+        if !m_omega_in_range(m_omega) {
+            return Err(FrequencyResponseError::InvalidMOmega { m_omega });
+        }
+        let weights = |t: f64| {
+            let (sin, cos) = libm::sincos(t);
+            Two(sin, cos)
+        };
+        let plus = self.half_wave.respond(m_omega, load_ratio)?;
+        let minus = self.half_wave.respond(m_omega, -load_ratio)?;
+        let Two(s1, c1) = plus.integrate_weighted(&self.rule, weights);
+        let Two(s2, c2) = minus.integrate_weighted(&self.rule, weights);
+        let (a1, b1) = ((s1 + s2) / PI, (c1 + c2) / PI);
+        Ok(FrequencyPoint {
+            m_omega,
+            gain: libm::hypot(a1, b1),
+            phase_rad: libm::atan2(b1, a1),
+        })
+    }
+
     /// The mΩ at which q₁ has fallen 3 dB below its low-frequency limit
     /// 1/√2, i.e. q₁ = 1/2: q₁ falls monotonically with mΩ, so the root
     /// of q₁ − 1/2 in log mΩ over [0.1, 100] is found by the Illinois
@@ -214,6 +244,21 @@ mod tests {
                 Err(FrequencyResponseError::InvalidRampAngle { .. })
             ));
         }
+    }
+
+    #[test]
+    fn a_static_load_averages_the_two_half_waves() {
+        let fr = FrequencyResponse::new();
+        let a = fr.point(1.5).unwrap();
+        let b = fr.point_with_load(1.5, 0.0).unwrap();
+        assert!((a.gain - b.gain).abs() < 1e-14 && (a.phase_rad - b.phase_rad).abs() < 1e-14);
+        // Massless: q = sqrt(kappa) eta/sqrt(2) on each side, so q1 is the
+        // mean of sqrt(1 - lambda) and sqrt(1 + lambda) over sqrt(2).
+        let lambda = 0.4;
+        let p = fr.point_with_load(1e-6, lambda).unwrap();
+        let expected = 0.5 * (libm::sqrt(1.0 - lambda) + libm::sqrt(1.0 + lambda)) * FRAC_1_SQRT_2;
+        assert!((p.gain - expected).abs() < 1e-5, "{p:?} vs {expected}");
+        assert!(fr.point_with_load(1.0, 1.0).is_err());
     }
 
     #[test]

@@ -1,5 +1,5 @@
 //! The least-squares fit of the exact model to the tests' positions
-//! (Levenberg–Marquardt, two parameters, hand-written).
+//! (Levenberg–Marquardt, two or three parameters, hand-written).
 //!
 //! **What position alone determines (Eq. 2).** With Δ = p_s − F_l/A_a the
 //! normalization q = A_a v/(K_q y₀ √Δ), τ = K_q √Δ t/A_a, m = K_q² y₀ M_l/A_a³
@@ -14,14 +14,20 @@
 //!
 //! C_q, b, ρ, A_a, p_s, F_l and M_l enter only through V and c; without a
 //! static load (P_l = 0) the friction ratio F_l/(A_a p_s) is not separable
-//! from p_s (Eqs. 43–46 need λ = P_l/(A_a Δ) ≠ 0). The fit varies
-//! ln V and ln c; the fitted rig file carries them as the orifice width b
-//! (V ∝ b) and the load mass M_l (c ∝ b M_l), every other key kept at the
-//! prior's value. The offset of each test's positions is profiled out
+//! from p_s. The fit varies ln V and ln c; the fitted rig file carries them
+//! as the orifice width b (V ∝ b) and the load mass M_l (c ∝ b M_l), every
+//! other key kept at the prior's value.
+//!
+//! **With a static load** (the prior's P_l > 0, known: a weight on a
+//! vertical cylinder), Eq. 43 brings in λ = P_l/(A_a Δ) (Eq. 45): the
+//! half waves and steps with and against the load differ, and Δ becomes
+//! the third parameter (ln Δ), written as the friction
+//! F_l = A_a (p_s − Δ) with the prior's p_s and A_a (b ∝ V/√Δ,
+//! M_l ∝ c √Δ/K_q). The offset of each test's positions is profiled out
 //! (its least-squares value is the residuals' mean).
 //!
 //! The one-sigma uncertainties are √diag(s² (JᵀJ)⁻¹), with s² the residual
-//! variance over N − 2 − (tests) degrees of freedom and J the Jacobian at
+//! variance over N − (parameters) − (tests) degrees of freedom and J the Jacobian at
 //! the solution (forward differences).
 
 use firmware_model::rig_file::{RigFile, RigFileError};
@@ -35,7 +41,7 @@ use super::session::TestRecord;
 pub struct FitSettings {
     /// Most Levenberg–Marquardt iterations.
     pub max_iterations: u32,
-    /// Converged when no parameter (ln V, ln c) moves by more than this.
+    /// Converged when no parameter (ln V, ln c, ln Δ) moves by more than this.
     pub tolerance: f64,
 }
 
@@ -89,11 +95,16 @@ pub enum FitError {
         /// Tests.
         tests: usize,
     },
+    /// The Jacobian is singular: the tests do not determine the parameters.
+    #[error("the measurements do not determine the parameters (singular normal equations)")]
+    NotDetermined,
     /// A candidate rig was invalid (a parameter left the rig file's ranges).
     #[error("a candidate rig is invalid: {0}")]
     Rig(#[from] RigFileError),
     /// The model gave a non-finite position.
-    #[error("the model gave a non-finite position (ln V = {ln_v}, ln c = {ln_c} from the prior)")]
+    #[error(
+        "the model gave a non-finite position (ln V = {ln_v}, ln c = {ln_c} from the prior's)"
+    )]
     NotFinite {
         /// ln V − ln V_prior.
         ln_v: f64,
@@ -114,7 +125,8 @@ pub struct Estimate {
 /// The result of a fit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fit {
-    /// The fitted rig file (the prior with b and M_l replaced).
+    /// The fitted rig file (the prior with b and M_l, and with a static
+    /// load F_l, replaced).
     pub rig: RigFile,
     /// V = K_q √Δ / A_a, 1/s.
     pub velocity_scale_per_s: Estimate,
@@ -122,6 +134,10 @@ pub struct Fit {
     pub mass_time_s_per_m: Estimate,
     /// Correlation of ln V and ln c.
     pub correlation: f64,
+    /// Δ = p_s − F_l/A_a, Pa, when a static load made it identifiable.
+    pub effective_pressure_pa: Option<Estimate>,
+    /// F_l = A_a (p_s − Δ) with the prior's p_s and A_a, N, likewise.
+    pub friction_n: Option<Estimate>,
     /// RMS of the residuals, m.
     pub residual_rms_m: f64,
     /// Largest |residual|, m.
@@ -143,16 +159,37 @@ pub fn mass_time_s_per_m(file: &RigFile) -> f64 {
     r.orifice_coefficient() * r.load_mass_kg / (a * a * r.effective_pressure_pa().sqrt())
 }
 
-/// The prior with ln V and ln c moved by `p` (b ∝ V, M_l ∝ c/V).
-pub fn candidate(prior: &RigFile, p: [f64; 2]) -> RigFile {
+/// Most parameters: ln V, ln c and, with a static load, ln Δ.
+pub const MAX_PARAMETERS: usize = 3;
+
+/// The parameters the fit varies for `prior`: 2 (ln V, ln c), or 3 (and
+/// ln Δ) when the prior carries a static load P_l > 0, which makes
+/// λ = P_l/(A_a Δ) and with it Δ = p_s − F_l/A_a identifiable (Eqs. 43–45).
+pub fn parameter_count(prior: &RigFile) -> usize {
+    if prior.hydraulics.static_load_n > 0.0 {
+        3
+    } else {
+        2
+    }
+}
+
+/// The prior with ln V, ln c (and ln Δ) moved by `p`: b ∝ V/√Δ,
+/// M_l ∝ c √Δ / K_q, F_l = A_a (p_s − Δ).
+pub fn candidate(prior: &RigFile, p: [f64; MAX_PARAMETERS]) -> RigFile {
     let mut f = prior.clone();
-    f.hydraulics.orifice_width_m = prior.hydraulics.orifice_width_m * p[0].exp();
-    f.hydraulics.load_mass_kg = prior.hydraulics.load_mass_kg * (p[1] - p[0]).exp();
+    let h = &prior.hydraulics;
+    f.hydraulics.orifice_width_m = h.orifice_width_m * (p[0] - 0.5 * p[2]).exp();
+    f.hydraulics.load_mass_kg = h.load_mass_kg * (p[1] - p[0] + p[2]).exp();
+    if p[2] != 0.0 {
+        let delta = h.effective_pressure_pa() * p[2].exp();
+        f.hydraulics.friction_n = h.piston_area_m2 * (h.supply_pressure_pa - delta);
+    }
     f
 }
 
 struct Problem<'a> {
     prior: &'a RigFile,
+    n: usize,
     records: &'a [TestRecord],
     period_s: f64,
 }
@@ -160,8 +197,9 @@ struct Problem<'a> {
 impl Problem<'_> {
     /// Residuals (measured − x₀ − model, less each test's mean) and the
     /// model's positions.
-    fn residuals(&self, p: [f64; 2]) -> Result<(Vec<f64>, Vec<Vec<f64>>), FitError> {
+    fn residuals(&self, p: [f64; MAX_PARAMETERS]) -> Result<(Vec<f64>, Vec<Vec<f64>>), FitError> {
         let file = candidate(self.prior, p);
+        file.validate()?;
         let mut all = Vec::new();
         let mut models = Vec::with_capacity(self.records.len());
         for record in self.records {
@@ -188,28 +226,31 @@ impl Problem<'_> {
         Ok((all, models))
     }
 
-    fn jacobian(&self, p: [f64; 2], r: &[f64]) -> Result<Vec<[f64; 2]>, FitError> {
+    fn jacobian(&self, p: [f64; MAX_PARAMETERS], r: &[f64]) -> Result<Vec<Row>, FitError> {
         let h = 1e-6;
-        let mut j = vec![[0.0; 2]; r.len()];
-        for (i, col) in [0usize, 1].into_iter().enumerate() {
+        let mut j = vec![[0.0; MAX_PARAMETERS]; r.len()];
+        for col in 0..self.n {
             let mut q = p;
             q[col] += h;
             let (rq, _) = self.residuals(q)?;
             for (row, (a, b)) in j.iter_mut().zip(rq.iter().zip(r)) {
-                row[i] = (a - b) / h;
+                row[col] = (a - b) / h;
             }
         }
         Ok(j)
     }
 }
 
-fn normal_equations(j: &[[f64; 2]], r: &[f64]) -> ([[f64; 2]; 2], [f64; 2]) {
-    let mut a = [[0.0; 2]; 2];
-    let mut g = [0.0; 2];
+type Row = [f64; MAX_PARAMETERS];
+type Square = [[f64; MAX_PARAMETERS]; MAX_PARAMETERS];
+
+fn normal_equations(j: &[Row], r: &[f64], n: usize) -> (Square, Row) {
+    let mut a = [[0.0; MAX_PARAMETERS]; MAX_PARAMETERS];
+    let mut g = [0.0; MAX_PARAMETERS];
     for (row, ri) in j.iter().zip(r) {
-        for k in 0..2 {
+        for k in 0..n {
             g[k] += row[k] * ri;
-            for l in 0..2 {
+            for l in 0..n {
                 a[k][l] += row[k] * row[l];
             }
         }
@@ -217,15 +258,46 @@ fn normal_equations(j: &[[f64; 2]], r: &[f64]) -> ([[f64; 2]; 2], [f64; 2]) {
     (a, g)
 }
 
-fn solve2(a: [[f64; 2]; 2], b: [f64; 2]) -> Option<[f64; 2]> {
-    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
-    if det.abs() <= f64::MIN_POSITIVE || !det.is_finite() {
-        return None;
+/// Solves the leading n × n system `a x = b` by Gaussian elimination with
+/// partial pivoting; `None` when it is singular.
+fn solve(mut a: Square, mut b: Row, n: usize) -> Option<Row> {
+    for c in 0..n {
+        let pivot = (c..n).max_by(|&i, &k| a[i][c].abs().total_cmp(&a[k][c].abs()))?;
+        if !(a[pivot][c].abs() > f64::MIN_POSITIVE && a[pivot][c].is_finite()) {
+            return None;
+        }
+        a.swap(c, pivot);
+        b.swap(c, pivot);
+        let (top, below) = a.split_at_mut(c + 1);
+        let pivot_row = &top[c];
+        for (i, row) in below.iter_mut().enumerate().take(n - c - 1) {
+            let f = row[c] / pivot_row[c];
+            for (x, p) in row[c..n].iter_mut().zip(&pivot_row[c..n]) {
+                *x -= f * p;
+            }
+            b[c + 1 + i] -= f * b[c];
+        }
     }
-    Some([
-        (b[0] * a[1][1] - b[1] * a[0][1]) / det,
-        (a[0][0] * b[1] - a[1][0] * b[0]) / det,
-    ])
+    let mut x = [0.0; MAX_PARAMETERS];
+    for c in (0..n).rev() {
+        let tail: f64 = (c + 1..n).map(|k| a[c][k] * x[k]).sum();
+        x[c] = (b[c] - tail) / a[c][c];
+    }
+    Some(x)
+}
+
+/// The inverse of the leading n × n block, column by column.
+fn inverse(a: Square, n: usize) -> Option<Square> {
+    let mut inv = [[0.0; MAX_PARAMETERS]; MAX_PARAMETERS];
+    for c in 0..n {
+        let mut e = [0.0; MAX_PARAMETERS];
+        e[c] = 1.0;
+        let x = solve(a, e, n)?;
+        for r in 0..n {
+            inv[r][c] = x[r];
+        }
+    }
+    Some(inv)
 }
 
 fn sum_sq(r: &[f64]) -> f64 {
@@ -242,20 +314,22 @@ pub fn fit(
     settings: &FitSettings,
     mut progress: impl FnMut(u32, f64),
 ) -> Result<Fit, FitError> {
+    let n = parameter_count(prior);
     let problem = Problem {
         prior,
+        n,
         records,
         period_s,
     };
     let samples: usize = records.iter().map(|r| r.positions_m.len()).sum();
-    if samples <= 2 + records.len() {
+    if samples <= n + records.len() {
         return Err(FitError::TooFewSamples {
             samples,
             tests: records.len(),
         });
     }
-    let dof = samples - 2 - records.len();
-    let mut p = [0.0; 2];
+    let dof = samples - n - records.len();
+    let mut p = [0.0; MAX_PARAMETERS];
     let (mut r, mut models) = problem.residuals(p)?;
     let mut cost = sum_sq(&r);
     let mut lambda = 1e-3;
@@ -265,24 +339,29 @@ pub fn fit(
     while iterations < settings.max_iterations {
         iterations += 1;
         let j = problem.jacobian(p, &r)?;
-        let (a, g) = normal_equations(&j, &r);
+        let (a, g) = normal_equations(&j, &r, n);
         let mut accepted = false;
         for _ in 0..30 {
-            let damped = [
-                [a[0][0] * (1.0 + lambda), a[0][1]],
-                [a[1][0], a[1][1] * (1.0 + lambda)],
-            ];
-            let Some(d) = solve2(damped, [-g[0], -g[1]]) else {
+            let mut damped = a;
+            for (k, row) in damped.iter_mut().enumerate().take(n) {
+                row[k] *= 1.0 + lambda;
+            }
+            let minus_g = g.map(|v| -v);
+            let Some(d) = solve(damped, minus_g, n) else {
                 lambda *= 10.0;
                 continue;
             };
-            // One step at most doubles or halves V or c.
-            let scale = (d[0].abs().max(d[1].abs()) / core::f64::consts::LN_2).max(1.0);
-            let d = [d[0] / scale, d[1] / scale];
-            let q = [p[0] + d[0], p[1] + d[1]];
+            // One step at most doubles or halves V, c or Δ.
+            let largest = d.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            let scale = (largest / core::f64::consts::LN_2).max(1.0);
+            let d = d.map(|v| v / scale);
+            let mut q = p;
+            for k in 0..n {
+                q[k] += d[k];
+            }
             match problem.residuals(q) {
                 Ok((rq, mq)) if sum_sq(&rq) <= cost => {
-                    last_step = d[0].abs().max(d[1].abs());
+                    last_step = largest / scale;
                     cost = sum_sq(&rq);
                     (p, r, models) = (q, rq, mq);
                     lambda = (lambda / 10.0).max(1e-12);
@@ -327,14 +406,20 @@ pub fn fit(
     }
     rig.validate()?;
     let j = problem.jacobian(p, &r)?;
-    let (a, _) = normal_equations(&j, &r);
+    let (a, _) = normal_equations(&j, &r, n);
     let s2 = cost / dof as f64;
-    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
-    let cov = [
-        [a[1][1] / det * s2, -a[0][1] / det * s2],
-        [-a[1][0] / det * s2, a[0][0] / det * s2],
-    ];
-    let (sv, sc) = (cov[0][0].max(0.0).sqrt(), cov[1][1].max(0.0).sqrt());
+    let Some(inv) = inverse(a, n) else {
+        return Err(FitError::NotDetermined);
+    };
+    let cov = inv.map(|row| row.map(|v| v * s2));
+    let sigma = |k: usize| {
+        if k < n {
+            cov[k][k].max(0.0).sqrt()
+        } else {
+            0.0
+        }
+    };
+    let (sv, sc, sd) = (sigma(0), sigma(1), sigma(2));
     let v = rig.hydraulics.tau_per_second();
     let c = mass_time_s_per_m(&rig);
     Ok(Fit {
@@ -347,6 +432,17 @@ pub fn fit(
             sigma: c * sc,
         },
         correlation: cov[0][1] / (sv * sc),
+        effective_pressure_pa: (n == 3).then(|| {
+            let delta = rig.hydraulics.effective_pressure_pa();
+            Estimate {
+                value: delta,
+                sigma: delta * sd,
+            }
+        }),
+        friction_n: (n == 3).then(|| Estimate {
+            value: rig.hydraulics.friction_n,
+            sigma: rig.hydraulics.piston_area_m2 * rig.hydraulics.effective_pressure_pa() * sd,
+        }),
         residual_rms_m: (cost / samples as f64).sqrt(),
         residual_max_m: r.iter().fold(0.0, |m, v| m.max(v.abs())),
         samples,

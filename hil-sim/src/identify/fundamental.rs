@@ -57,9 +57,13 @@ pub fn measured_point(
     let start = record.test.measure_from as usize;
     let end = record.test.cycles as usize;
     let xs = record.positions_m.get(start..end)?;
+    // Against a static load the piston drifts by the same distance each
+    // period: periodic plus a line, the line known from the two ends.
+    let drift = (record.positions_m.get(end)? - xs[0]) / xs.len() as f64;
     let n = xs.len() as f64;
     let (mut re, mut im) = (0.0, 0.0);
     for (k, x) in xs.iter().enumerate() {
+        let x = x - drift * k as f64;
         let (sin, cos) = (omega * k as f64 * period_s).sin_cos();
         re += x * cos;
         im -= x * sin;
@@ -99,7 +103,8 @@ pub fn predicted_point(
     let (ramp, y0) = pulse_trapezoid(omega_rad_s, y_m, slew_m_s(pilot_of));
     let n = Normalization::new(&rig.hydraulics, y0);
     let m_omega = n.m_omega_from_rad_s(omega_rad_s);
-    let p = FrequencyResponse::with_ramp_angle(ramp)?.point(m_omega)?;
+    let p = FrequencyResponse::with_ramp_angle(ramp)?
+        .point_with_load(m_omega, rig.hydraulics.load_ratio())?;
     Ok(FrequencyPoint {
         frequency_hz: omega_rad_s / (2.0 * PI),
         ramp_angle_rad: ramp,
@@ -112,7 +117,7 @@ pub fn predicted_point(
 /// The figures of one step test.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepFigures {
-    /// Spool opening / y_m.
+    /// Spool opening / y_m (negative: a step the other way).
     pub opening: f64,
     /// The steady velocity: least-squares slope of the last third of the
     /// held cycles, m/s.
@@ -139,6 +144,11 @@ pub fn step_figures(
     };
     let held = (held_cycles as usize).min(positions_m.len().saturating_sub(1));
     let from = held - held / 3;
+    // A step against (or with) the load may go either way: in its own
+    // direction every figure is positive.
+    let sign = opening.signum();
+    let along: Vec<f64> = positions_m.iter().map(|x| sign * x).collect();
+    let positions_m = along.as_slice();
     let pts = &positions_m[from..=held];
     let m = pts.len() as f64;
     let t_mean = (m - 1.0) / 2.0;
@@ -150,6 +160,7 @@ pub fn step_figures(
         sxx += dt * dt;
     }
     let steady = sxy / sxx / period_s;
+    // Reported with the step's sign.
     if !(steady.is_finite() && steady > 0.0) {
         return None;
     }
@@ -168,7 +179,7 @@ pub fn step_figures(
             };
             return Some(StepFigures {
                 opening,
-                steady_velocity_m_s: steady,
+                steady_velocity_m_s: sign * steady,
                 t63_s: t63,
             });
         }

@@ -29,9 +29,19 @@ pub fn simulate(
     period_s: f64,
     out: &mut Vec<f64>,
 ) -> Result<(), RigFileError> {
+    simulate_currents(file, record.currents_a.iter().copied(), period_s, out)
+}
+
+/// As [`simulate`] for the currents `currents_a`, one per SYNC period.
+pub fn simulate_currents(
+    file: &RigFile,
+    currents_a: impl IntoIterator<Item = f64>,
+    period_s: f64,
+    out: &mut Vec<f64>,
+) -> Result<(), RigFileError> {
     let mut plant = Plant::try_from(&model_file(file))?;
     out.push(0.0);
-    for &current in &record.currents_a {
+    for current in currents_a {
         let outputs = plant.step(period_s, &Inputs::current(current));
         out.push(outputs.piston_position_m);
     }

@@ -15,21 +15,22 @@
 //!   current (spool opening y = fraction · y_m), held for six of the prior's
 //!   63 % times, then zero current (the spool recentres, the piston stops).
 //!
-//! Each test starts from rest with the spool centred. Its predicted
-//! excursion (on the prior) is centred on the mid-stroke position: the
-//! hold reference is mid − excursion/2, and a plan whose test would leave
-//! the position limit is refused before anything moves.
+//! Each test starts from rest with the spool centred. Its motion is
+//! predicted on the prior's exact model (drift against a static load
+//! included) and centred on the mid-stroke position: the hold reference is
+//! mid minus the centre of the predicted range, and a plan whose test
+//! would leave the position limit is refused before anything moves. With
+//! a static load in the prior (P_l > 0) every step is run both ways.
 
 use core::f64::consts::PI;
 
-use firmware_model::analysis::frequency_response::{FrequencyResponse, FrequencyResponseError};
 use firmware_model::analysis::normalize::Normalization;
 use firmware_model::analysis::transfer_function;
 use firmware_model::analysis::trapezoid::height_ratio;
-use firmware_model::rig_file::RigFile;
+use firmware_model::rig_file::{RigFile, RigFileError};
 use thiserror::Error;
 
-use crate::experiment::half_period_excursion_m;
+use super::model::simulate_currents;
 
 /// What the operator sets (servod.toml's loop rate, the command line).
 #[derive(Debug, Clone, PartialEq)]
@@ -138,13 +139,13 @@ pub enum PlanError {
         /// The limit, m.
         limit_m: f64,
     },
-    /// The analysis failed for a point.
-    #[error("test `{test}`: {source}")]
-    Analysis {
+    /// The prior's model could not be built.
+    #[error("test `{test}`: the prior's model: {source}")]
+    Model {
         /// The test.
         test: String,
         /// Why.
-        source: FrequencyResponseError,
+        source: RigFileError,
     },
 }
 
@@ -257,6 +258,32 @@ fn check(name: &'static str, value: f64, ok: bool, range: &'static str) -> Resul
     }
 }
 
+/// Simulates `test` on the prior's exact model, and puts its predicted
+/// excursion about mid-stroke: the hold reference is mid minus the centre
+/// of the predicted range. Refuses a test whose half range would exceed
+/// 80 % of the position limit.
+fn centre(prior: &RigFile, test: &mut Test, s: &Settings) -> Result<(), PlanError> {
+    let mut xs = Vec::with_capacity(test.cycles as usize + 1);
+    let currents = (0..test.cycles).map(|j| test.current_at(j));
+    simulate_currents(prior, currents, s.period_s, &mut xs).map_err(|e| PlanError::Model {
+        test: test.name(),
+        source: e,
+    })?;
+    let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    test.predicted_excursion_m = hi - lo;
+    test.start_m = s.mid_m - 0.5 * (lo + hi);
+    let fits = 0.5 * (hi - lo) <= 0.8 * s.position_limit_m;
+    if !fits {
+        return Err(PlanError::Excursion {
+            test: test.name(),
+            excursion_m: hi - lo,
+            limit_m: s.position_limit_m,
+        });
+    }
+    Ok(())
+}
+
 /// The fewest cycles of a frequency test's period.
 pub const MIN_CYCLES_PER_PERIOD: u32 = 10;
 
@@ -324,7 +351,6 @@ impl Plan {
         let band = slew * pilot.time_constant_s / y_m;
         let needed = pilot.rated_current_a * (1.0 + band);
         let current = (2.0 * needed).min(s.max_current_a);
-        let room = 0.8 * limit;
         let mut tests = Vec::new();
         for &m_omega in &s.m_omegas {
             // ω and θ_s depend on each other through y₀: a few rounds.
@@ -353,7 +379,7 @@ impl Plan {
                 });
             }
             let omega = test.omega_rad_s(s.period_s).unwrap_or(omega);
-            let (ramp, y0) = pulse_trapezoid(omega, y_m, slew);
+            let ramp = pulse_trapezoid(omega, y_m, slew).0;
             if 2 * half < MIN_CYCLES_PER_PERIOD || ramp > PI / 2.0 {
                 return Err(PlanError::TooFast {
                     test: test.name(),
@@ -363,59 +389,44 @@ impl Plan {
                     ramp_angle_rad: ramp,
                 });
             }
-            let n = Normalization::new(&rig, y0);
-            let m_omega_actual = n.m_omega_from_rad_s(omega);
-            let analysis = |e| PlanError::Analysis {
-                test: test.name(),
-                source: e,
-            };
-            let response = FrequencyResponse::with_ramp_angle(ramp).map_err(analysis)?;
-            let excursion = half_period_excursion_m(&response, &n, m_omega_actual)
-                .map_err(analysis)?
-                .abs();
-            test.predicted_excursion_m = excursion;
-            test.start_m = s.mid_m - 0.5 * excursion;
-            if 0.5 * excursion > room {
-                return Err(PlanError::Excursion {
-                    test: test.name(),
-                    excursion_m: excursion,
-                    limit_m: limit,
-                });
-            }
+            centre(prior, &mut test, s)?;
             tests.push(test);
         }
-        for &opening in &s.step_openings {
-            let y = opening * y_m;
-            let first_order = transfer_function::step(&rig, y);
-            let held_s = 6.0 * first_order.time_constant_s + 2.0 * y / slew;
-            let held = ((held_s / s.period_s).ceil() as u32).max(10);
-            let excursion = first_order.steady_velocity_m_s(y) * f64::from(held) * s.period_s;
-            let step_current = opening * pilot.rated_current_a;
-            if step_current > s.max_current_a {
-                return Err(PlanError::CurrentLimit {
-                    needed_a: step_current,
-                    limit_a: s.max_current_a,
-                });
+        // Against a static load, steps both ways (with and against it):
+        // λ shows only in the difference (Eqs. 43–45).
+        let signs: &[f64] = if rig.static_load_n > 0.0 {
+            &[1.0, -1.0]
+        } else {
+            &[1.0]
+        };
+        for &magnitude in &s.step_openings {
+            for &sign in signs {
+                let opening = sign * magnitude;
+                let y = magnitude * y_m;
+                let first_order = transfer_function::step(&rig, y);
+                let held_s = 6.0 * first_order.time_constant_s + 2.0 * y / slew;
+                let held = ((held_s / s.period_s).ceil() as u32).max(10);
+                let step_current = magnitude * pilot.rated_current_a;
+                if step_current > s.max_current_a {
+                    return Err(PlanError::CurrentLimit {
+                        needed_a: step_current,
+                        limit_a: s.max_current_a,
+                    });
+                }
+                let mut test = Test {
+                    kind: TestKind::Step {
+                        opening,
+                        held_cycles: held,
+                    },
+                    current_a: sign * step_current,
+                    cycles: held + STEP_TAIL_CYCLES,
+                    measure_from: 0,
+                    start_m: s.mid_m,
+                    predicted_excursion_m: 0.0,
+                };
+                centre(prior, &mut test, s)?;
+                tests.push(test);
             }
-            let test = Test {
-                kind: TestKind::Step {
-                    opening,
-                    held_cycles: held,
-                },
-                current_a: step_current,
-                cycles: held + STEP_TAIL_CYCLES,
-                measure_from: 0,
-                start_m: s.mid_m - 0.5 * excursion,
-                predicted_excursion_m: excursion,
-            };
-            if 0.5 * excursion > room {
-                return Err(PlanError::Excursion {
-                    test: test.name(),
-                    excursion_m: excursion,
-                    limit_m: limit,
-                });
-            }
-            tests.push(test);
         }
         Ok(Plan {
             settings: settings.clone(),
