@@ -110,6 +110,8 @@ fn json_reports_the_fit_the_points_and_the_steps() {
             p["fitted_gain_per_s"].as_f64().unwrap(),
         );
         assert!((m / f - 1.0).abs() < 0.02, "{p}");
+        let sigma = p["measured_gain_sigma_per_s"].as_f64().unwrap();
+        assert!(sigma > 0.0 && (m - f).abs() < 3.0 * sigma, "{p}");
         assert!(p["test"].as_str().unwrap().contains("(Fig. 12)"));
     }
     assert_eq!(r["steps"].as_array().unwrap().len(), 1);

@@ -97,6 +97,14 @@ fn check(name: &str, truth: &RigFile, id: &Identification, tolerance: f64) -> (f
         );
         assert!(eg.abs() < 0.02, "{name}: gain {eg}");
         assert!(ep.abs() < 0.02, "{name}: phase {ep}");
+        // Within three of the sigmas it reports (noise and sampling).
+        let zg = (p.measured.gain_per_s - true_point.gain_per_s) / p.gain_sigma_per_s;
+        let zp = (p.measured.phase_rad - true_point.phase_rad) / p.phase_sigma_rad;
+        eprintln!(
+            "    sigma {:.3e} 1/s, {:.2e} rad: z {zg:+.2}, {zp:+.2}",
+            p.gain_sigma_per_s, p.phase_sigma_rad
+        );
+        assert!(zg.abs() < 3.0 && zp.abs() < 3.0, "{name}: z {zg} {zp}");
     }
     (ek, et)
 }

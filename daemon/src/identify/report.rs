@@ -114,9 +114,12 @@ struct Point {
     ramp_angle_deg: f64,
     y0_m: f64,
     measured_gain_per_s: f64,
+    /// One sigma: sensor noise and the sampling error of the method.
+    measured_gain_sigma_per_s: f64,
     fitted_gain_per_s: f64,
     prior_gain_per_s: f64,
     measured_phase_deg: f64,
+    measured_phase_sigma_deg: f64,
     fitted_phase_deg: f64,
     prior_phase_deg: f64,
 }
@@ -178,9 +181,11 @@ impl Report {
                 ramp_angle_deg: p.measured.ramp_angle_rad.to_degrees(),
                 y0_m: p.measured.y0_m,
                 measured_gain_per_s: p.measured.gain_per_s,
+                measured_gain_sigma_per_s: p.gain_sigma_per_s,
                 fitted_gain_per_s: p.fitted.gain_per_s,
                 prior_gain_per_s: p.prior.gain_per_s,
                 measured_phase_deg: p.measured.phase_rad.to_degrees(),
+                measured_phase_sigma_deg: p.phase_sigma_rad.to_degrees(),
                 fitted_phase_deg: p.fitted.phase_rad.to_degrees(),
                 prior_phase_deg: p.prior.phase_rad.to_degrees(),
             })
@@ -345,9 +350,11 @@ impl Report {
                     sig(p.frequency_hz, 4),
                     sig(p.ramp_angle_deg, 3),
                     sig(p.measured_gain_per_s, 5),
+                    sig(p.measured_gain_sigma_per_s, 2),
                     sig(p.fitted_gain_per_s, 5),
                     sig(p.prior_gain_per_s, 5),
                     sig(p.measured_phase_deg, 4),
+                    sig(p.measured_phase_sigma_deg, 2),
                     sig(p.fitted_phase_deg, 4),
                     sig(p.prior_phase_deg, 4),
                 ]);

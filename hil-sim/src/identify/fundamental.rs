@@ -41,6 +41,16 @@ pub struct FrequencyPoint {
     pub phase_rad: f64,
 }
 
+/// Samples (SYNC cycles) of one period of a frequency test.
+fn period_samples(record: &TestRecord) -> Option<usize> {
+    match record.test.kind {
+        TestKind::Frequency {
+            half_period_cycles, ..
+        } => Some(2 * half_period_cycles as usize),
+        TestKind::Step { .. } => None,
+    }
+}
+
 /// The pilot's slew limit of a rig file, m/s.
 pub fn slew_m_s(file: &RigFile) -> f64 {
     file.pilot.slew_limit_m_s()
@@ -57,9 +67,20 @@ pub fn measured_point(
     let start = record.test.measure_from as usize;
     let end = record.test.cycles as usize;
     let xs = record.positions_m.get(start..end)?;
-    // Against a static load the piston drifts by the same distance each
-    // period: periodic plus a line, the line known from the two ends.
-    let drift = (record.positions_m.get(end)? - xs[0]) / xs.len() as f64;
+    // Against a static load the piston drifts by the same distance d each
+    // period: periodic plus a line. x(t + period) − x(t) = d at every
+    // sample, so d is their mean over the window (its ends included).
+    let per_period = period_samples(record)?;
+    let window = record.positions_m.get(start..=end)?;
+    let pairs = window.len().checked_sub(per_period)?;
+    if pairs == 0 {
+        return None;
+    }
+    let d: f64 = (0..pairs)
+        .map(|k| window[k + per_period] - window[k])
+        .sum::<f64>()
+        / pairs as f64;
+    let drift = d / per_period as f64;
     let n = xs.len() as f64;
     let (mut re, mut im) = (0.0, 0.0);
     for (k, x) in xs.iter().enumerate() {
@@ -207,4 +228,39 @@ pub fn predicted_curve(
             predicted_point(rig, 2.0 * PI * f, pilot_of)
         })
         .collect()
+}
+
+/// One-sigma uncertainty of a measured point `(gain 1/s, phase rad)`:
+/// the sensor noise `noise_std_m` (white: each Fourier coefficient of the
+/// window's N samples has σ = noise √(2/N); the drift's estimate adds
+/// noise √(2/(N + 1 − period))/π) and, in quadrature, the
+/// sampling error of the method itself (the aliased harmonics, the
+/// velocity known only at the SYNCs), estimated as the difference between
+/// the same extraction on the fitted model's sampled positions
+/// `model_positions_m` and the exact analysis `fitted`.
+pub fn point_uncertainty(
+    record: &TestRecord,
+    model_positions_m: &[f64],
+    period_s: f64,
+    prior: &RigFile,
+    noise_std_m: f64,
+    fitted: &FrequencyPoint,
+) -> Option<(f64, f64)> {
+    let measured = measured_point(record, period_s, prior)?;
+    let model = TestRecord {
+        positions_m: model_positions_m.to_vec(),
+        ..record.clone()
+    };
+    let sampled = measured_point(&model, period_s, prior)?;
+    let omega = 2.0 * PI * measured.frequency_hz;
+    let n = f64::from(record.test.cycles - record.test.measure_from);
+    // The drift's estimate (a mean of n + 1 − period differences) leaves a
+    // ramp whose fundamental is about its per-period error over π.
+    let pairs = n + 1.0 - period_samples(record)? as f64;
+    let drift = noise_std_m * (2.0 / pairs).sqrt() / PI;
+    let sigma_x = (noise_std_m * (2.0 / n).sqrt()).hypot(drift);
+    let amplitude_m = measured.gain_per_s * measured.y0_m / omega;
+    let gain = (omega * sigma_x / measured.y0_m).hypot(sampled.gain_per_s - fitted.gain_per_s);
+    let phase = (sigma_x / amplitude_m).hypot(sampled.phase_rad - fitted.phase_rad);
+    Some((gain, phase))
 }

@@ -46,6 +46,11 @@ pub struct PointComparison {
     pub fitted: FrequencyPoint,
     /// The prior's analysis.
     pub prior: FrequencyPoint,
+    /// One sigma of the measured gain, 1/s
+    /// ([`fundamental::point_uncertainty`]).
+    pub gain_sigma_per_s: f64,
+    /// One sigma of the measured phase, rad.
+    pub phase_sigma_rad: f64,
 }
 
 /// A step measured and as the fitted model gives it.
@@ -126,7 +131,18 @@ pub fn analyse(
                 } => m_omega_nominal,
                 plan::TestKind::Step { .. } => f64::NAN,
             };
+            let (gain_sigma_per_s, phase_sigma_rad) = fundamental::point_uncertainty(
+                record,
+                model,
+                period_s,
+                prior,
+                fit.residual_rms_m,
+                &fitted,
+            )
+            .unwrap_or((f64::NAN, f64::NAN));
             points.push(PointComparison {
+                gain_sigma_per_s,
+                phase_sigma_rad,
                 m_omega_nominal,
                 m_omega_fitted: n.m_omega_from_rad_s(omega),
                 measured,
