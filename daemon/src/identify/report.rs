@@ -99,6 +99,8 @@ struct Scheduled {
 #[derive(Serialize)]
 struct Residuals {
     rms_m: f64,
+    /// (test, rms m) of each test.
+    per_test: Vec<(String, f64)>,
     max_m: f64,
     samples: usize,
     degrees_of_freedom: usize,
@@ -259,6 +261,11 @@ impl Report {
             },
             residuals: Residuals {
                 rms_m: f.residual_rms_m,
+                per_test: records
+                    .iter()
+                    .map(|r| r.test.name())
+                    .zip(f.test_residual_rms_m.iter().copied())
+                    .collect(),
                 max_m: f.residual_max_m,
                 samples: f.samples,
                 degrees_of_freedom: f.degrees_of_freedom,
@@ -330,6 +337,9 @@ impl Report {
             r.degrees_of_freedom,
             r.iterations
         );
+        for (test, rms) in &r.per_test {
+            println!("  {test}: rms {} m", sig(*rms, 3));
+        }
         if !self.frequency_points.is_empty() {
             println!();
             println!("frequency response (Fig. 12): |V1|/y0 and phase of the piston velocity's fundamental");
@@ -337,10 +347,12 @@ impl Report {
                 "m_omega",
                 "f Hz",
                 "theta_s deg",
-                "gain meas",
+                "gain meas 1/s",
+                "sigma",
                 "gain fit",
                 "gain prior",
-                "phase meas",
+                "phase meas deg",
+                "sigma",
                 "phase fit",
                 "phase prior",
             ]);

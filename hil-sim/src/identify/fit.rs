@@ -142,6 +142,8 @@ pub struct Fit {
     pub residual_rms_m: f64,
     /// Largest |residual|, m.
     pub residual_max_m: f64,
+    /// RMS of each test's residuals, in the records' order, m.
+    pub test_residual_rms_m: Vec<f64>,
     /// Samples used.
     pub samples: usize,
     /// Degrees of freedom.
@@ -300,6 +302,35 @@ fn inverse(a: Square, n: usize) -> Option<Square> {
     Some(inv)
 }
 
+/// Refuses a fitted rig whose b or M_l left its physical range (naming
+/// the key and the value), or that the rig file does not accept.
+fn check_physical(rig: &RigFile) -> Result<(), FitError> {
+    let h = &rig.hydraulics;
+    for (key, value, (min, max)) in [
+        (
+            "hydraulics.orifice_width_m",
+            h.orifice_width_m,
+            ORIFICE_WIDTH_RANGE_M,
+        ),
+        (
+            "hydraulics.load_mass_kg",
+            h.load_mass_kg,
+            LOAD_MASS_RANGE_KG,
+        ),
+    ] {
+        if !(min..=max).contains(&value) {
+            return Err(FitError::OutOfRange {
+                key,
+                value,
+                min,
+                max,
+            });
+        }
+    }
+    rig.validate()?;
+    Ok(())
+}
+
 fn sum_sq(r: &[f64]) -> f64 {
     r.iter().map(|v| v * v).sum()
 }
@@ -386,25 +417,7 @@ pub fn fit(
         });
     }
     let rig = candidate(prior, p);
-    let b = rig.hydraulics.orifice_width_m;
-    if !(ORIFICE_WIDTH_RANGE_M.0..=ORIFICE_WIDTH_RANGE_M.1).contains(&b) {
-        return Err(FitError::OutOfRange {
-            key: "hydraulics.orifice_width_m",
-            value: b,
-            min: ORIFICE_WIDTH_RANGE_M.0,
-            max: ORIFICE_WIDTH_RANGE_M.1,
-        });
-    }
-    let m = rig.hydraulics.load_mass_kg;
-    if !(LOAD_MASS_RANGE_KG.0..=LOAD_MASS_RANGE_KG.1).contains(&m) {
-        return Err(FitError::OutOfRange {
-            key: "hydraulics.load_mass_kg",
-            value: m,
-            min: LOAD_MASS_RANGE_KG.0,
-            max: LOAD_MASS_RANGE_KG.1,
-        });
-    }
-    rig.validate()?;
+    check_physical(&rig)?;
     let j = problem.jacobian(p, &r)?;
     let (a, _) = normal_equations(&j, &r, n);
     let s2 = cost / dof as f64;
@@ -445,10 +458,73 @@ pub fn fit(
         }),
         residual_rms_m: (cost / samples as f64).sqrt(),
         residual_max_m: r.iter().fold(0.0, |m, v| m.max(v.abs())),
+        test_residual_rms_m: {
+            let mut start = 0;
+            records
+                .iter()
+                .map(|rec| {
+                    let part = &r[start..start + rec.positions_m.len()];
+                    start += rec.positions_m.len();
+                    (sum_sq(part) / part.len() as f64).sqrt()
+                })
+                .collect()
+        },
         samples,
         degrees_of_freedom: dof,
         iterations,
         model_positions_m: models,
         rig,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fitted_rig_outside_the_physical_range_is_named() {
+        let mut rig = RigFile::FIG11;
+        rig.hydraulics.load_mass_kg = 3e5;
+        let err = check_physical(&rig).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "the fitted `hydraulics.load_mass_kg` = 300000 is outside the physical range \
+             [0.001, 100000]"
+        );
+        rig.hydraulics.load_mass_kg = 10.0;
+        rig.hydraulics.orifice_width_m = 1e-7;
+        assert!(matches!(
+            check_physical(&rig),
+            Err(FitError::OutOfRange {
+                key: "hydraulics.orifice_width_m",
+                ..
+            })
+        ));
+        // The candidate of a large ln Δ would need a negative friction.
+        let mut loaded = RigFile::FIG11;
+        loaded.hydraulics.static_load_n = 60.0;
+        let c = candidate(&loaded, [0.0, 0.0, 1.0]);
+        assert!(matches!(check_physical(&c), Err(FitError::Rig(_))));
+    }
+
+    #[test]
+    fn the_small_solver_inverts_what_it_solves() {
+        let a = [[4.0, 1.0, 2.0], [1.0, 3.0, 0.5], [2.0, 0.5, 5.0]];
+        let x = solve(a, [1.0, 2.0, 3.0], 3).unwrap();
+        for (row, b) in a.iter().zip([1.0, 2.0, 3.0]) {
+            let ax: f64 = row.iter().zip(&x).map(|(a, x)| a * x).sum();
+            assert!((ax - b).abs() < 1e-12);
+        }
+        let inv = inverse(a, 3).unwrap();
+        for i in 0..3 {
+            for j in 0..3 {
+                let e: f64 = (0..3).map(|k| a[i][k] * inv[k][j]).sum();
+                assert!((e - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
+            }
+        }
+        // Only the leading block is used.
+        let two = solve(a, [1.0, 2.0, 99.0], 2).unwrap();
+        assert!((4.0 * two[0] + two[1] - 1.0).abs() < 1e-12 && two[2] == 0.0);
+        assert!(solve([[1.0, 2.0, 0.0], [2.0, 4.0, 0.0], [0.0; 3]], [1.0; 3], 2).is_none());
+    }
 }
