@@ -516,9 +516,13 @@ mod tests {
             assert!((ax - b).abs() < 1e-12);
         }
         let inv = inverse(a, 3).unwrap();
-        for i in 0..3 {
+        for (i, row) in a.iter().enumerate() {
             for j in 0..3 {
-                let e: f64 = (0..3).map(|k| a[i][k] * inv[k][j]).sum();
+                let e: f64 = row
+                    .iter()
+                    .zip(&inv)
+                    .map(|(a, inv_row)| a * inv_row[j])
+                    .sum();
                 assert!((e - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
             }
         }
