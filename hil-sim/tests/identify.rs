@@ -386,3 +386,33 @@ fn a_known_static_load_makes_the_friction_identifiable() {
     let plain = identify(&RigFile::FIG11, FaultConfig::NONE, &RigFile::FIG11);
     assert!(plain.fit.friction_n.is_none());
 }
+
+#[test]
+fn dropped_feedback_frames_are_skipped_not_fatal() {
+    let truth = scaled(|f| f.hydraulics.load_mass_kg *= 2.0);
+    let faults = FaultConfig {
+        seed: 7,
+        drop_fraction: 0.02,
+        ..FaultConfig::NONE
+    };
+    let s = settings();
+    let plan = Plan::new(&RigFile::FIG11, &s).unwrap();
+    let mut bus = PairBus::new(&truth, faults, s.period_s).unwrap();
+    let records = run(&mut bus, Session::new(plan, &RigFile::FIG11), |_| {}).unwrap();
+    let missing: usize = records
+        .iter()
+        .map(|r| r.positions_m.iter().filter(|x| x.is_nan()).count())
+        .sum();
+    assert!(missing > 5, "{missing} samples missing");
+    let id = analyse(
+        &RigFile::FIG11,
+        &records,
+        s.period_s,
+        &FitSettings::default(),
+        |_, _| {},
+    )
+    .unwrap();
+    check("2 % of frames dropped", &truth, &id, 0.05);
+    let total: usize = records.iter().map(|r| r.positions_m.len()).sum();
+    assert_eq!(id.fit.samples, total - missing);
+}

@@ -6,7 +6,9 @@
 //!
 //! `--simulate RIG.toml` runs the session against the nodes of that
 //! (true) rig in process (`hil_sim::identify::bus::PairBus`: the codec,
-//! the fault layer of its `[faults]`, simulated time).
+//! the fault layer of its `[faults]`, simulated time). `--iface IFACE`
+//! runs the same session over servod's SocketCAN bus (`run_bus`: SYNCs
+//! at absolute CLOCK_MONOTONIC times), to hil-sim or a rig.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -21,10 +23,13 @@ use hil_sim::identify::session::{Progress, Session};
 
 use crate::analyze::{finite_number, positive_number};
 use crate::output::print_json;
+use crate::run::socketcan_bus::SocketCanBus;
 use crate::{figure, rig_load, run};
+use run_bus::RunBus;
 
 mod plot;
 mod report;
+mod run_bus;
 
 /// Arguments of `servod identify`.
 #[derive(Debug, clap::Args)]
@@ -32,8 +37,17 @@ pub struct Args {
     /// Run against the in-process plant of this (true) rig file, through
     /// the codec and the fault layer of its `[faults]` section, in
     /// simulated time.
-    #[arg(long, value_name = "RIG.toml", required = true)]
-    simulate: PathBuf,
+    #[arg(
+        long,
+        value_name = "RIG.toml",
+        required_unless_present = "iface",
+        conflicts_with = "iface"
+    )]
+    simulate: Option<PathBuf>,
+    /// Run on this CAN interface (hil-sim or a rig answering there), at
+    /// the config's loop rate, node ids and `can.fd`. Untested on vcan.
+    #[arg(long, value_name = "IFACE")]
+    iface: Option<String>,
     /// servod.toml: the loop rate, the current limit (the tests' amplitude
     /// limit) and the position limit (default: the built-in configuration).
     #[arg(long, value_name = "FILE")]
@@ -153,7 +167,10 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(plot) = &args.plot {
         figure::check_svg_name("--plot", plot)?;
     }
-    let mut inputs: Vec<(&str, &Path)> = vec![("--simulate", &args.simulate)];
+    let mut inputs: Vec<(&str, &Path)> = Vec::new();
+    if let Some(t) = &args.simulate {
+        inputs.push(("--simulate", t));
+    }
     if let Some(c) = &args.config {
         inputs.push(("--config", c));
     }
@@ -168,7 +185,6 @@ pub fn run(args: Args) -> Result<()> {
     let loaded = run::config::load(args.config.as_deref(), args.rig.as_deref())?;
     let prior = loaded.rig.clone();
     let control = &loaded.config.control;
-    let (truth, faults) = load_truth(&args.simulate)?;
     let max_current_a = args.max_current_a.unwrap_or(control.current_limit_a);
     if max_current_a > control.current_limit_a {
         bail!(
@@ -196,16 +212,34 @@ pub fn run(args: Args) -> Result<()> {
     };
     let plan = Plan::new(&prior, &settings).context("planning the tests on the prior rig")?;
     let names: Vec<String> = plan.tests.iter().map(|t| t.name()).collect();
-    let mut bus = PairBus::new(&truth, faults, settings.period_s)
-        .context("building the simulated nodes of the --simulate rig")?;
     let mut line = ProgressLine {
         on: std::io::stderr().is_terminal(),
         last: None,
         period_s: settings.period_s,
     };
-    let records = bus::run(&mut bus, Session::new(plan, &prior), |p| {
-        line.show(p, names.get(p.test).map_or("", String::as_str));
-    });
+    let session = Session::new(plan, &prior);
+    let mut show = |p: Progress| line.show(p, names.get(p.test).map_or("", String::as_str));
+    let records = match (&args.simulate, &args.iface) {
+        (Some(path), _) => {
+            let (truth, faults) = load_truth(path)?;
+            let mut bus = PairBus::new(&truth, faults, settings.period_s)
+                .context("building the simulated nodes of the --simulate rig")?;
+            bus::run(&mut bus, session, &mut show).map_err(anyhow::Error::from)
+        }
+        (None, Some(iface)) => {
+            let c = &loaded.config;
+            let socket = SocketCanBus::open(iface, &c.nodes, c.can.fd)?;
+            let mut bus = RunBus::new(
+                socket,
+                c.nodes,
+                c.can.fd,
+                settings.period_s,
+                c.realtime.receive_deadline_fraction,
+            );
+            bus::run(&mut bus, session, &mut show).map_err(anyhow::Error::from)
+        }
+        (None, None) => bail!("give --simulate RIG.toml or --iface IFACE"),
+    };
     line.clear();
     let records = records.context("running the identification tests (nothing was written)")?;
     let fit_settings = FitSettings {
@@ -241,10 +275,11 @@ pub fn run(args: Args) -> Result<()> {
     } else {
         report.print();
     }
+    let test_cycles: u32 = records.iter().map(|r| r.test.cycles).sum();
     eprintln!(
-        "identified {} tests ({} s simulated): K_v {} 1/s, T_v {} s; wrote {}",
+        "identified {} tests ({} s of tests): K_v {} 1/s, T_v {} s; wrote {}",
         records.len(),
-        crate::output::sig(bus.sim_time_s(), 3),
+        crate::output::sig(f64::from(test_cycles) * settings.period_s, 3),
         crate::output::sig(identification.equivalent.kv_per_s.value, 4),
         crate::output::sig(identification.equivalent.tv_s.value, 4),
         args.out.display()

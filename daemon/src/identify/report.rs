@@ -204,7 +204,10 @@ impl Report {
             })
             .collect();
         Ok(Report {
-            simulated_rig: args.simulate.display().to_string(),
+            simulated_rig: args.simulate.as_ref().map_or_else(
+                || format!("the rig on {}", args.iface.as_deref().unwrap_or("?")),
+                |p| p.display().to_string(),
+            ),
             prior: args.rig.as_ref().map_or_else(
                 || "the config's rig (default: the built-in Fig. 11 rig)".into(),
                 |p| p.display().to_string(),
@@ -280,7 +283,7 @@ impl Report {
     /// The tables.
     pub fn print(&self) {
         println!(
-            "servod identify: true rig {} (simulated), prior {}, {} Hz",
+            "servod identify: true rig {}, prior {}, {} Hz",
             self.simulated_rig,
             self.prior,
             sig(self.loop_hz, 6)
@@ -405,10 +408,13 @@ pub fn rig_file_text(id: &Identification, args: &Args) -> Result<String> {
     let body = toml::to_string(&id.fit.rig).context("serializing the fitted rig file")?;
     let e = &id.equivalent;
     Ok(format!(
-        "# Fitted by `servod identify` against {} (simulated).\n\
+        "# Fitted by `servod identify` against {}.\n\
          # Fitted: V = {} +- {} 1/s, c = {} +- {} s/m (Eq. 2), written as {} and {}{};\n\
          # K_v = {} +- {} 1/s, T_v = {} +- {} s (Eq. 33). Every other key is the prior's.\n\n{body}",
-        args.simulate.display(),
+        args.simulate.as_ref().map_or_else(
+            || format!("the rig on {}", args.iface.as_deref().unwrap_or("?")),
+            |p| format!("{} (simulated)", p.display()),
+        ),
         sig(id.fit.velocity_scale_per_s.value, 6),
         sig(id.fit.velocity_scale_per_s.sigma, 2),
         sig(id.fit.mass_time_s_per_m.value, 6),

@@ -207,15 +207,22 @@ impl Problem<'_> {
         for record in self.records {
             let mut model = Vec::with_capacity(record.positions_m.len());
             simulate(&file, record, self.period_s, &mut model)?;
-            let x0 = record.positions_m[0];
+            // The offset is profiled out, so any sample can be the origin;
+            // a missing sample (NaN) has a zero residual and no weight.
+            let x0 = record.positions_m.iter().copied().find(|x| x.is_finite());
+            let x0 = x0.unwrap_or(0.0);
             let start = all.len();
             for (x, m) in record.positions_m.iter().zip(&model) {
                 all.push(x - x0 - m);
             }
             let r = &mut all[start..];
-            let mean = r.iter().sum::<f64>() / r.len() as f64;
-            for v in r.iter_mut() {
-                *v -= mean;
+            let (sum, count) = r
+                .iter()
+                .filter(|v| !v.is_nan())
+                .fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+            let mean = sum / count.max(1) as f64;
+            for (v, x) in r.iter_mut().zip(&record.positions_m) {
+                *v = if x.is_nan() { 0.0 } else { *v - mean };
             }
             models.push(model);
         }
@@ -352,7 +359,10 @@ pub fn fit(
         records,
         period_s,
     };
-    let samples: usize = records.iter().map(|r| r.positions_m.len()).sum();
+    let samples: usize = records
+        .iter()
+        .map(|r| r.positions_m.iter().filter(|x| x.is_finite()).count())
+        .sum();
     if samples <= n + records.len() {
         return Err(FitError::TooFewSamples {
             samples,
@@ -465,7 +475,8 @@ pub fn fit(
                 .map(|rec| {
                     let part = &r[start..start + rec.positions_m.len()];
                     start += rec.positions_m.len();
-                    (sum_sq(part) / part.len() as f64).sqrt()
+                    let n = rec.positions_m.iter().filter(|x| x.is_finite()).count();
+                    (sum_sq(part) / n.max(1) as f64).sqrt()
                 })
                 .collect()
         },

@@ -41,6 +41,32 @@ pub struct FrequencyPoint {
     pub phase_rad: f64,
 }
 
+/// `positions_m` with each missing sample (NaN) interpolated linearly
+/// between its finite neighbours (held at the ends).
+fn filled(positions_m: &[f64]) -> Vec<f64> {
+    let mut out = positions_m.to_vec();
+    let known: Vec<usize> = (0..out.len()).filter(|&i| out[i].is_finite()).collect();
+    let (Some(&first), Some(&last)) = (known.first(), known.last()) else {
+        return out;
+    };
+    for (i, x) in out.iter_mut().enumerate() {
+        if x.is_finite() {
+            continue;
+        }
+        *x = if i < first {
+            positions_m[first]
+        } else if i > last {
+            positions_m[last]
+        } else {
+            let after = known.partition_point(|&k| k < i);
+            let (a, b) = (known[after - 1], known[after]);
+            let w = (i - a) as f64 / (b - a) as f64;
+            positions_m[a] + w * (positions_m[b] - positions_m[a])
+        };
+    }
+    out
+}
+
 /// Samples (SYNC cycles) of one period of a frequency test.
 fn period_samples(record: &TestRecord) -> Option<usize> {
     match record.test.kind {
@@ -66,12 +92,13 @@ pub fn measured_point(
     let omega = record.test.omega_rad_s(period_s)?;
     let start = record.test.measure_from as usize;
     let end = record.test.cycles as usize;
-    let xs = record.positions_m.get(start..end)?;
+    let filled = filled(&record.positions_m);
+    let xs = filled.get(start..end)?;
     // Against a static load the piston drifts by the same distance d each
     // period: periodic plus a line. x(t + period) − x(t) = d at every
     // sample, so d is their mean over the window (its ends included).
     let per_period = period_samples(record)?;
-    let window = record.positions_m.get(start..=end)?;
+    let window = filled.get(start..=end)?;
     let pairs = window.len().checked_sub(per_period)?;
     if pairs == 0 {
         return None;
@@ -168,7 +195,7 @@ pub fn step_figures(
     // A step against (or with) the load may go either way: in its own
     // direction every figure is positive.
     let sign = opening.signum();
-    let along: Vec<f64> = positions_m.iter().map(|x| sign * x).collect();
+    let along: Vec<f64> = filled(positions_m).iter().map(|x| sign * x).collect();
     let positions_m = along.as_slice();
     let pts = &positions_m[from..=held];
     let m = pts.len() as f64;

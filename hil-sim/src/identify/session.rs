@@ -117,7 +117,7 @@ pub struct TestRecord {
     /// The test.
     pub test: Test,
     /// Positions at the SYNC before each command and after the last
-    /// (`cycles + 1` values), m.
+    /// (`cycles + 1` values), m; NaN where the frame was missing.
     pub positions_m: Vec<f64>,
     /// Currents commanded, one per cycle, A.
     pub currents_a: Vec<f64>,
@@ -261,7 +261,16 @@ impl Session {
                     cycles: self.missing,
                 });
             }
-            // Hold still while a frame is missing; a test is void.
+            // A test is open loop: it goes on, the sample recorded as
+            // missing (NaN; the fit and the fundamental skip it). A hold
+            // holds still for the cycle.
+            if let Phase::Run { cycle } = self.phase {
+                let current = self.run_cycle(cycle, f64::NAN);
+                return Ok(Some(Command {
+                    control_word: ControlWord::ACTIVE,
+                    current_a: quantized(current),
+                }));
+            }
             return Ok(Some(SAFE_COMMAND));
         };
         self.missing = 0;

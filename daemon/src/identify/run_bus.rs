@@ -1,0 +1,147 @@
+//! servod's own bus (`run::bus::Bus`: SocketCAN, or the in-process
+//! loopback) as identify's `CycleBus`: the SYNC at absolute times k·T on
+//! CLOCK_MONOTONIC, the answers of that SYNC read until the receive window
+//! closes (or both are in), the command, the next SYNC. The same session
+//! and fit as `--simulate`; only the frames' way differs.
+
+use firmware_model::protocol::{
+    Codec, ControlWord, Message, NodeIds, SyncCounter, SyncObject, ValveCommand, ValveCommandFd,
+};
+use hil_sim::identify::session::Feedback;
+
+use crate::run::bus::{Bus, RxKind, SendOutcome};
+use crate::run::rt_sys::{self, Nanos};
+
+/// Why a cycle could not go on the bus.
+#[derive(Debug)]
+pub enum RunBusError {
+    /// A frame could not be encoded (a current beyond the signal).
+    Encode {
+        /// Which frame.
+        what: &'static str,
+        /// Why.
+        source: firmware_model::protocol::EmitError,
+    },
+    /// The interface dropped a frame (transmit queue full, bus off).
+    Dropped {
+        /// The interface.
+        iface: String,
+        /// Which frame.
+        what: &'static str,
+    },
+}
+
+impl std::fmt::Display for RunBusError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunBusError::Encode { what, source } => write!(f, "encoding {what}: {source}"),
+            RunBusError::Dropped { iface, what } => write!(
+                f,
+                "{iface} dropped the {what} (transmit queue full or bus unavailable)"
+            ),
+        }
+    }
+}
+
+/// The messages say everything (the encoder's reason included): no
+/// source, so that a chain prints it once.
+impl std::error::Error for RunBusError {}
+
+/// identify's master on one of servod's buses.
+pub struct RunBus<B: Bus> {
+    bus: B,
+    codec: Codec,
+    fd: bool,
+    period_ns: Nanos,
+    window_ns: Nanos,
+    next_sync_ns: Nanos,
+    counter: SyncCounter,
+}
+
+impl<B: Bus> RunBus<B> {
+    /// `bus` with the node ids `nodes` (FD frames with `fd`), SYNCs every
+    /// `period_s` from one period after now, the answers awaited for
+    /// `window_fraction` of a period.
+    pub fn new(bus: B, nodes: NodeIds, fd: bool, period_s: f64, window_fraction: f64) -> Self {
+        let period_ns = (period_s * 1e9).round() as Nanos;
+        RunBus {
+            bus,
+            codec: Codec::new(nodes),
+            fd,
+            period_ns,
+            window_ns: (period_ns as f64 * window_fraction) as Nanos,
+            next_sync_ns: rt_sys::now_ns() + period_ns,
+            counter: SyncCounter::FIRST,
+        }
+    }
+
+    fn send(&mut self, message: &Message, what: &'static str) -> Result<(), RunBusError> {
+        let frame = self
+            .codec
+            .emit(message)
+            .map_err(|source| RunBusError::Encode { what, source })?;
+        match self.bus.send(&frame) {
+            SendOutcome::Sent => Ok(()),
+            SendOutcome::Dropped => Err(RunBusError::Dropped {
+                iface: self.bus.iface().to_owned(),
+                what,
+            }),
+        }
+    }
+}
+
+impl<B: Bus> hil_sim::identify::bus::CycleBus for RunBus<B> {
+    type Error = RunBusError;
+
+    fn sync(&mut self) -> Result<Feedback, RunBusError> {
+        rt_sys::sleep_until(self.next_sync_ns);
+        let counter = self.counter;
+        self.send(&Message::Sync(SyncObject { counter }), "SYNC")?;
+        let deadline = self.next_sync_ns + self.window_ns;
+        let mut feedback = Feedback::default();
+        while feedback.position_m.is_none() || feedback.valve.is_none() {
+            let Some(rx) = self.bus.recv_until(deadline) else {
+                break;
+            };
+            if rx.kind != RxKind::Data {
+                continue;
+            }
+            // Frames of other cycles, other messages and bad frames are
+            // not this cycle's feedback.
+            match self.codec.parse(rx.id, rx.data()) {
+                Ok(Message::ActuatorPosition(p)) if p.sync_counter == counter => {
+                    feedback.position_m = Some(p.position_m);
+                }
+                Ok(Message::ValveStatus(s)) if s.sync_counter == counter => {
+                    feedback.valve = Some(s.status_word.state());
+                }
+                Ok(Message::ValveFeedbackFd(f)) if f.status.sync_counter == counter => {
+                    feedback.valve = Some(f.status.status_word.state());
+                }
+                _ => {}
+            }
+        }
+        Ok(feedback)
+    }
+
+    fn command(&mut self, control_word: ControlWord, current_a: f64) -> Result<(), RunBusError> {
+        let command = ValveCommand {
+            control_word,
+            current_setpoint_a: current_a,
+            sync_counter: self.counter,
+        };
+        let message = if self.fd {
+            Message::ValveCommandFd(ValveCommandFd {
+                command,
+                dither_current_a: 0.0,
+                dither_half_period_cycles: 0,
+            })
+        } else {
+            Message::ValveCommand(command)
+        };
+        self.send(&message, "valve_command")?;
+        self.counter = self.counter.next();
+        self.next_sync_ns += self.period_ns;
+        Ok(())
+    }
+}
