@@ -258,3 +258,24 @@ fn with_a_known_static_load_the_friction_is_fitted_too() {
     assert_eq!(file.hydraulics.friction_n, friction);
     assert_eq!(file.hydraulics.static_load_n, 60.0);
 }
+
+#[test]
+fn iface_and_simulate_exclude_each_other_and_a_missing_interface_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = heavier_and_weaker(dir.path());
+    let out = dir.path().join("fitted.toml");
+    let (t, o) = (truth.to_str().unwrap(), out.to_str().unwrap());
+    fails_with(
+        &["identify", "--simulate", t, "--iface", "vcan0", "--out", o],
+        "cannot be used with",
+    );
+    fails_with(&["identify", "--out", o], "--simulate");
+    // No such interface here (and on this machine perhaps no CAN at all):
+    // refused before any test, nothing written.
+    let stderr = common::stderr_of_failure(&["identify", "--iface", "nosuchcan0", "--out", o]);
+    assert!(
+        stderr.contains("nosuchcan0") || stderr.contains("CAN"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}

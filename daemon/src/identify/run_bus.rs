@@ -97,7 +97,9 @@ impl<B: Bus> hil_sim::identify::bus::CycleBus for RunBus<B> {
         rt_sys::sleep_until(self.next_sync_ns);
         let counter = self.counter;
         self.send(&Message::Sync(SyncObject { counter }), "SYNC")?;
-        let deadline = self.next_sync_ns + self.window_ns;
+        // A SYNC sent late (this thread is not real-time) still gets its
+        // whole window.
+        let deadline = (self.next_sync_ns + self.window_ns).max(rt_sys::now_ns() + self.window_ns);
         let mut feedback = Feedback::default();
         while feedback.position_m.is_none() || feedback.valve.is_none() {
             let Some(rx) = self.bus.recv_until(deadline) else {
@@ -143,5 +145,60 @@ impl<B: Bus> hil_sim::identify::bus::CycleBus for RunBus<B> {
         self.counter = self.counter.next();
         self.next_sync_ns += self.period_ns;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use firmware_model::rig_file::RigFile;
+    use hil_sim::fault_config::FaultConfig;
+    use hil_sim::identify::fit::FitSettings;
+    use hil_sim::identify::plan::{Plan, Settings};
+    use hil_sim::identify::session::Session;
+    use hil_sim::identify::{analyse, bus, eq33};
+
+    use crate::run::loopback;
+
+    /// The `--iface` path on servod's in-process loopback bus (hil-sim's
+    /// node on its own thread, `--clock sync`), in wall-clock time at
+    /// 500 Hz: the same session and fit as `--simulate`.
+    #[test]
+    fn the_session_runs_on_servods_own_bus() {
+        let mut truth = RigFile::FIG11;
+        truth.hydraulics.load_mass_kg *= 2.0;
+        let prior = RigFile::FIG11;
+        let period_s = 2e-3;
+        let nodes = NodeIds::DEFAULT;
+        let (link, rig) =
+            loopback::pair_with_faults(truth.clone(), nodes, period_s, FaultConfig::NONE).unwrap();
+        let settings = Settings {
+            period_s,
+            m_omegas: vec![1.0],
+            step_openings: vec![0.5],
+            ..Settings::default()
+        };
+        let plan = Plan::new(&prior, &settings).unwrap();
+        let mut cycle_bus = RunBus::new(link, nodes, false, period_s, 0.9);
+        let records = bus::run(&mut cycle_bus, Session::new(plan, &prior), |_| {}).unwrap();
+        drop(rig);
+        let id = analyse(
+            &prior,
+            &records,
+            period_s,
+            &FitSettings::default(),
+            |_, _| {},
+        )
+        .unwrap();
+        let (f, t) = (eq33(&id.fit.rig), eq33(&truth));
+        assert!(
+            (f.gain_per_s / t.gain_per_s - 1.0).abs() < 0.05,
+            "{f:?} vs {t:?}"
+        );
+        assert!(
+            (f.time_constant_s / t.time_constant_s - 1.0).abs() < 0.05,
+            "{f:?} vs {t:?}"
+        );
     }
 }
