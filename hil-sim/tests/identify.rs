@@ -296,6 +296,9 @@ fn the_63_percent_time_grows_with_the_opening_and_tests_swing_about_mid() {
     let plan = Plan::new(&prior, &s).unwrap();
     let mut bus = PairBus::new(&prior, FaultConfig::NONE, s.period_s).unwrap();
     let records = run(&mut bus, Session::new(plan, &prior), |_| {}).unwrap();
+    // After the last test the hold brought the piston back to mid-stroke.
+    let end = bus.pair().last_sample().unwrap().outputs.piston_position_m;
+    assert!((end - s.mid_m).abs() < 2e-5, "ended at {end}");
     let id = analyse(
         &prior,
         &records,

@@ -8,6 +8,9 @@
 //!             └──────────────────────────── next test ◄──────────────────────────┘
 //! ```
 //!
+//! After the last test the hold brings the piston back to mid-stroke, and
+//! the session ends.
+//!
 //! Every cycle it checks the feedback: a missing position (the sensor
 //! silent for [`MAX_MISSING_CYCLES`]), a valve in FAULT, or a position
 //! beyond the limit ends the session with an error that names the test;
@@ -285,11 +288,9 @@ impl Session {
         }
         let current = match self.phase {
             Phase::Hold { cycles, settled } => {
-                let Some(test) = self.plan.tests.get(self.test) else {
-                    self.phase = Phase::Done;
-                    return Ok(None);
-                };
-                let error = test.start_m - x;
+                // Before a test, its start; after the last, mid-stroke.
+                let next = self.plan.tests.get(self.test);
+                let error = next.map_or(s.mid_m, |t| t.start_m) - x;
                 let settled = if error.abs() < s.hold_tolerance_m {
                     settled + 1
                 } else {
@@ -304,6 +305,10 @@ impl Session {
                     });
                 }
                 self.phase = if settled >= s.hold_settled_cycles {
+                    if next.is_none() {
+                        self.phase = Phase::Done;
+                        return Ok(None);
+                    }
                     Phase::Quiet { cycles: 0 }
                 } else {
                     Phase::Hold {
@@ -355,10 +360,110 @@ impl Session {
                 cycles: 0,
                 settled: 0,
             };
-            if self.test >= self.plan.tests.len() {
-                self.phase = Phase::Done;
-            }
             0.0
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use crate::identify::plan::Settings;
+
+    fn session() -> Session {
+        let settings = Settings {
+            m_omegas: vec![1.0],
+            step_openings: vec![],
+            ..Settings::default()
+        };
+        let plan = Plan::new(&RigFile::FIG11, &settings).unwrap();
+        Session::new(plan, &RigFile::FIG11)
+    }
+
+    fn active(x: f64) -> Feedback {
+        Feedback {
+            position_m: Some(x),
+            valve: Some(ValveState::Active),
+        }
+    }
+
+    #[test]
+    fn a_valve_that_never_becomes_active_is_reported() {
+        let mut s = session();
+        let off = Feedback {
+            position_m: Some(0.0),
+            valve: Some(ValveState::Hold),
+        };
+        let mut result = Ok(None);
+        for _ in 0..=ENABLE_CYCLES {
+            result = s.on_cycle(&off);
+            if result.is_err() {
+                break;
+            }
+            assert_eq!(
+                result.as_ref().unwrap().unwrap().control_word,
+                ControlWord::ACTIVE
+            );
+        }
+        let err = result.unwrap_err();
+        assert_eq!(
+            err,
+            SessionError::NotActive {
+                cycles: ENABLE_CYCLES,
+                state: Some(ValveState::Hold)
+            }
+        );
+    }
+
+    #[test]
+    fn a_valve_fault_during_the_hold_names_the_test() {
+        let mut s = session();
+        s.on_cycle(&active(0.0)).unwrap();
+        let fault = Feedback {
+            position_m: Some(0.0),
+            valve: Some(ValveState::Fault),
+        };
+        let err = s.on_cycle(&fault).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "the hold before test `frequency response at m_omega = 1 (Fig. 12)`: the valve \
+             reports FAULT"
+        );
+    }
+
+    #[test]
+    fn a_hold_that_cannot_settle_times_out() {
+        let mut s = session();
+        let target = s.plan().tests[0].start_m;
+        let mut last = Ok(None);
+        // The piston never moves (e.g. a seized actuator).
+        for _ in 0..3000 {
+            last = s.on_cycle(&active(target + 1e-3));
+            if last.is_err() {
+                break;
+            }
+        }
+        assert!(
+            matches!(last, Err(SessionError::HoldTimeout { timeout_s, .. }) if timeout_s == 2.0),
+            "{last:?}"
+        );
+    }
+
+    #[test]
+    fn commands_are_whole_microamperes_within_the_limits() {
+        let mut s = session();
+        let limit = s.plan().settings.max_current_a;
+        let target = s.plan().tests[0].start_m;
+        for k in 0..500 {
+            let x = target + 1e-6 * f64::from(k % 7) / 3.0;
+            match s.on_cycle(&active(x)).unwrap() {
+                Some(c) => {
+                    assert!(c.current_a.abs() <= limit);
+                    assert_eq!((c.current_a * 1e6).round() / 1e6, c.current_a);
+                }
+                None => break,
+            }
         }
     }
 }
