@@ -419,3 +419,52 @@ fn dropped_feedback_frames_are_skipped_not_fatal() {
     let total: usize = records.iter().map(|r| r.positions_m.len()).sum();
     assert_eq!(id.fit.samples, total - missing);
 }
+
+#[test]
+fn wall_clock_nodes_on_a_timed_bus_with_the_command_delay_modelled() {
+    // As on a rig: the command acts when it arrives, about 0.6 ms after the
+    // SYNC (the receive window, then its wire time).
+    let truth = scaled(|f| f.hydraulics.load_mass_kg *= 2.0);
+    let s = settings();
+    let plan = Plan::new(&RigFile::FIG11, &s).unwrap();
+    let mut bus = PairBus::wall_clock(&truth, FaultConfig::NONE, s.period_s, 0.6).unwrap();
+    let records = run(&mut bus, Session::new(plan, &RigFile::FIG11), |_| {}).unwrap();
+    let delays: Vec<f64> = records
+        .iter()
+        .flat_map(|r| r.command_delays_s.clone())
+        .collect();
+    let mean = delays.iter().sum::<f64>() / delays.len() as f64;
+    eprintln!("command delay {:.1} us on average", mean * 1e6);
+    assert!((5e-4..7e-4).contains(&mean), "{mean}");
+    let id = analyse(
+        &RigFile::FIG11,
+        &records,
+        s.period_s,
+        &FitSettings::default(),
+        |_, _| {},
+    )
+    .unwrap();
+    check("wall clock", &truth, &id, 0.05);
+    // Ignoring the delay fits worse.
+    let blind: Vec<_> = records
+        .iter()
+        .cloned()
+        .map(|mut r| {
+            r.command_delays_s.clear();
+            r
+        })
+        .collect();
+    let worse = analyse(
+        &RigFile::FIG11,
+        &blind,
+        s.period_s,
+        &FitSettings::default(),
+        |_, _| {},
+    )
+    .unwrap();
+    eprintln!(
+        "rms {:.2e} m with the delay, {:.2e} m without",
+        id.fit.residual_rms_m, worse.fit.residual_rms_m
+    );
+    assert!(worse.fit.residual_rms_m > 3.0 * id.fit.residual_rms_m);
+}

@@ -48,6 +48,12 @@ pub struct Args {
     /// the config's loop rate, node ids and `can.fd`. Untested on vcan.
     #[arg(long, value_name = "IFACE")]
     iface: Option<String>,
+    /// With --iface: when the nodes apply a command. `arrival` (a rig, or
+    /// hil-sim on wall-clock time): from when it arrives, the delay after
+    /// the SYNC measured by servod and modelled; `sync` (hil-sim --clock
+    /// sync): for the whole cycle of its SYNC.
+    #[arg(long, value_enum, default_value_t = ActsFrom::Arrival, requires = "iface")]
+    commands_act_from: ActsFrom,
     /// servod.toml: the loop rate, the current limit (the tests' amplitude
     /// limit) and the position limit (default: the built-in configuration).
     #[arg(long, value_name = "FILE")]
@@ -93,6 +99,15 @@ pub struct Args {
     /// Most iterations of the Levenberg-Marquardt fit.
     #[arg(long, value_name = "N", default_value_t = 40, value_parser = clap::value_parser!(u32).range(1..=10000))]
     max_iterations: u32,
+}
+
+/// When the nodes apply a command (`--commands-act-from`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ActsFrom {
+    /// From its arrival.
+    Arrival,
+    /// For the whole cycle of its SYNC.
+    Sync,
 }
 
 /// A clap value parser for a step opening in (0, 1].
@@ -235,6 +250,10 @@ pub fn run(args: Args) -> Result<()> {
                 c.can.fd,
                 settings.period_s,
                 c.realtime.receive_deadline_fraction,
+                match args.commands_act_from {
+                    ActsFrom::Arrival => Some(c.can.bitrate_bps),
+                    ActsFrom::Sync => None,
+                },
             );
             bus::run(&mut bus, session, &mut show).map_err(anyhow::Error::from)
         }

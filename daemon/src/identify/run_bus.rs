@@ -9,6 +9,8 @@ use firmware_model::protocol::{
 };
 use hil_sim::identify::session::Feedback;
 
+use firmware_model::protocol::bus_load::frame_bits;
+
 use crate::run::bus::{Bus, RxKind, SendOutcome};
 use crate::run::rt_sys::{self, Nanos};
 
@@ -56,13 +58,27 @@ pub struct RunBus<B: Bus> {
     window_ns: Nanos,
     next_sync_ns: Nanos,
     counter: SyncCounter,
+    /// When this cycle's SYNC was handed to the bus.
+    sync_sent_ns: Nanos,
+    /// `None`: the nodes apply a command to the whole cycle of its SYNC
+    /// (hil-sim `--clock sync`): no delay. `Some(bit/s)`: from its arrival.
+    bitrate_bps: Option<f64>,
 }
 
 impl<B: Bus> RunBus<B> {
     /// `bus` with the node ids `nodes` (FD frames with `fd`), SYNCs every
     /// `period_s` from one period after now, the answers awaited for
-    /// `window_fraction` of a period.
-    pub fn new(bus: B, nodes: NodeIds, fd: bool, period_s: f64, window_fraction: f64) -> Self {
+    /// `window_fraction` of a period; with `bitrate_bps` (`can.bitrate_bps`)
+    /// the nodes apply a command from its arrival (a wall-clock rig) and
+    /// the frames are timed for its delay, without it from its SYNC on.
+    pub fn new(
+        bus: B,
+        nodes: NodeIds,
+        fd: bool,
+        period_s: f64,
+        window_fraction: f64,
+        bitrate_bps: Option<f64>,
+    ) -> Self {
         let period_ns = (period_s * 1e9).round() as Nanos;
         RunBus {
             bus,
@@ -72,6 +88,8 @@ impl<B: Bus> RunBus<B> {
             window_ns: (period_ns as f64 * window_fraction) as Nanos,
             next_sync_ns: rt_sys::now_ns() + period_ns,
             counter: SyncCounter::FIRST,
+            sync_sent_ns: 0,
+            bitrate_bps,
         }
     }
 
@@ -96,6 +114,7 @@ impl<B: Bus> hil_sim::identify::bus::CycleBus for RunBus<B> {
     fn sync(&mut self) -> Result<Feedback, RunBusError> {
         rt_sys::sleep_until(self.next_sync_ns);
         let counter = self.counter;
+        self.sync_sent_ns = rt_sys::now_ns();
         self.send(&Message::Sync(SyncObject { counter }), "SYNC")?;
         // A SYNC sent late (this thread is not real-time) still gets its
         // whole window.
@@ -126,7 +145,11 @@ impl<B: Bus> hil_sim::identify::bus::CycleBus for RunBus<B> {
         Ok(feedback)
     }
 
-    fn command(&mut self, control_word: ControlWord, current_a: f64) -> Result<(), RunBusError> {
+    /// The delay is the time between handing the SYNC and the command to
+    /// the bus, plus the difference of their (classic, worst-case stuffed)
+    /// wire times at `can.bitrate_bps`: each acts when it has arrived. The
+    /// nodes' own processing time is not known here.
+    fn command(&mut self, control_word: ControlWord, current_a: f64) -> Result<f64, RunBusError> {
         let command = ValveCommand {
             control_word,
             current_setpoint_a: current_a,
@@ -141,10 +164,15 @@ impl<B: Bus> hil_sim::identify::bus::CycleBus for RunBus<B> {
         } else {
             Message::ValveCommand(command)
         };
+        let sent_ns = rt_sys::now_ns();
         self.send(&message, "valve_command")?;
         self.counter = self.counter.next();
         self.next_sync_ns += self.period_ns;
-        Ok(())
+        let Some(bitrate_bps) = self.bitrate_bps else {
+            return Ok(0.0);
+        };
+        let wire_bits = f64::from(frame_bits(message.layout().len)) - f64::from(frame_bits(0));
+        Ok(sent_ns.saturating_sub(self.sync_sent_ns) as f64 * 1e-9 + wire_bits / bitrate_bps)
     }
 }
 
@@ -180,7 +208,7 @@ mod tests {
             ..Settings::default()
         };
         let plan = Plan::new(&prior, &settings).unwrap();
-        let mut cycle_bus = RunBus::new(link, nodes, false, period_s, 0.9);
+        let mut cycle_bus = RunBus::new(link, nodes, false, period_s, 0.9, None);
         let records = bus::run(&mut cycle_bus, Session::new(plan, &prior), |_| {}).unwrap();
         drop(rig);
         let id = analyse(

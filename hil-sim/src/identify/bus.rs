@@ -12,8 +12,9 @@ use thiserror::Error;
 
 use super::session::{Feedback, Progress, Session, SessionError, TestRecord, SAFE_COMMAND};
 use crate::fault_config::FaultConfig;
-use crate::node::{Clock, NodeConfig, NodeError};
-use crate::pair::{Pair, Sender};
+use crate::faults::FaultLayer;
+use crate::node::{Clock, Node, NodeConfig, NodeError};
+use crate::pair::{BusTiming, Event, Pair, PairConfig, Sender};
 
 /// One SYNC cycle's worth of bus, as the identification's master sees it.
 pub trait CycleBus {
@@ -23,8 +24,10 @@ pub trait CycleBus {
     /// cycle's receive window.
     fn sync(&mut self) -> Result<Feedback, Self::Error>;
     /// Sends this cycle's `valve_command` and waits until the next SYNC is
-    /// due.
-    fn command(&mut self, control_word: ControlWord, current_a: f64) -> Result<(), Self::Error>;
+    /// due. Returns the time from the cycle's sample (the SYNC at the
+    /// nodes) to the command taking effect, s, as far as the bus knows it
+    /// (0 for nodes that apply a command to the whole cycle of its SYNC).
+    fn command(&mut self, control_word: ControlWord, current_a: f64) -> Result<f64, Self::Error>;
 }
 
 /// Why a run stopped.
@@ -56,11 +59,10 @@ pub fn run<B: CycleBus>(
             Err(e) => break Err(RunError::Bus(e)),
         };
         match session.on_cycle(&feedback) {
-            Ok(Some(c)) => {
-                if let Err(e) = bus.command(c.control_word, c.current_a) {
-                    break Err(RunError::Bus(e));
-                }
-            }
+            Ok(Some(c)) => match bus.command(c.control_word, c.current_a) {
+                Ok(delay_s) => session.command_applied(delay_s),
+                Err(e) => break Err(RunError::Bus(e)),
+            },
             Ok(None) => break Ok(()),
             Err(e) => break Err(RunError::Session(e)),
         }
@@ -81,13 +83,26 @@ pub fn run<B: CycleBus>(
 }
 
 /// The in-process bus: the nodes of the true rig behind the fault layer in
-/// an open-loop [`Pair`] on simulated time (the nodes' clock advancing one
-/// SYNC period per SYNC), the frames through the codec as on a real bus.
+/// an open-loop [`Pair`], the frames through the codec as on a real bus.
+///
+/// * [`PairBus::new`]: the nodes' clock advances one SYNC period per SYNC
+///   (`--clock sync`), a command acts on the whole cycle of its SYNC, the
+///   bus is instant: deterministic and fastest.
+/// * [`PairBus::wall_clock`]: the nodes on wall-clock time (the plant
+///   stepped to every frame's arrival), classic CAN at 1 Mbit/s: the SYNC
+///   reaches the nodes after its wire time, the master waits the receive
+///   window for the answers, and the command acts from its arrival on, as
+///   on a rig. The delay from the SYNC's to the command's arrival is
+///   measured from the deliveries and returned.
 #[derive(Debug)]
 pub struct PairBus {
     pair: Pair,
     period: Duration,
+    /// `Some(window)`: wall-clock nodes on a timed bus.
+    window: Option<Duration>,
     counter: Option<SyncCounter>,
+    cycle_start: Duration,
+    sync_arrival: Duration,
 }
 
 /// The in-process bus never fails.
@@ -96,18 +111,49 @@ pub struct PairBus {
 pub enum Never {}
 
 impl PairBus {
-    /// The true rig `file` with `faults`, at the SYNC period `period_s`.
+    /// The true rig `file` with `faults`, at the SYNC period `period_s`,
+    /// nodes on `--clock sync`, instant bus.
     pub fn new(file: &RigFile, faults: FaultConfig, period_s: f64) -> Result<PairBus, NodeError> {
         let config = NodeConfig {
             clock: Clock::Sync { period_s },
             ..NodeConfig::default()
         };
         let pair = Pair::open_loop_rig(config, file, faults)?;
-        Ok(PairBus {
+        Ok(PairBus::around(pair, period_s, None))
+    }
+
+    /// The true rig on wall-clock nodes and a 1 Mbit/s bus, the answers
+    /// awaited for `window_fraction` of a period.
+    pub fn wall_clock(
+        file: &RigFile,
+        faults: FaultConfig,
+        period_s: f64,
+        window_fraction: f64,
+    ) -> Result<PairBus, NodeError> {
+        let config = NodeConfig {
+            clock: Clock::Wall,
+            ..NodeConfig::default()
+        };
+        let nodes = Node::new(config, file, Duration::ZERO)?;
+        let faults = FaultLayer::new(faults, config.nodes);
+        let bus = PairConfig {
+            bus: BusTiming::DEFAULT,
+            ..PairConfig::default()
+        };
+        let pair = Pair::open_loop(nodes, faults, bus);
+        let window = Duration::from_secs_f64(period_s * window_fraction);
+        Ok(PairBus::around(pair, period_s, Some(window)))
+    }
+
+    fn around(pair: Pair, period_s: f64, window: Option<Duration>) -> PairBus {
+        PairBus {
             pair,
             period: Duration::from_secs_f64(period_s),
+            window,
             counter: None,
-        })
+            cycle_start: Duration::ZERO,
+            sync_arrival: Duration::ZERO,
+        }
     }
 
     /// The pair (what went on the bus in the last cycle is in its log).
@@ -119,6 +165,20 @@ impl PairBus {
     pub fn sim_time_s(&self) -> f64 {
         self.pair.nodes.sim_time_s()
     }
+
+    /// Steps the pair until a frame of the test tool's that decodes as
+    /// `what` says has been delivered (it was queued last); returns when.
+    /// The frame cannot be lost: the tool's frames pass no fault layer.
+    fn delivered(&mut self, what: fn(&Message) -> bool) -> Duration {
+        loop {
+            if let Event::Delivered(t) = self.pair.step() {
+                let decoded = t.decode(&self.pair.codec);
+                if t.from == Sender::Tool && matches!(decoded, Some(Ok(m)) if what(&m)) {
+                    return self.pair.now;
+                }
+            }
+        }
+    }
 }
 
 impl CycleBus for PairBus {
@@ -127,8 +187,13 @@ impl CycleBus for PairBus {
     fn sync(&mut self) -> Result<Feedback, Never> {
         self.pair.log.clear();
         self.pair.samples.clear();
+        self.cycle_start = self.pair.now;
         let counter = self.pair.inject_sync();
         self.counter = Some(counter);
+        if let Some(window) = self.window {
+            self.sync_arrival = self.delivered(|m| matches!(m, Message::Sync(_)));
+            self.pair.drive_until(self.cycle_start + window);
+        }
         let mut feedback = Feedback::default();
         for (_, message) in self.pair.messages_from(Sender::Nodes) {
             match message {
@@ -147,11 +212,18 @@ impl CycleBus for PairBus {
         Ok(feedback)
     }
 
-    fn command(&mut self, control_word: ControlWord, current_a: f64) -> Result<(), Never> {
+    fn command(&mut self, control_word: ControlWord, current_a: f64) -> Result<f64, Never> {
+        let mut delay_s = 0.0;
         if let Some(counter) = self.counter {
             self.pair.inject_command(counter, control_word, current_a);
+            if self.window.is_some() {
+                let arrival = self.delivered(|m| {
+                    matches!(m, Message::ValveCommand(_) | Message::ValveCommandFd(_))
+                });
+                delay_s = (arrival - self.sync_arrival).as_secs_f64();
+            }
         }
-        self.pair.drive_for(self.period);
-        Ok(())
+        self.pair.drive_until(self.cycle_start + self.period);
+        Ok(delay_s)
     }
 }

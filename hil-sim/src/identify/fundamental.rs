@@ -122,8 +122,15 @@ pub fn measured_point(
     let y_m = prior.hydraulics.spool_stroke_m;
     let slew = slew_m_s(prior);
     let (ramp, y0) = pulse_trapezoid(omega, y_m, slew);
-    // y₀ sin(ω(t − t_z)) = Re(−i y₀ e^{−iω t_z} e^{iωt}): phase −π/2 − ω t_z.
-    let spool_phase = -PI / 2.0 - omega * y_m / slew;
+    // y₀ sin(ω(t − t_z)) = Re(−i y₀ e^{−iω t_z} e^{iωt}): phase −π/2 − ω t_z,
+    // t_z the command's mean delay after the sample plus y_m/v_max.
+    let delays = &record.command_delays_s;
+    let delay = if delays.is_empty() {
+        0.0
+    } else {
+        delays.iter().sum::<f64>() / delays.len() as f64
+    };
+    let spool_phase = -PI / 2.0 - omega * (delay + y_m / slew);
     let mut phase = v_im.atan2(v_re) - spool_phase;
     while phase > PI {
         phase -= 2.0 * PI;

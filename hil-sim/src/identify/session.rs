@@ -124,6 +124,11 @@ pub struct TestRecord {
     pub positions_m: Vec<f64>,
     /// Currents commanded, one per cycle, A.
     pub currents_a: Vec<f64>,
+    /// For each command, the time from its cycle's sample (the SYNC at the
+    /// nodes) to the command taking effect, s: 0 where the nodes apply a
+    /// command to the whole cycle of its SYNC (hil-sim's `--clock sync`),
+    /// the bus latency on a wall-clock rig.
+    pub command_delays_s: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -159,6 +164,8 @@ pub struct Session {
     hold_current_a: f64,
     records: Vec<TestRecord>,
     done_cycles: u64,
+    /// The last command returned was a test's: its delay goes in its record.
+    awaiting_delay: bool,
 }
 
 /// `current_a` rounded to whole µA, as `valve_command` carries it, so
@@ -183,6 +190,7 @@ impl Session {
             hold_gain_a_per_m,
             records: Vec::new(),
             done_cycles: 0,
+            awaiting_delay: false,
         }
     }
 
@@ -221,6 +229,17 @@ impl Session {
             (Phase::Run { .. }, Some(t)) => format!("test `{}`", t.name()),
             (_, Some(t)) => format!("the hold before test `{}`", t.name()),
             (_, None) => "the hold after the last test".into(),
+        }
+    }
+
+    /// What the bus reported of the command just sent: the time from the
+    /// cycle's sample to its taking effect, s (see
+    /// [`TestRecord::command_delays_s`]).
+    pub fn command_applied(&mut self, delay_s: f64) {
+        if std::mem::take(&mut self.awaiting_delay) {
+            if let Some(r) = self.records.last_mut() {
+                r.command_delays_s.push(delay_s);
+            }
         }
     }
 
@@ -326,6 +345,7 @@ impl Session {
                         test,
                         positions_m: Vec::with_capacity(test.cycles as usize + 1),
                         currents_a: Vec::with_capacity(test.cycles as usize),
+                        command_delays_s: Vec::with_capacity(test.cycles as usize),
                     });
                 } else {
                     self.phase = Phase::Quiet { cycles: cycles + 1 };
@@ -351,6 +371,7 @@ impl Session {
         if cycle < test.cycles {
             let current = quantized(test.current_at(cycle));
             record.currents_a.push(current);
+            self.awaiting_delay = true;
             self.phase = Phase::Run { cycle: cycle + 1 };
             self.done_cycles += 1;
             current
