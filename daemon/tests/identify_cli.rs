@@ -118,6 +118,30 @@ fn json_reports_the_fit_the_points_and_the_steps() {
     assert_eq!(r["written_keys"][1][0], "hydraulics.load_mass_kg");
     assert!(r["residuals"]["rms_m"].as_f64().unwrap() < 2e-6);
     assert!(out.exists());
+    // On wall-clock nodes behind a timed bus the command's delay is
+    // modelled: the same rig, as closely.
+    let wall = json(&[
+        "identify",
+        "--simulate",
+        t,
+        "--out",
+        o,
+        "--json",
+        "--m-omega",
+        "1,3",
+        "--step-openings",
+        "0.5",
+        "--simulated-clock",
+        "wall",
+    ]);
+    let (a, b) = (
+        wall["equivalent_eq33"]["kv_per_s"]["value"]
+            .as_f64()
+            .unwrap(),
+        kv["value"].as_f64().unwrap(),
+    );
+    assert!((a / b - 1.0).abs() < 1e-3, "{a} vs {b}");
+    assert!(wall["residuals"]["rms_m"].as_f64().unwrap() < 3e-6);
 }
 
 #[test]

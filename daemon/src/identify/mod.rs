@@ -48,6 +48,13 @@ pub struct Args {
     /// the config's loop rate, node ids and `can.fd`. Untested on vcan.
     #[arg(long, value_name = "IFACE")]
     iface: Option<String>,
+    /// With --simulate: `sync` (default), the nodes' clock advancing one
+    /// period per SYNC on an instant bus (deterministic, fastest); `wall`,
+    /// the nodes on wall-clock time behind a 1 Mbit/s bus, each command
+    /// acting when it arrives (its delay measured and modelled), as on a
+    /// rig.
+    #[arg(long, value_enum, default_value_t = SimulatedClock::Sync, requires = "simulate")]
+    simulated_clock: SimulatedClock,
     /// With --iface: when the nodes apply a command. `arrival` (a rig, or
     /// hil-sim on wall-clock time): from when it arrives, the delay after
     /// the SYNC measured by servod and modelled; `sync` (hil-sim --clock
@@ -99,6 +106,15 @@ pub struct Args {
     /// Most iterations of the Levenberg-Marquardt fit.
     #[arg(long, value_name = "N", default_value_t = 40, value_parser = clap::value_parser!(u32).range(1..=10000))]
     max_iterations: u32,
+}
+
+/// The simulated nodes' clock (`--simulated-clock`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum SimulatedClock {
+    /// One period per SYNC, instant bus.
+    Sync,
+    /// Wall-clock nodes, 1 Mbit/s bus.
+    Wall,
 }
 
 /// When the nodes apply a command (`--commands-act-from`).
@@ -237,8 +253,14 @@ pub fn run(args: Args) -> Result<()> {
     let records = match (&args.simulate, &args.iface) {
         (Some(path), _) => {
             let (truth, faults) = load_truth(path)?;
-            let mut bus = PairBus::new(&truth, faults, settings.period_s)
-                .context("building the simulated nodes of the --simulate rig")?;
+            let window = loaded.config.realtime.receive_deadline_fraction;
+            let mut bus = match args.simulated_clock {
+                SimulatedClock::Sync => PairBus::new(&truth, faults, settings.period_s),
+                SimulatedClock::Wall => {
+                    PairBus::wall_clock(&truth, faults, settings.period_s, window)
+                }
+            }
+            .context("building the simulated nodes of the --simulate rig")?;
             bus::run(&mut bus, session, &mut show).map_err(anyhow::Error::from)
         }
         (None, Some(iface)) => {
