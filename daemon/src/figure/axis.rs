@@ -138,6 +138,15 @@ pub fn decades(lo: f64, hi: f64) -> Vec<f64> {
     (first..=last).map(|k| 10f64.powi(k)).collect()
 }
 
+/// The decades around [`lo`, `hi`] (both > 0): the largest 10ᵏ ≤ lo and
+/// the smallest 10ᵏ ≥ hi, so that a log axis over them has labelled ends.
+pub fn decade_bounds(lo: f64, hi: f64) -> (f64, f64) {
+    (
+        10f64.powi((lo.log10() + 1e-9).floor() as i32),
+        10f64.powi((hi.log10() - 1e-9).ceil() as i32),
+    )
+}
+
 /// The minor ticks of a log axis: 2…9 × 10ᵏ within [`lo`, `hi`].
 pub fn log_minor_ticks(lo: f64, hi: f64) -> Vec<f64> {
     let first = lo.log10().floor() as i32;

@@ -353,6 +353,13 @@ mod tests {
     }
 
     #[test]
+    fn decade_bounds_round_out_to_decades() {
+        assert_eq!(decade_bounds(2.08, 66.7), (1.0, 100.0));
+        assert_eq!(decade_bounds(1.0, 10.0), (1.0, 10.0));
+        assert_eq!(decade_bounds(0.03, 0.5), (0.01, 1.0));
+    }
+
+    #[test]
     fn decades_include_both_ends() {
         let d = decades(0.01, 100.0);
         let labels: Vec<String> = d.iter().map(|v| decade_label(*v)).collect();

@@ -32,8 +32,10 @@ pub fn render(id: &Identification, prior: &RigFile) -> Result<String> {
         "--plot: no frequency-response point was measured (give --m-omega)"
     );
     let f: Vec<f64> = id.points.iter().map(|p| p.measured.frequency_hz).collect();
-    let lo = f.iter().copied().fold(f64::INFINITY, f64::min) / 2.0;
-    let hi = f.iter().copied().fold(0.0, f64::max) * 2.0;
+    let (lo, hi) = figure::decade_bounds(
+        f.iter().copied().fold(f64::INFINITY, f64::min),
+        f.iter().copied().fold(0.0, f64::max),
+    );
     let fitted = predicted_curve(&id.fit.rig, prior, lo, hi, CURVE_POINTS)
         .context("the fitted rig's curve")?;
     let before =

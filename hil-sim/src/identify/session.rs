@@ -340,6 +340,7 @@ impl Session {
             Phase::Quiet { cycles } => {
                 if cycles + 1 >= QUIET_CYCLES {
                     self.phase = Phase::Run { cycle: 0 };
+                    // Invariant: quiet is entered only with a next test.
                     let test = self.plan.tests[self.test];
                     self.records.push(TestRecord {
                         test,
@@ -363,6 +364,7 @@ impl Session {
 
     /// A test's cycle: record, then its current (or the next hold's).
     fn run_cycle(&mut self, cycle: u32, x: f64) -> f64 {
+        // Invariant: a test runs only after quiet found it.
         let test = self.plan.tests[self.test];
         let Some(record) = self.records.last_mut() else {
             return 0.0;
