@@ -8,6 +8,8 @@ use std::time::Instant;
 
 use firmware_model::analysis::transfer_function;
 use firmware_model::analysis::trapezoid::Trapezoid;
+use firmware_model::control::config::ControlConfig;
+use firmware_model::control::schedule;
 use firmware_model::protocol::{ControlWord, Message, ValveCommand};
 use firmware_model::rig_file::RigFile;
 use hil_sim::fault_config::{FaultConfig, SilentNodes};
@@ -81,6 +83,26 @@ fn check(name: &str, truth: &RigFile, id: &Identification, tolerance: f64) -> (f
     assert!(
         ek.abs() < tolerance && et.abs() < tolerance,
         "{name}: {ek} {et}"
+    );
+    let e = id.equivalent;
+    assert!((e.kv_per_s.value / f.gain_per_s - 1.0).abs() < 1e-12);
+    assert!((e.tv_s.value / f.time_constant_s - 1.0).abs() < 1e-12);
+    // Eq. 49 at servod's default dither: the schedule's model.
+    let schedule = |file: &RigFile| {
+        schedule::compute(
+            &file.hydraulics,
+            &file.pilot,
+            &ControlConfig::DEFAULT,
+            None,
+            &transfer_function::alpha_beta,
+        )
+    };
+    let (ts, fs) = (schedule(truth), schedule(&id.fit.rig));
+    let (eka, etb) = (fs.kv_per_s / ts.kv_per_s - 1.0, fs.tv_s / ts.tv_s - 1.0);
+    eprintln!("  Eq. 49: K_v alpha {eka:+.2e}, T_v beta {etb:+.2e}");
+    assert!(
+        eka.abs() < tolerance && etb.abs() < tolerance,
+        "{name}: Eq. 49 {eka} {etb}"
     );
     for p in &id.points {
         let omega = 2.0 * std::f64::consts::PI * p.measured.frequency_hz;
