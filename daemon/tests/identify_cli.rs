@@ -173,6 +173,8 @@ fn bad_numbers_are_named_and_nothing_is_written() {
         &with(&["--m-omega", "0.05"]),
         "test `frequency response at m_omega = 0.05 (Fig. 12)` would move the piston",
     );
+    fails_with(&with(&["--plot", "fig.png"]), "servod writes SVG");
+    fails_with(&with(&["--plot", "-"]), "the report goes to stdout");
     // --out over an input.
     fails_with(
         &["identify", "--simulate", t, "--out", t],

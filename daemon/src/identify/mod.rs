@@ -197,6 +197,9 @@ impl ProgressLine {
 pub fn run(args: Args) -> Result<()> {
     if let Some(plot) = &args.plot {
         figure::check_svg_name("--plot", plot)?;
+        if plot == Path::new("-") {
+            bail!("--plot -: the report goes to stdout; give the figure a file name");
+        }
     }
     let mut inputs: Vec<(&str, &Path)> = Vec::new();
     if let Some(t) = &args.simulate {
@@ -209,7 +212,7 @@ pub fn run(args: Args) -> Result<()> {
         inputs.push(("--rig", r));
     }
     let mut outputs: Vec<(&str, &Path)> = vec![("--out", &args.out)];
-    if let Some(p) = args.plot.as_deref().filter(|p| *p != Path::new("-")) {
+    if let Some(p) = &args.plot {
         outputs.push(("--plot", p));
     }
     run::outputs::check(&outputs, &inputs)?;
@@ -305,11 +308,15 @@ pub fn run(args: Args) -> Result<()> {
         &loaded.config.control,
         &args,
     )?;
+    // Everything is made before anything is written.
     let text = report::rig_file_text(&identification, &args)?;
+    let svg = match &args.plot {
+        Some(_) => Some(plot::render(&identification, &prior)?),
+        None => None,
+    };
     std::fs::write(&args.out, text).with_context(|| format!("writing {}", args.out.display()))?;
-    if let Some(path) = &args.plot {
-        let svg = plot::render(&identification, &prior)?;
-        figure::write(path, &svg)?;
+    if let (Some(path), Some(svg)) = (&args.plot, &svg) {
+        figure::write(path, svg)?;
     }
     if args.json {
         print_json(&report)?;
