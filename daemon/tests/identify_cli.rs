@@ -113,6 +113,10 @@ fn json_reports_the_fit_the_points_and_the_steps() {
         let sigma = p["measured_gain_sigma_per_s"].as_f64().unwrap();
         assert!(sigma > 0.0 && (m - f).abs() < 3.0 * sigma, "{p}");
         assert!(p["test"].as_str().unwrap().contains("(Fig. 12)"));
+        // Fig. 12's normalized gain: below the massless 1/sqrt(2).
+        let q1 = p["measured_q1"].as_f64().unwrap();
+        assert!(q1 > 0.2 && q1 < std::f64::consts::FRAC_1_SQRT_2, "{p}");
+        assert!((q1 / p["fitted_q1"].as_f64().unwrap() - 1.0).abs() < 0.02);
     }
     assert_eq!(r["steps"].as_array().unwrap().len(), 1);
     assert_eq!(r["written_keys"][1][0], "hydraulics.load_mass_kg");

@@ -120,6 +120,11 @@ struct Point {
     measured_gain_sigma_per_s: f64,
     fitted_gain_per_s: f64,
     prior_gain_per_s: f64,
+    /// Fig. 12's ordinate: the measured gain in units of the fitted
+    /// velocity scale, q₁ = |V₁| / (V y₀), beside the analysis's at
+    /// `m_omega_fitted`.
+    measured_q1: f64,
+    fitted_q1: f64,
     measured_phase_deg: f64,
     measured_phase_sigma_deg: f64,
     fitted_phase_deg: f64,
@@ -186,6 +191,8 @@ impl Report {
                 measured_gain_sigma_per_s: p.gain_sigma_per_s,
                 fitted_gain_per_s: p.fitted.gain_per_s,
                 prior_gain_per_s: p.prior.gain_per_s,
+                measured_q1: p.measured.gain_per_s / f.velocity_scale_per_s.value,
+                fitted_q1: p.fitted.gain_per_s / f.velocity_scale_per_s.value,
                 measured_phase_deg: p.measured.phase_rad.to_degrees(),
                 measured_phase_sigma_deg: p.phase_sigma_rad.to_degrees(),
                 fitted_phase_deg: p.fitted.phase_rad.to_degrees(),
