@@ -27,6 +27,12 @@ pub enum FrequencyResponseError {
         /// The rejected mΩ.
         m_omega: f64,
     },
+    /// A trapezoid's side θ_s must lie in (0, π/2].
+    #[error("ramp angle theta_s = {ramp_angle_rad} rad must be a finite number in (0, pi/2]")]
+    InvalidRampAngle {
+        /// The rejected θ_s, rad.
+        ramp_angle_rad: f64,
+    },
     /// A segment could not be solved (cannot happen for valid mΩ).
     #[error(transparent)]
     Segment(#[from] SegmentError),
@@ -70,6 +76,26 @@ impl FrequencyResponse {
         }
     }
 
+    /// For the trapezoid with sides of θ_s = `ramp_angle_rad` whose
+    /// fundamental is y₀ (height y₀ · [`crate::analysis::trapezoid::height_ratio`],
+    /// Eq. 20): the spool motion a rectangular current pulse train gives
+    /// through a pilot that slews at a fixed rate (θ_s = ω y_m / slew), as on
+    /// a rig whose pilot pressure cannot be set for the optimal θ_s of
+    /// Eq. 23. q₁ and φ₁ stay per unit y₀ and depend on mΩ and θ_s.
+    pub fn with_ramp_angle(ramp_angle_rad: f64) -> Result<Self, FrequencyResponseError> {
+        if !(ramp_angle_rad > 0.0 && ramp_angle_rad <= PI / 2.0) {
+            return Err(FrequencyResponseError::InvalidRampAngle { ramp_angle_rad });
+        }
+        let trapezoid = Trapezoid {
+            ramp_angle_rad,
+            height_ratio: crate::analysis::trapezoid::height_ratio(ramp_angle_rad),
+        };
+        Ok(FrequencyResponse {
+            half_wave: sine_half_wave(&trapezoid),
+            rule: GaussLegendre::new(),
+        })
+    }
+
     /// The exact response over one half period at mΩ (Fig. 4).
     pub fn half_period(&self, m_omega: f64) -> Result<HalfWaveResponse, FrequencyResponseError> {
         if !m_omega_in_range(m_omega) {
@@ -88,6 +114,36 @@ impl FrequencyResponse {
             Two(sin, cos)
         });
         let (a1, b1) = (2.0 / PI * sin_part, 2.0 / PI * cos_part);
+        Ok(FrequencyPoint {
+            m_omega,
+            gain: libm::hypot(a1, b1),
+            phase_rad: libm::atan2(b1, a1),
+        })
+    }
+
+    /// q₁ and φ₁ at mΩ with a static load λ (Eqs. 43–45): the half wave
+    /// on η > 0 meets κ = 1 − λ, the one on η < 0 (mirrored) κ = 1 + λ, so
+    /// the response is no longer half-wave antisymmetric and the
+    /// fundamental's coefficients are (1/π) of the sum of both halves'
+    /// ∫₀^π q (sin θ, cos θ) dθ. The mean velocity (the drift against the
+    /// load) is not part of the fundamental. λ = 0 is [`Self::point`].
+    pub fn point_with_load(
+        &self,
+        m_omega: f64,
+        load_ratio: f64,
+    ) -> Result<FrequencyPoint, FrequencyResponseError> {
+        if !m_omega_in_range(m_omega) {
+            return Err(FrequencyResponseError::InvalidMOmega { m_omega });
+        }
+        let weights = |t: f64| {
+            let (sin, cos) = libm::sincos(t);
+            Two(sin, cos)
+        };
+        let plus = self.half_wave.respond(m_omega, load_ratio)?;
+        let minus = self.half_wave.respond(m_omega, -load_ratio)?;
+        let Two(s1, c1) = plus.integrate_weighted(&self.rule, weights);
+        let Two(s2, c2) = minus.integrate_weighted(&self.rule, weights);
+        let (a1, b1) = ((s1 + s2) / PI, (c1 + c2) / PI);
         Ok(FrequencyPoint {
             m_omega,
             gain: libm::hypot(a1, b1),
@@ -167,6 +223,43 @@ pub fn eq33_phase_rad(m_omega: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn with_ramp_angle_is_the_optimal_one_at_eq_23_and_checks_its_angle() {
+        let optimal = Trapezoid::optimal();
+        let a = FrequencyResponse::new().point(2.0).unwrap();
+        let b = FrequencyResponse::with_ramp_angle(optimal.ramp_angle_rad)
+            .unwrap()
+            .point(2.0)
+            .unwrap();
+        assert!((a.gain - b.gain).abs() < 1e-12 && (a.phase_rad - b.phase_rad).abs() < 1e-12);
+        // Massless (low mOmega), q = eta/sqrt(2) whatever the shape, and
+        // eta's fundamental is y0 for every theta_s (Eq. 20): q1 -> 1/sqrt(2).
+        let steep = FrequencyResponse::with_ramp_angle(0.05).unwrap();
+        let p = steep.point(1e-4).unwrap();
+        assert!((p.gain - FRAC_1_SQRT_2).abs() < 1e-3, "{p:?}");
+        for bad in [0.0, -0.1, 1.6, f64::NAN] {
+            assert!(matches!(
+                FrequencyResponse::with_ramp_angle(bad),
+                Err(FrequencyResponseError::InvalidRampAngle { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn a_static_load_averages_the_two_half_waves() {
+        let fr = FrequencyResponse::new();
+        let a = fr.point(1.5).unwrap();
+        let b = fr.point_with_load(1.5, 0.0).unwrap();
+        assert!((a.gain - b.gain).abs() < 1e-14 && (a.phase_rad - b.phase_rad).abs() < 1e-14);
+        // Massless: q = sqrt(kappa) eta/sqrt(2) on each side, so q1 is the
+        // mean of sqrt(1 - lambda) and sqrt(1 + lambda) over sqrt(2).
+        let lambda = 0.4;
+        let p = fr.point_with_load(1e-6, lambda).unwrap();
+        let expected = 0.5 * (libm::sqrt(1.0 - lambda) + libm::sqrt(1.0 + lambda)) * FRAC_1_SQRT_2;
+        assert!((p.gain - expected).abs() < 1e-5, "{p:?} vs {expected}");
+        assert!(fr.point_with_load(1.0, 1.0).is_err());
+    }
 
     #[test]
     fn low_frequency_limit_is_one_over_root_two_in_phase() {
