@@ -328,3 +328,84 @@ fn extreme_slopes_meet_the_limits_of_eq_4() {
         }
     }
 }
+
+/// `Segment::end` (φ's power once, the series where it converges) against
+/// `q_end` and `displacement_end` (`pow`, the incomplete beta function).
+fn check_end(m: f64, load_ratio: f64, line: Line, q0: f64) {
+    let seg = Segment::solve(m, load_ratio, line, q0).unwrap();
+    let (q, xi) = seg.end();
+    let scale = seg.q_end().abs().max(1e-3 * line.eta0.abs());
+    let q_err = (q - seg.q_end()).abs() / scale;
+    let xi_err = xi.map_or(0.0, |xi| {
+        let reference = seg.displacement_end();
+        (xi - reference).abs() / reference.abs().max(scale * line.duration)
+    });
+    // The incomplete beta function's own error reaches 1e-13.
+    assert!(
+        q_err <= 1e-13 && xi_err <= 1e-12,
+        "{line:?} m={m} q0={q0} lambda={load_ratio}: q {q:e} vs {:e} ({q_err:e}), \
+         xi {xi:?} vs {:e} ({xi_err:e})",
+        seg.q_end(),
+        seg.displacement_end()
+    );
+}
+
+/// The plant's pieces near spool null: η ~ 1e-7..1e-3 moving by a chord of
+/// the pilot's exponential, mν ≪ 1 (φ in the thousands), the velocity
+/// close to the quasi-static η/√2.
+fn near_null_case() -> impl Strategy<Value = (f64, f64, Line, f64)> {
+    (
+        1e-7f64..1e-3,  // |η₀|
+        -0.9f64..1.5,   // Δη/η₀ over the piece
+        1e-3f64..2e-2,  // duration
+        -1e-3f64..1e-3, // q0 / (|η₀|/√2) − 1
+        -0.3f64..0.3,   // λ
+        any::<bool>(),  // negative η
+    )
+        .prop_map(|(eta_abs, change, duration, w, lambda, negative)| {
+            let s = if negative { -1.0 } else { 1.0 };
+            let nu = s * change * eta_abs / duration;
+            let q0 = s * (1.0 + w) * eta_abs / std::f64::consts::SQRT_2;
+            (7.9, lambda, line(s * eta_abs, nu, duration), q0)
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+    #[test]
+    fn end_matches_q_end_and_displacement_end((m, lambda, line, q0) in arbitrary_case()) {
+        check_end(m, lambda, line, q0);
+    }
+
+    #[test]
+    fn end_matches_near_spool_null((m, lambda, line, q0) in near_null_case()) {
+        check_end(m, lambda, line, q0);
+    }
+}
+
+#[test]
+fn end_on_pieces_of_the_bench_near_null() {
+    // Two pieces of `plant_cost paper near`, opening and closing (the
+    // series in 1/U and in U), against ξ from the closed form at 50 digits
+    // (mpmath quadrature of Eq. 5 or 11, U from the same w = q0/η0).
+    let m = 7.914463063650574;
+    let d = 5.271237442453841e-3;
+    let opening = line(1.0263612334205556e-6, 1.870750548787213e-4, d);
+    let closing = line(8.329298206801282e-4, -5.718073452104757e-8, d);
+    for (line, q0, xi) in [
+        (opening, 7.253516842519001e-7, 5.66041150588818e-9),
+        (closing, 5.889704230056069e-4, 3.1046023707803394e-6),
+    ] {
+        let seg = Segment::solve(m, 0.0, line, q0).unwrap();
+        let end = seg.end().1.unwrap();
+        assert!(
+            (end / xi - 1.0).abs() < 1e-14,
+            "{line:?}: {end:e} vs {xi:e}"
+        );
+    }
+    // The closing one, τ = 5e-3 on τ₂₀ = 1.5e4: the incomplete beta
+    // function (and `displacement_end`, with τ₂₀ − τ₂ as a difference) lose
+    // 1e-10 of it.
+    let seg = Segment::solve(m, 0.0, closing, 5.889704230056069e-4).unwrap();
+    assert!((seg.displacement_end() / 3.1046023707803394e-6 - 1.0).abs() > 1e-11);
+}

@@ -172,6 +172,84 @@ pub(crate) fn integral_t_over_one_plus_power(
     scale * kernel
 }
 
+/// Largest |u| at both ends (or 1/|u|) for which
+/// [`integral_t_over_one_plus_power_series`] sums its series: each term is
+/// then at most a tenth of the one before, 17 terms for round-off at worst.
+pub(crate) const SERIES_LIMIT: f64 = 0.1;
+
+/// More terms than [`SERIES_LIMIT`] ever needs (0.1⁶⁴ ≪ ε).
+const MAX_SERIES_TERMS: u32 = 64;
+
+/// `∫_{t_ref}^{r·t_ref} t / (1 + u) dt` (negative for r < 1) with
+/// u = `u0` (t/t_ref)^p, p > 1, for r = 1 + `x` ≥ 0, from `ln_r` = ln r and
+/// u at both ends (`u1` = u0 r^p), without the incomplete beta function
+/// where |u| ≤ [`SERIES_LIMIT`] at both ends or |u| ≥ 1/[`SERIES_LIMIT`] at
+/// both (u is monotonic in t, so the ends bound it): the geometric series
+/// of 1/(1 + u) in z = −u, Σ_{k≥0} z^k, or in z = −1/u, −Σ_{k≥1} z^k,
+/// integrated term by term, ∫ t (t/t_ref)^(±kp) dt =
+/// t_ref² (r^(2 ± kp) − 1)/(2 ± kp), where r^(2 ± kp) z₀^k = r² z₁^k: the
+/// powers of z at the ends, no further transcendental function except an
+/// `expm1` where a term would cancel ((2 ± kp) ln r near 0, for p = 2/k).
+/// `None` otherwise ([`integral_t_over_one_plus_power`] then), and also
+/// where p |ln r| < 1, u changing by less than a factor e over the range:
+/// there most terms would need the `expm1`, and the integrand is smooth
+/// enough for a quadrature rule (the caller's choice).
+pub(crate) fn integral_t_over_one_plus_power_series(
+    t_ref: f64,
+    p: f64,
+    x: f64,
+    ln_r: f64,
+    u0: f64,
+    u1: f64,
+) -> Option<f64> {
+    let spread = (p * ln_r).abs();
+    if spread.is_nan() || spread < 1.0 {
+        return None;
+    }
+    let (a0, a1) = (u0.abs(), u1.abs());
+    let (z0, z1, sign, first) = if a0 <= SERIES_LIMIT && a1 <= SERIES_LIMIT {
+        (-u0, -u1, 1.0, 0)
+    } else if a0 * SERIES_LIMIT >= 1.0 && a1 * SERIES_LIMIT >= 1.0 {
+        (-1.0 / u0, -1.0 / u1, -1.0, 1)
+    } else {
+        return None;
+    };
+    // r² − 1 without cancellation for the k = 0 term.
+    let r2_minus_1 = x * (2.0 + x);
+    let r2 = 1.0 + r2_minus_1;
+    let (mut p0, mut p1, mut sum) = if first == 0 {
+        (-u0, -u1, 0.5 * r2_minus_1)
+    } else {
+        (z0, z1, 0.0)
+    };
+    // c = 2 ± kp and (2 ± kp) ln r, from k = 1.
+    let step = sign * p;
+    let mut c = 2.0 + step;
+    // |(2 ± kp) ln r| ≥ ½ for every k ≥ 1 (for 2 + kp as p |ln r| ≥ 1, for
+    // 2 − kp once p ≥ 4, as then |2 − kp| ≥ kp/2): no term cancels by more
+    // than a factor 4, and none needs the expm1.
+    let direct = sign > 0.0 || p >= 4.0;
+    for _ in 1..MAX_SERIES_TERMS {
+        let e = c * ln_r;
+        let term = if direct || e.abs() > 0.5 {
+            (r2 * p1 - p0) / c
+        } else if e == 0.0 {
+            // c = 0 (p = 2/k): the term's limit z₀^k ln r.
+            p0 * ln_r
+        } else {
+            p0 * (libm::expm1(e) / c)
+        };
+        sum += term;
+        if (r2 * p1).abs() + p0.abs() <= 1e-17 * (c * sum).abs() {
+            break;
+        }
+        p0 *= z0;
+        p1 *= z1;
+        c += step;
+    }
+    Some(sign * t_ref * t_ref * sum)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -213,5 +291,43 @@ mod tests {
             check(-1.5, 1.0, p, 1.0, 3.0); // 1 − u, u > 1
             check(-40.0, 1.0, p, 1.0, 1.2); // far past the pole
         }
+    }
+
+    #[test]
+    fn the_series_agrees_with_the_beta_function() {
+        // (u0, p, x): |u| small or large at both ends, growing or
+        // shrinking, with p = 2 (a zero coefficient 2 − kp) and r = 0.
+        let mut summed = 0;
+        for p in [1.5, 2.0, 7.3, 30.0, 2500.0, 6.0e6] {
+            for u0 in [1e-7, -3e-3, 0.05, -0.08, 12.0, -40.0, 3e6, -1e9] {
+                for x in [-1.0, -0.5, -1e-3, 1e-3, 0.4, 2.0] {
+                    let r = 1.0 + x;
+                    let ln_r = libm::log1p(x);
+                    let u1 = u0 * libm::exp(p * ln_r);
+                    let Some(series) =
+                        integral_t_over_one_plus_power_series(0.7, p, x, ln_r, u0, u1)
+                    else {
+                        continue;
+                    };
+                    summed += 1;
+                    let (t0, t1) = if r < 1.0 {
+                        (0.7 * r, 0.7)
+                    } else {
+                        (0.7, 0.7 * r)
+                    };
+                    let sign = if r < 1.0 { -1.0 } else { 1.0 };
+                    let beta = sign * integral_t_over_one_plus_power(u0, 0.7, p, t0, t1);
+                    let err = (series - beta).abs() / beta.abs();
+                    // The beta function's own error reaches 1e-13 here (at
+                    // u0 1e-7, p 2500, x 1e-3 the series is within 2e-16 of
+                    // a 40-digit quadrature, the beta function 1.1e-13).
+                    assert!(
+                        err < 1e-12,
+                        "u0 {u0} p {p} x {x}: {series:e} vs {beta:e} ({err:e})"
+                    );
+                }
+            }
+        }
+        assert!(summed > 60, "{summed}");
     }
 }

@@ -51,7 +51,9 @@ use core::f64::consts::{FRAC_1_SQRT_2, SQRT_2};
 
 use thiserror::Error;
 
-use crate::analysis::beta_integral::integral_t_over_one_plus_power;
+use crate::analysis::beta_integral::{
+    integral_t_over_one_plus_power, integral_t_over_one_plus_power_series,
+};
 
 /// Why a segment cannot be solved.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
@@ -230,6 +232,19 @@ impl Opening {
         let j = integral_t_over_one_plus_power(self.u_start, t0, self.phi, t0, t0 + tau);
         self.nu * (self.w_plus * tau * (t0 + 0.5 * tau) - self.two_a_phi * j)
     }
+
+    /// q at τ and, where the series converges fast, ξ: φ's power once, as
+    /// exp(φ ln(1 + τ/τ₁₀)) (see [`Segment::end`]).
+    fn end(&self, tau: f64) -> (f64, Option<f64>) {
+        let t0 = self.tau1_start;
+        let x = tau / t0;
+        let ln_r = libm::log1p(x);
+        let u = self.u_start * libm::exp(self.phi * ln_r);
+        let q = self.nu * (t0 + tau) * (self.w_plus - self.two_a_phi / (1.0 + u));
+        let xi = integral_t_over_one_plus_power_series(t0, self.phi, x, ln_r, self.u_start, u)
+            .map(|j| self.nu * (self.w_plus * tau * (t0 + 0.5 * tau) - self.two_a_phi * j));
+        (q, xi)
+    }
 }
 
 /// Closing, general solution Eq. 11: q = ν τ₂ (2Aφ / (1 + u) − (Aφ − 1)),
@@ -258,6 +273,24 @@ impl Closing {
         let mean_tau2 = 0.5 * (t0 + tau2);
         self.nu * (self.two_a_phi * j - self.a_phi_minus_one * (t0 - tau2) * mean_tau2)
     }
+
+    /// As [`Opening::end`], with τ₂/τ₂₀ = 1 − τ/τ₂₀ (0 once η reaches 0).
+    fn end(&self, tau: f64) -> (f64, Option<f64>) {
+        let t0 = self.tau2_start;
+        let tau2 = (t0 - tau).max(0.0);
+        let x = (-tau / t0).max(-1.0);
+        let ln_r = libm::log1p(x);
+        let u = self.u_start * libm::exp(self.phi * ln_r);
+        let q = self.nu * tau2 * (self.two_a_phi / (1.0 + u) - self.a_phi_minus_one);
+        // ∫ τ₂ dτ over the run, (t0 − τ₂)(t0 + τ₂)/2 with t0 − τ₂ as τ,
+        // not as a difference, which loses the digits of τ ≪ t0.
+        let run = tau.min(t0);
+        let straight = self.a_phi_minus_one * run * (t0 - 0.5 * run);
+        // The series integrates from τ₂₀ down to τ₂: −J.
+        let xi = integral_t_over_one_plus_power_series(t0, self.phi, x, ln_r, self.u_start, u)
+            .map(|j| self.nu * (-self.two_a_phi * j - straight));
+        (q, xi)
+    }
 }
 
 /// The exact solution on one straight input segment: q(τ) and ξ(τ) = ∫₀^τ q.
@@ -279,14 +312,20 @@ impl Segment {
     /// Solves Eq. 3 (Eq. 43 with `load_ratio` λ ≠ 0) on `line` from the
     /// initial velocity `q0` with mass parameter `m`.
     pub fn solve(m: f64, load_ratio: f64, line: Line, q0: f64) -> Result<Segment, SegmentError> {
-        for (name, value) in [
-            ("eta0", line.eta0),
-            ("nu", line.nu),
-            ("duration", line.duration),
-            ("q0", q0),
-        ] {
-            if !value.is_finite() {
-                return Err(SegmentError::NotFinite { name, value });
+        let finite = line.eta0.is_finite()
+            && line.nu.is_finite()
+            && line.duration.is_finite()
+            && q0.is_finite();
+        if !finite {
+            for (name, value) in [
+                ("eta0", line.eta0),
+                ("nu", line.nu),
+                ("duration", line.duration),
+                ("q0", q0),
+            ] {
+                if !value.is_finite() {
+                    return Err(SegmentError::NotFinite { name, value });
+                }
             }
         }
         if !(m.is_finite() && m > 0.0) {
@@ -440,6 +479,30 @@ impl Segment {
     /// ξ at the segment end.
     pub fn displacement_end(&self) -> f64 {
         self.displacement(self.line.duration)
+    }
+
+    /// q and ξ at the segment end with φ's power computed once for both
+    /// (`exp` of φ times a `log1p`, where [`Segment::q_end`] takes `pow`,
+    /// the same to round-off, and more accurate for large φ, where `pow`'s
+    /// rounded ratio τ₁/τ₁₀ is amplified φ times). ξ is the same integral as
+    /// [`Segment::displacement_end`]'s incomplete beta function summed as a
+    /// geometric series in U or 1/U from U at both ends, a few terms, where
+    /// U stays a decade or more from 1 on the segment and changes by a
+    /// factor e or more; `None` elsewhere: where U passes near 1 (the
+    /// velocity relaxing onto the straight solution within the segment)
+    /// and where U barely changes (a smooth velocity, which a quadrature
+    /// rule takes more cheaply). The straight solutions' polynomial
+    /// displacement of Eq. 11 is taken with τ₂₀ − τ₂ as τ, not as a
+    /// difference, which loses the digits of τ where τ ≪ τ₂₀
+    /// (`displacement_end` 1e-10 at τ/τ₂₀ = 4e-7).
+    pub fn end(&self) -> (f64, Option<f64>) {
+        let tau = self.line.duration * self.sqrt_kappa;
+        let (q, xi) = match self.shape {
+            Shape::Opening(o) => o.end(tau),
+            Shape::Closing(c) => c.end(tau),
+            _ => (self.q_frame(tau), Some(self.displacement_frame(tau))),
+        };
+        (self.sign * self.sqrt_kappa * q, xi.map(|xi| self.sign * xi))
     }
 
     /// q̃(τ̃) in the η ≥ 0, load-free frame.

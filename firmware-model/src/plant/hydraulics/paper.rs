@@ -29,15 +29,19 @@
 //! paper's closed forms: each piece is solved with
 //! [`crate::analysis::segment::Segment`] (Eqs. 4–12, with the static load
 //! of Eqs. 43–44) in the normalization of Eq. 2 about the spool stroke.
-//! The velocity at the end of the piece is the closed form; the
-//! displacement is the closed form too for a spool at rest (log-cosh) and
-//! where the piece holds a boundary layer (see [`QUADRATURE_AGREEMENT`];
-//! the exact displacement of Eqs. 5 and 11 is an incomplete beta series,
-//! several times dearer), and otherwise the two-point Hermite rule exact
-//! for septics from the closed-form velocity at both ends and Eq. 43's
-//! acceleration and its next two derivatives there, checked against the
-//! quintic rule on the same values; it costs no evaluation of the closed
-//! form inside the piece. Nothing here depends on the stiffness of Eq. 43 near y = 0
+//! The velocity at the end of the piece is the closed form
+//! ([`Segment::end`]: φ's power once, as an `exp` of a `log1p`); the
+//! displacement is the closed form too wherever that is cheap: for a spool
+//! at rest (log-cosh), and for Eqs. 5 and 11 wherever U stays a decade or
+//! more from 1 and changes by a factor e or more over the piece (the same
+//! integral as a geometric series in U or 1/U from its values at the ends,
+//! a few terms: every piece near spool null). Otherwise it is the two-point
+//! Hermite rule exact for septics from the closed-form velocity at both
+//! ends and Eq. 43's acceleration and its next two derivatives there,
+//! checked against the quintic rule on the same values, which costs no
+//! evaluation of the closed form inside the piece; and where the piece
+//! holds a boundary layer (see [`QUADRATURE_AGREEMENT`]), the closed form
+//! by the incomplete beta series, several times dearer. Nothing here depends on the stiffness of Eq. 43 near y = 0
 //! (∂(dv/dt)/∂v = −4 A_a³ |v| / (M_l K_q² y²): a local time constant of
 //! ≈ 8.8 s/m · |y| for the default rig, 9 ns at 1 nm), so a spool held near
 //! null costs what a moving one does. A closed valve (y = 0) holds the
@@ -228,15 +232,20 @@ impl PaperHydraulics {
         let Ok(segment) = Segment::solve(n.m, n.load_ratio, line, q0) else {
             return false;
         };
+        let (q_end, displacement) = segment.end();
         let q1 = if y1 == 0.0 {
             // The valve closes at the end: it holds the piston (the limit
             // of Eq. 11, which rounding would leave a hair above 0).
             0.0
         } else {
-            segment.q_end()
+            q_end
         };
         let v1 = q1 * n.velocity_scale_m_s;
-        let dx = if line.nu == 0.0 || y0 == 0.0 || y1 == 0.0 {
+        let dx = if let Some(xi) = displacement {
+            // The closed form at the cost of a few terms (Segment::end): U
+            // far from 1 throughout (every piece near spool null).
+            xi * n.y0_m
+        } else if line.nu == 0.0 || y0 == 0.0 || y1 == 0.0 {
             // Closed forms that cost no more than a quadrature: the log-cosh
             // of Eqs. 8–9 (spool at rest), the polynomial of Eq. 4 (opening
             // from a closed valve); and the closing onto y = 0, where Eq. 43's
