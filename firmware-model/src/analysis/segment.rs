@@ -311,6 +311,7 @@ pub struct Segment {
 impl Segment {
     /// Solves Eq. 3 (Eq. 43 with `load_ratio` λ ≠ 0) on `line` from the
     /// initial velocity `q0` with mass parameter `m`.
+    #[inline]
     pub fn solve(m: f64, load_ratio: f64, line: Line, q0: f64) -> Result<Segment, SegmentError> {
         let finite = line.eta0.is_finite()
             && line.nu.is_finite()

@@ -52,7 +52,8 @@ pub struct CompressibleHydraulics {
 /// |Δp| ≥ Δp_tr, (√Δp_tr/4)(5s − s³), s = Δp/Δp_tr, below.
 fn orifice_law(dp: f64, transition_pa: f64, sqrt_transition: f64) -> f64 {
     if dp.abs() >= transition_pa {
-        dp.signum() * libm::sqrt(dp.abs())
+        // sgn(Δp)√|Δp| bit for bit (Δp ≠ 0 here), without `signum`'s NaN test.
+        libm::sqrt(dp.abs()).copysign(dp)
     } else {
         let s = dp / transition_pa;
         0.25 * sqrt_transition * s * (5.0 - s * s)
@@ -144,7 +145,8 @@ impl CompressibleHydraulics {
         }
         let pressure_force = self.pressure_force(pa, pb) - self.viscous_n_s_m * v;
         let force = if v != 0.0 {
-            pressure_force - p.friction_n * v.signum()
+            // F_l sgn(v), bit for bit (F_l ≥ 0, v ≠ 0).
+            pressure_force - p.friction_n.copysign(v)
         } else if pressure_force.abs() <= self.breakaway_n {
             0.0
         } else {
