@@ -47,7 +47,7 @@
 //! p_s, outside Eq. 1. So an initial q of the opposite sign is rejected, and
 //! at η = 0 the closed valve holds the piston, q = 0.
 
-use core::f64::consts::{FRAC_1_SQRT_2, SQRT_2};
+use core::f64::consts::{FRAC_1_SQRT_2, LOG2_E, SQRT_2};
 
 use thiserror::Error;
 
@@ -234,12 +234,12 @@ impl Opening {
     }
 
     /// q at τ and, where the series converges fast, ξ: φ's power once, as
-    /// exp(φ ln(1 + τ/τ₁₀)) (see [`Segment::end`]).
+    /// 2^(φ log₂e ln(1 + τ/τ₁₀)) (see [`Segment::end`]).
     fn end(&self, tau: f64) -> (f64, Option<f64>) {
         let t0 = self.tau1_start;
         let x = tau / t0;
         let ln_r = libm::log1p(x);
-        let u = self.u_start * libm::exp(self.phi * ln_r);
+        let u = self.u_start * libm::exp2(self.phi * ln_r * LOG2_E);
         let q = self.nu * (t0 + tau) * (self.w_plus - self.two_a_phi / (1.0 + u));
         let xi = integral_t_over_one_plus_power_series(t0, self.phi, x, ln_r, self.u_start, u)
             .map(|j| self.nu * (self.w_plus * tau * (t0 + 0.5 * tau) - self.two_a_phi * j));
@@ -280,7 +280,7 @@ impl Closing {
         let tau2 = (t0 - tau).max(0.0);
         let x = (-tau / t0).max(-1.0);
         let ln_r = libm::log1p(x);
-        let u = self.u_start * libm::exp(self.phi * ln_r);
+        let u = self.u_start * libm::exp2(self.phi * ln_r * LOG2_E);
         let q = self.nu * tau2 * (self.two_a_phi / (1.0 + u) - self.a_phi_minus_one);
         // ∫ τ₂ dτ over the run, (t0 − τ₂)(t0 + τ₂)/2 with t0 − τ₂ as τ,
         // not as a difference, which loses the digits of τ ≪ t0.
@@ -361,13 +361,24 @@ impl Segment {
         let negative = line.eta0 < 0.0 || (line.eta0 == 0.0 && line.nu < 0.0);
         let sign = if negative { -1.0 } else { 1.0 };
         // Static load: κ = 1 − sgn(η) λ, then solve in (q̃, τ̃).
-        let kappa = 1.0 - sign * load_ratio;
-        let sqrt_kappa = libm::sqrt(kappa);
+        // (Without load √κ = 1 and the divisions by it are exact: skipped.)
+        let unloaded = load_ratio == 0.0;
+        let sqrt_kappa = if unloaded {
+            1.0
+        } else {
+            libm::sqrt(1.0 - sign * load_ratio)
+        };
         let eta0 = sign * line.eta0;
-        let nu = sign * line.nu / sqrt_kappa;
+        let nu = if unloaded {
+            sign * line.nu
+        } else {
+            sign * line.nu / sqrt_kappa
+        };
         // At η₀ = 0 the closed valve holds the piston whatever came before.
         let q0 = if eta0 == 0.0 {
             0.0
+        } else if unloaded {
+            sign * q0
         } else {
             sign * q0 / sqrt_kappa
         };
@@ -482,10 +493,11 @@ impl Segment {
         self.displacement(self.line.duration)
     }
 
-    /// q and ξ at the segment end with φ's power computed once for both
-    /// (`exp` of φ times a `log1p`, where [`Segment::q_end`] takes `pow`,
-    /// the same to round-off, and more accurate for large φ, where `pow`'s
-    /// rounded ratio τ₁/τ₁₀ is amplified φ times). ξ is the same integral as
+    /// q and ξ at the segment end with φ's power computed once for both:
+    /// `exp2` of φ log₂e times a `log1p` (`exp2` is a table and a
+    /// polynomial; `exp` has a division), where [`Segment::q_end`] takes
+    /// `pow`: the same to round-off, and more accurate for large φ, where
+    /// `pow`'s rounded ratio τ₁/τ₁₀ is amplified φ times. ξ is the same integral as
     /// [`Segment::displacement_end`]'s incomplete beta function summed as a
     /// geometric series in U or 1/U from U at both ends, a few terms, where
     /// U stays a decade or more from 1 on the segment and changes by a
@@ -496,6 +508,7 @@ impl Segment {
     /// displacement of Eq. 11 is taken with τ₂₀ − τ₂ as τ, not as a
     /// difference, which loses the digits of τ where τ ≪ τ₂₀
     /// (`displacement_end` 1e-10 at τ/τ₂₀ = 4e-7).
+    #[inline]
     pub fn end(&self) -> (f64, Option<f64>) {
         let tau = self.line.duration * self.sqrt_kappa;
         let (q, xi) = match self.shape {

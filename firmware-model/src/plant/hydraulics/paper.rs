@@ -30,7 +30,7 @@
 //! [`crate::analysis::segment::Segment`] (Eqs. 4–12, with the static load
 //! of Eqs. 43–44) in the normalization of Eq. 2 about the spool stroke.
 //! The velocity at the end of the piece is the closed form
-//! ([`Segment::end`]: φ's power once, as an `exp` of a `log1p`); the
+//! ([`Segment::end`]: φ's power once, as an `exp2` of a `log1p`); the
 //! displacement is the closed form too wherever that is cheap: for a spool
 //! at rest (log-cosh), and for Eqs. 5 and 11 wherever U stays a decade or
 //! more from 1 and changes by a factor e or more over the piece (the same
@@ -77,13 +77,14 @@ pub const MAX_HALVINGS: u32 = 6;
 /// (hλ)²/252 on a mode relaxing at rate λ over the piece length h, and
 /// about equals it where hλ ≫ 1 (both rules then diverge). Measured
 /// against the closed form on every piece of `hil-sim bench`'s drives, the
-/// accepted displacements are within 2.2e-8 (near null) and 7.8e-10
-/// (moving spool) of it, where the five-point rule that this replaced
-/// (Simpson against a Hermite rule with the velocity in the middle, at
-/// 1e-7) accepted 5.2e-8 and 1.1e-9. A larger difference means a boundary
-/// layer within the piece (the velocity relaxing onto Eq. 4's or Eq. 10's
-/// straight solution faster than the piece is long, as near spool null),
-/// and the displacement is then the closed form.
+/// accepted displacements were within 2.2e-8 (near null, whose pieces now
+/// take the series of [`Segment::end`]) and 7.8e-10 (moving spool) of it,
+/// where the five-point rule that this replaced (Simpson against a Hermite
+/// rule with the velocity in the middle, at 1e-7) accepted 5.2e-8 and
+/// 1.1e-9. A larger difference means a boundary layer within the piece
+/// (the velocity relaxing onto Eq. 4's or Eq. 10's straight solution
+/// faster than the piece is long, as near spool null), and the
+/// displacement is then the closed form.
 pub const QUADRATURE_AGREEMENT: f64 = 1e-7;
 
 /// Largest relative difference of the two rules of [`QUADRATURE_AGREEMENT`]
