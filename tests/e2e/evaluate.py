@@ -1177,6 +1177,10 @@ evaluate_soak.register(globals())
 import evaluate_fd  # noqa: E402
 
 evaluate_fd.register(globals())
+# servod identify over vcan0 (issue 17): against servod identify --simulate.
+import evaluate_identify  # noqa: E402
+
+evaluate_identify.register(globals())
 
 
 def main():

@@ -400,6 +400,10 @@ ALL += guest_soak.register(globals())
 import guest_fd  # noqa: E402
 
 ALL += guest_fd.register(globals())
+# servod identify over vcan0 against hil-sim with another rig (issue 17).
+import guest_identify  # noqa: E402
+
+ALL += guest_identify.register(globals())
 
 
 def main():
