@@ -53,11 +53,17 @@ fn ripple_on(
             ReferenceSource::Program(Reference::HOLD),
         )
     } else {
-        // common_loop's pair on another bus.
+        // common_loop's pair on another bus; on an FD bus in servod's FD
+        // mode (valve_command_fd, valve_feedback_fd).
+        let fd = matches!(bus, BusTiming::Fd { .. });
         let nodes = NodeIds::DEFAULT;
         let source = ReferenceSource::Program(Reference::HOLD);
-        let controller = Controller::new(nodes, config, schedule, source);
-        let node = Node::new(NodeConfig::default(), rig, Duration::ZERO).expect("valid rig");
+        let controller = Controller::new(nodes, config, schedule, source).with_fd(fd);
+        let node_config = NodeConfig {
+            fd,
+            ..NodeConfig::default()
+        };
+        let node = Node::new(node_config, rig, Duration::ZERO).expect("valid rig");
         let faults = FaultLayer::new(FaultConfig::NONE, nodes);
         let pair_config = PairConfig {
             bus,
@@ -202,20 +208,22 @@ fn every_candidate_the_thresholds_pass_ripples_as_predicted() {
 }
 
 /// At 2 kHz servod needs CAN FD (classic CAN carries at most 1044 Hz at
-/// 1 Mbit/s), whose servod mode and Pair bus are not on main yet: a
-/// classic-timing Pair bus at 5 Mbit/s, the FD data phase's rate, stands
-/// in for it. The choice at 2 kHz ripples within 20 % of its prediction.
+/// 1 Mbit/s): servod's FD mode on a Pair bus at 1 Mbit/s arbitration and
+/// 5 Mbit/s data. The choice at 2 kHz ripples within 20 % of its
+/// prediction.
 #[test]
-fn the_chosen_dither_ripples_as_predicted_at_2_khz_on_a_5_mbit_bus() {
+fn the_chosen_dither_ripples_as_predicted_at_2_khz_on_can_fd() {
     let rig = RigFile::FIG11;
     let chosen = choose(&rig, 2000.0);
     let mut config = ControlConfig::DEFAULT;
     config.loop_hz = 2000.0;
     config.dither = chosen.dither;
-    let bus = BusTiming::Bitrate { bitrate_bps: 5e6 };
-    let measured = ripple_on(&rig, config, 0.4, 16, bus);
+    config
+        .validate()
+        .expect("2 kHz with the chosen dither is valid");
+    let measured = ripple_on(&rig, config, 0.4, 16, BusTiming::FD_1M_5M);
     println!(
-        "2 kHz: chosen {} mA at {} Hz, mΩ {:.3}: ripple predicted {:.3} µm, measured {:.3} µm ({:+.1} %)",
+        "2 kHz, CAN FD 1/5 Mbit/s: chosen {} mA at {} Hz, mΩ {:.3}: ripple predicted {:.3} µm, measured {:.3} µm ({:+.1} %)",
         chosen.dither.amplitude_a * 1e3,
         chosen.dither.frequency_hz,
         chosen.model.m_omega,
