@@ -13,11 +13,13 @@ pub fn print_json(value: &impl Serialize) -> Result<()> {
     Ok(())
 }
 
-/// A plain text table with right-aligned numeric columns.
+/// A plain text table: columns right-aligned (numbers), or left-aligned
+/// where [`Table::left_aligned`] says (text).
 #[derive(Debug, Default)]
 pub struct Table {
     header: Vec<String>,
     rows: Vec<Vec<String>>,
+    left: Vec<usize>,
 }
 
 impl Table {
@@ -26,7 +28,15 @@ impl Table {
         Table {
             header: header.iter().map(|s| s.to_string()).collect(),
             rows: Vec::new(),
+            left: Vec::new(),
         }
+    }
+
+    /// Column `column` left-aligned (text of varying length, which would
+    /// otherwise push every shorter cell to the right).
+    pub fn left_aligned(mut self, column: usize) -> Self {
+        self.left.push(column);
+        self
     }
 
     /// Appends a row (one cell per column).
@@ -47,12 +57,25 @@ impl Table {
         };
         let widths: Vec<usize> = (0..columns).map(width).collect();
         let line = |cells: &[String]| {
-            cells
+            let joined = cells
                 .iter()
                 .zip(&widths)
-                .map(|(s, w)| format!("{s:>w$}"))
+                .enumerate()
+                .map(|(c, (s, w))| {
+                    if self.left.contains(&c) {
+                        format!("{s:<w$}")
+                    } else {
+                        format!("{s:>w$}")
+                    }
+                })
                 .collect::<Vec<_>>()
-                .join("  ")
+                .join("  ");
+            // A left-aligned last column pads to its width: not kept.
+            if self.left.is_empty() {
+                joined
+            } else {
+                joined.trim_end().to_string()
+            }
         };
         let mut text = line(&self.header);
         text.push('\n');

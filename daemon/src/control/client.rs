@@ -178,12 +178,46 @@ pub(crate) fn connect(socket: &Path) -> Result<UnixStream> {
     })
 }
 
+/// The interface as rtnetlink describes it (`bus.interface`), in one
+/// line: `key value` of each field that is set, nested ones flattened
+/// (e.g. `kind can, state error-active, bitrate_bps 1000000,
+/// error_counters tx 0 rx 0`).
+fn describe(interface: &serde_json::Value) -> String {
+    fn pairs(prefix: &str, v: &serde_json::Value, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::Null => {}
+            serde_json::Value::Object(map) => {
+                let mut inner = Vec::new();
+                for (k, v) in map {
+                    pairs(k, v, &mut inner);
+                }
+                if !inner.is_empty() {
+                    out.push(if prefix.is_empty() {
+                        inner.join(", ")
+                    } else {
+                        format!("{prefix} {}", inner.join(" "))
+                    });
+                }
+            }
+            serde_json::Value::String(s) => out.push(format!("{prefix} {s}")),
+            other => out.push(format!("{prefix} {other}")),
+        }
+    }
+    let mut out = Vec::new();
+    pairs("", interface, &mut out);
+    if out.is_empty() {
+        "-".into()
+    } else {
+        out.join(", ")
+    }
+}
+
 /// The status as `servod ctl status` prints it: the one-line state (as
 /// systemd's STATUS=), then tables.
 pub fn render_status(s: &Status) -> String {
     let mut out = format!("{}\n\n", s.one_line());
     let mm = |m: f64| format!("{:.4}", m * 1e3);
-    let mut t = Table::new(&["", "value"]);
+    let mut t = Table::new(&["", "value"]).left_aligned(1);
     let mut row = |name: &str, value: String| t.row(vec![name.to_string(), value]);
     row("state", s.state.clone());
     row(
@@ -263,7 +297,7 @@ pub fn render_status(s: &Status) -> String {
         s.bus
             .interface
             .as_ref()
-            .map_or_else(|| "-".into(), |i| i.to_string()),
+            .map_or_else(|| "-".into(), describe),
     );
     let l = &s.loop_figures;
     row(
@@ -299,4 +333,21 @@ pub fn render_status(s: &Status) -> String {
     out.push('\n');
     out.push_str(&t.render());
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_interface_is_described_in_one_line() {
+        let v = serde_json::json!({"bitrate_bps": 1000000, "error_counters": {"rx": 0, "tx": 3},
+                                   "kind": "can", "operstate": 6, "restart_ms": null,
+                                   "state": "error-active", "stats": null});
+        assert_eq!(
+            describe(&v),
+            "bitrate_bps 1000000, error_counters rx 0 tx 3, kind can, operstate 6, state error-active"
+        );
+        assert_eq!(describe(&serde_json::json!({"kind": null})), "-");
+    }
 }

@@ -422,10 +422,10 @@ impl Supervisor {
     /// record file, and the subscriptions' status lines.
     fn drain_records(&mut self) -> Result<()> {
         let shared = &self.shared;
-        let systemd = &mut self.systemd;
         let subscriptions = &mut self.subscriptions;
         let metrics = self.metrics.as_ref().map(|(m, _)| m);
         let mut due = Vec::new();
+        let mut became_ready = false;
         self.telemetry.drain(|r, change| {
             subscriptions.due(r.record.cycle, |i| due.push((i, *r)));
             if let Some(m) = metrics {
@@ -443,10 +443,14 @@ impl Supervisor {
             } else {
                 info!(cycle = r.record.cycle, "state {old} -> {}", state_name(new));
             }
-            if new == ControllerState::Hold.raw() || new == ControllerState::Active.raw() {
-                systemd.ready("ready: consistent feedback");
-            }
+            became_ready |=
+                new == ControllerState::Hold.raw() || new == ControllerState::Active.raw();
         })?;
+        if became_ready {
+            // READY=1 after the first consistent feedback, with the same
+            // STATUS= line as every later one.
+            self.systemd.ready(&self.status_now().one_line());
+        }
         self.send_subscriptions(&due);
         Ok(())
     }

@@ -50,9 +50,10 @@ state=$(show servod ActiveState)/$(show servod SubState)
 [ "$state" = active/running ] && ok active || fail active "ActiveState/SubState $state"
 status_text=$(show servod StatusText)
 echo "StatusText: $status_text"
-# Ready after the first consistent feedback: the state is past init.
+# Ready after the first consistent feedback: the state is past init, in
+# the one-line form of `servod ctl status` from READY=1 on.
 case $status_text in
-    ready\;*|active\;*) ok status-text ;;
+    hold\;*|active\;*) ok status-text ;;
     *) fail status-text "StatusText '$status_text' at readiness" ;;
 esac
 PID=$(show servod MainPID)
