@@ -22,6 +22,16 @@
 //! is within F_l + stiction excess stays stuck. Integrated with RK4 at the
 //! fixed step; the floor, the end stops and sticking are applied after each
 //! step.
+//!
+//! The step is bound by latency, not by instructions: each of the four
+//! stages waits on the previous one's pressures, through a square root per
+//! open edge. The right-hand side is therefore inlined into the step and
+//! arranged so that little stands between a stage's pressures and its
+//! derivatives: which edges are open is settled once a step, K_q y once a
+//! stage, A_a v + C_l (p_a − p_b) is summed before the orifice flow joins
+//! it, both β/V share one division (β V_b/(V_a V_b)), and 1/M_l and
+//! 1/Δp_tr are precomputed. The same RK4 to round-off (within a few
+//! 1e-15 of p_s over a second of the bench's drives).
 
 use super::piston::Piston;
 use super::HydraulicState;
@@ -38,26 +48,25 @@ pub struct CompressibleHydraulics {
     /// Chamber B pressure (a state), Pa.
     pb: f64,
     bulk_modulus_pa: f64,
-    line_volume_a_m3: f64,
-    line_volume_b_m3: f64,
+    /// V_a with the piston at centre, V_a0 + A_a x_max, m³.
+    volume_a_centre_m3: f64,
+    /// V_b with the piston at centre, V_b0 + A_a x_max, m³.
+    volume_b_centre_m3: f64,
+    /// The least V_a an RK4 stage may see, 1e-3 V_a0, m³.
+    volume_a_floor_m3: f64,
+    /// The least V_b an RK4 stage may see, 1e-3 V_b0, m³.
+    volume_b_floor_m3: f64,
     leakage: f64,
     transition_pa: f64,
-    sqrt_transition: f64,
+    /// 1/Δp_tr, 1/Pa.
+    inverse_transition: f64,
+    /// √Δp_tr/4, √Pa.
+    quarter_sqrt_transition: f64,
+    /// 1/M_l, 1/kg.
+    inverse_mass: f64,
     breakaway_n: f64,
     stiction_velocity_m_s: f64,
     viscous_n_s_m: f64,
-}
-
-/// The turbulent orifice law with a C¹ laminar core: sgn(Δp)√|Δp| for
-/// |Δp| ≥ Δp_tr, (√Δp_tr/4)(5s − s³), s = Δp/Δp_tr, below.
-fn orifice_law(dp: f64, transition_pa: f64, sqrt_transition: f64) -> f64 {
-    if dp.abs() >= transition_pa {
-        // sgn(Δp)√|Δp| bit for bit (Δp ≠ 0 here), without `signum`'s NaN test.
-        libm::sqrt(dp.abs()).copysign(dp)
-    } else {
-        let s = dp / transition_pa;
-        0.25 * sqrt_transition * s * (5.0 - s * s)
-    }
 }
 
 impl CompressibleHydraulics {
@@ -67,16 +76,21 @@ impl CompressibleHydraulics {
     pub fn new(rig: &Rig, config: &PlantConfig) -> Self {
         let c = &config.compressible;
         let load_pa = rig.static_load_n / rig.piston_area_m2;
+        let stroke_m = config.piston_stroke_m;
         CompressibleHydraulics {
             piston: Piston::new(rig, config),
             pa: 0.5 * (rig.supply_pressure_pa + load_pa),
             pb: 0.5 * (rig.supply_pressure_pa - load_pa),
             bulk_modulus_pa: c.bulk_modulus_pa,
-            line_volume_a_m3: c.line_volume_a_m3,
-            line_volume_b_m3: c.line_volume_b_m3,
+            volume_a_centre_m3: c.line_volume_a_m3 + rig.piston_area_m2 * stroke_m,
+            volume_b_centre_m3: c.line_volume_b_m3 + rig.piston_area_m2 * stroke_m,
+            volume_a_floor_m3: 1e-3 * c.line_volume_a_m3,
+            volume_b_floor_m3: 1e-3 * c.line_volume_b_m3,
             leakage: c.leakage_coefficient_m3_s_pa,
             transition_pa: c.laminar_transition_pressure_pa,
-            sqrt_transition: libm::sqrt(c.laminar_transition_pressure_pa),
+            inverse_transition: 1.0 / c.laminar_transition_pressure_pa,
+            quarter_sqrt_transition: 0.25 * libm::sqrt(c.laminar_transition_pressure_pa),
+            inverse_mass: 1.0 / rig.load_mass_kg,
             breakaway_n: rig.friction_n + c.stiction_excess_n,
             stiction_velocity_m_s: c.stiction_velocity_m_s,
             viscous_n_s_m: c.viscous_friction_n_s_m,
@@ -115,28 +129,37 @@ impl CompressibleHydraulics {
         self.piston.area_m2 * (pa - pb) - self.piston.static_load_n
     }
 
-    fn derivative(&self, s: [f64; 4], y: f64) -> [f64; 4] {
+    /// The right-hand side at the stage state `s` = (x, v, p_a, p_b) with
+    /// the spool at y, where `open` says which edges y opens (see
+    /// [`Opening`]) and `ky` = K_q y. Arranged for a short chain from the
+    /// stage's pressures to its derivatives (the four RK4 stages wait on
+    /// one another): one division for both chambers, β V_b/(V_a V_b) =
+    /// β/V_a; the piston's flow and the leak, which do not wait on the
+    /// orifices, summed first; 1/M_l and 1/Δp_tr precomputed.
+    #[inline(always)]
+    fn derivative(&self, s: [f64; 4], open: Opening, ky: f64) -> [f64; 4] {
         let p = &self.piston;
         let [x, v, pa, pb] = s;
-        let g = |dp: f64| orifice_law(dp, self.transition_pa, self.sqrt_transition);
         // Volumes never drop below a sliver of the dead volume, even when an
         // RK4 stage overshoots a stop.
-        let va = (self.line_volume_a_m3 + p.area_m2 * (x + p.stroke_m))
-            .max(1e-3 * self.line_volume_a_m3);
-        let vb = (self.line_volume_b_m3 + p.area_m2 * (p.stroke_m - x))
-            .max(1e-3 * self.line_volume_b_m3);
+        let va = (self.volume_a_centre_m3 + p.area_m2 * x).max(self.volume_a_floor_m3);
+        let vb = (self.volume_b_centre_m3 - p.area_m2 * x).max(self.volume_b_floor_m3);
+        let stiffness = self.bulk_modulus_pa / (va * vb);
         // Only the two edges the spool opens pass oil (the other two terms
-        // are 0 × g; skipping them halves the square roots).
-        let (q_a, q_b) = if y > 0.0 {
-            (p.kq * (y * g(p.supply_pa - pa)), p.kq * -(y * g(pb)))
-        } else if y < 0.0 {
-            (p.kq * -(-y * g(pa)), p.kq * (-y * g(p.supply_pa - pb)))
-        } else {
-            (0.0, 0.0)
+        // are 0 × g; skipping them halves the square roots): Q_PA − Q_AT =
+        // K_q y g(p_s − p_a) for y > 0, K_q y g(p_a) for y < 0 (then
+        // K_q y < 0), and Q_PB − Q_BT = −K_q y g(p_b), −K_q y g(p_s − p_b).
+        let (dp_a, dp_b) = match open {
+            Opening::SupplyToA => (p.supply_pa - pa, pb),
+            Opening::SupplyToB => (pa, p.supply_pa - pb),
         };
-        let leak = self.leakage * (pa - pb);
-        let mut dpa = self.bulk_modulus_pa / va * (q_a - p.area_m2 * v - leak);
-        let mut dpb = self.bulk_modulus_pa / vb * (q_b + p.area_m2 * v + leak);
+        let q_a = ky * self.orifice_law(dp_a);
+        let q_b = -ky * self.orifice_law(dp_b);
+        // A_a v + C_l (p_a − p_b): what the piston and the seal take from A
+        // and give to B.
+        let out_of_a = p.area_m2 * v + self.leakage * (pa - pb);
+        let mut dpa = stiffness * vb * (q_a - out_of_a);
+        let mut dpb = stiffness * va * (q_b + out_of_a);
         if pa <= 0.0 && dpa < 0.0 {
             dpa = 0.0;
         }
@@ -155,16 +178,39 @@ impl CompressibleHydraulics {
         let accel = if p.blocked(x, v, force) {
             0.0
         } else {
-            force / p.mass_kg
+            force * self.inverse_mass
         };
         [v, accel, dpa, dpb]
     }
 
+    /// The turbulent orifice law with a C¹ laminar core: sgn(Δp)√|Δp| for
+    /// |Δp| ≥ Δp_tr, (√Δp_tr/4)(5s − s³), s = Δp/Δp_tr, below.
+    #[inline(always)]
+    fn orifice_law(&self, dp: f64) -> f64 {
+        if dp.abs() >= self.transition_pa {
+            // sgn(Δp)√|Δp| bit for bit (Δp ≠ 0 here), without `signum`'s NaN
+            // test.
+            libm::sqrt(dp.abs()).copysign(dp)
+        } else {
+            let s = dp * self.inverse_transition;
+            self.quarter_sqrt_transition * s * (5.0 - s * s)
+        }
+    }
+
     /// One RK4 step of length `h` > 0 with the spool moving linearly from
-    /// `y0` to `y1`; then the cavitation floor, the end stops and sticking.
+    /// `y0` to `y1` (one sign, or 0); then the cavitation floor, the end
+    /// stops and sticking.
     pub(super) fn advance_one_sign(&mut self, h: f64, y0: f64, y1: f64) {
         let s = [self.piston.x, self.piston.v, self.pa, self.pb];
         let ym = 0.5 * (y0 + y1);
+        // A closed valve (y = 0 throughout) passes K_q · 0 · g = 0 either
+        // way.
+        let open = if ym > 0.0 {
+            Opening::SupplyToA
+        } else {
+            Opening::SupplyToB
+        };
+        let kq = self.piston.kq;
         let add = |a: [f64; 4], k: [f64; 4], f: f64| {
             [
                 a[0] + f * k[0],
@@ -173,13 +219,15 @@ impl CompressibleHydraulics {
                 a[3] + f * k[3],
             ]
         };
-        let k1 = self.derivative(s, y0);
-        let k2 = self.derivative(add(s, k1, 0.5 * h), ym);
-        let k3 = self.derivative(add(s, k2, 0.5 * h), ym);
-        let k4 = self.derivative(add(s, k3, h), y1);
+        let half = 0.5 * h;
+        let k1 = self.derivative(s, open, kq * y0);
+        let k2 = self.derivative(add(s, k1, half), open, kq * ym);
+        let k3 = self.derivative(add(s, k2, half), open, kq * ym);
+        let k4 = self.derivative(add(s, k3, h), open, kq * y1);
         let mut next = [0.0; 4];
+        let sixth = h * (1.0 / 6.0);
         for i in 0..4 {
-            next[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            next[i] = s[i] + sixth * ((k1[i] + k4[i]) + 2.0 * (k2[i] + k3[i]));
         }
         let v0 = self.piston.v;
         self.piston.x = next[0];
@@ -199,20 +247,31 @@ impl CompressibleHydraulics {
     }
 }
 
+/// Which pair of edges a spool of one sign opens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Opening {
+    /// y > 0: supply to A, B to tank.
+    SupplyToA,
+    /// y < 0 (or a closed valve): supply to B, A to tank.
+    SupplyToB,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn orifice_law_is_c1_at_the_transition() {
+        let m = CompressibleHydraulics::new(&Rig::FIG11, &PlantConfig::DEFAULT);
         let d = 1.0e4;
-        let sd = libm::sqrt(d);
-        let below = orifice_law(d * (1.0 - 1e-9), d, sd);
-        let above = orifice_law(d * (1.0 + 1e-9), d, sd);
+        assert_eq!(m.transition_pa, d);
+        let g = |dp: f64| m.orifice_law(dp);
+        let below = g(d * (1.0 - 1e-9));
+        let above = g(d * (1.0 + 1e-9));
         assert!((below - above).abs() < 1e-6);
-        let slope = |x: f64| (orifice_law(x + 1e-3, d, sd) - orifice_law(x - 1e-3, d, sd)) / 2e-3;
+        let slope = |x: f64| (g(x + 1e-3) - g(x - 1e-3)) / 2e-3;
         assert!((slope(d - 1.0) - slope(d + 1.0)).abs() / slope(d + 1.0) < 1e-3);
-        assert_eq!(orifice_law(-4.0e6, d, sd), -2.0e3);
-        assert_eq!(orifice_law(0.0, d, sd), 0.0);
+        assert_eq!(g(-4.0e6), -2.0e3);
+        assert_eq!(g(0.0), 0.0);
     }
 }
