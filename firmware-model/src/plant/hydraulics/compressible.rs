@@ -25,13 +25,15 @@
 //!
 //! The step is bound by latency, not by instructions: each of the four
 //! stages waits on the previous one's pressures, through a square root per
-//! open edge. The right-hand side is therefore inlined into the step and
-//! arranged so that little stands between a stage's pressures and its
-//! derivatives: which edges are open is settled once a step, K_q y once a
-//! stage, A_a v + C_l (p_a − p_b) is summed before the orifice flow joins
-//! it, both β/V share one division (β V_b/(V_a V_b)), and 1/M_l and
-//! 1/Δp_tr are precomputed. The same RK4 to round-off (within a few
-//! 1e-15 of p_s over a second of the bench's drives).
+//! open edge. So the right-hand side is inlined into the step, which edges
+//! are open is settled once a step and K_q y once a stage, and each stage
+//! carries the drops across the open edges (p_s − p_a or p_a, p_b or
+//! p_s − p_b) as well as the pressures, stepping them with the part that
+//! does not wait on the orifice (the piston's flow A_a v and the leak)
+//! summed while the square root is taken: between one stage's drop and the
+//! next only √, a product and a sum remain. Both β/V share one division
+//! (β V_b/(V_a V_b)); 1/M_l and 1/Δp_tr are precomputed. The same RK4 to
+//! round-off (within 5e-15 of p_s over a second of six drives).
 
 use super::piston::Piston;
 use super::HydraulicState;
@@ -129,43 +131,77 @@ impl CompressibleHydraulics {
         self.piston.area_m2 * (pa - pb) - self.piston.static_load_n
     }
 
-    /// The right-hand side at the stage state `s` = (x, v, p_a, p_b) with
-    /// the spool at y, where `open` says which edges y opens (see
-    /// [`Opening`]) and `ky` = K_q y. Arranged for a short chain from the
-    /// stage's pressures to its derivatives (the four RK4 stages wait on
-    /// one another): one division for both chambers, β V_b/(V_a V_b) =
-    /// β/V_a; the piston's flow and the leak, which do not wait on the
-    /// orifices, summed first; 1/M_l and 1/Δp_tr precomputed.
+    /// One RK4 stage: the right-hand side k at the stage state `at` with
+    /// the spool at y, where `open` says which edges y opens and `ky` =
+    /// K_q y, and the next stage's state `from` + f k. The state carries,
+    /// besides (x, v, p_a, p_b), the pressure drops across the two open
+    /// edges (Δ_a, Δ_b): (p_s − p_a, p_b) for y > 0, (p_a, p_s − p_b) for
+    /// y < 0, each stepped by ∓f dp/dt like the pressure it follows.
+    ///
+    /// Arranged for a short chain from one stage to the next (the four
+    /// stages wait on one another through the orifices' square roots): the
+    /// next Δ is (Δ⁰ ∓ f β/V (A_a v + C_l (p_a − p_b))) ± f β/V K_q y g(Δ),
+    /// the first term summed while the square root is taken, so that only
+    /// √, a product and a sum lie between one stage's Δ and the next; both
+    /// β/V share one division (β V_b/(V_a V_b) = β/V_a); 1/M_l and 1/Δp_tr
+    /// are precomputed.
     #[inline(always)]
-    fn derivative(&self, s: [f64; 4], open: Opening, ky: f64) -> [f64; 4] {
+    fn stage(&self, at: &Stage, open: Opening, ky: f64, from: &Stage, f: f64) -> ([f64; 4], Stage) {
         let p = &self.piston;
-        let [x, v, pa, pb] = s;
+        let [x, v, pa, pb] = at.s;
         // Volumes never drop below a sliver of the dead volume, even when an
         // RK4 stage overshoots a stop.
-        let va = (self.volume_a_centre_m3 + p.area_m2 * x).max(self.volume_a_floor_m3);
-        let vb = (self.volume_b_centre_m3 - p.area_m2 * x).max(self.volume_b_floor_m3);
+        let va = at_least(
+            self.volume_a_centre_m3 + p.area_m2 * x,
+            self.volume_a_floor_m3,
+        );
+        let vb = at_least(
+            self.volume_b_centre_m3 - p.area_m2 * x,
+            self.volume_b_floor_m3,
+        );
         let stiffness = self.bulk_modulus_pa / (va * vb);
+        let (stiff_a, stiff_b) = (stiffness * vb, stiffness * va);
         // Only the two edges the spool opens pass oil (the other two terms
         // are 0 × g; skipping them halves the square roots): Q_PA − Q_AT =
-        // K_q y g(p_s − p_a) for y > 0, K_q y g(p_a) for y < 0 (then
-        // K_q y < 0), and Q_PB − Q_BT = −K_q y g(p_b), −K_q y g(p_s − p_b).
-        let (dp_a, dp_b) = match open {
-            Opening::SupplyToA => (p.supply_pa - pa, pb),
-            Opening::SupplyToB => (pa, p.supply_pa - pb),
+        // K_q y g(Δ_a), with Δ_a = p_s − p_a for y > 0 and p_a for y < 0
+        // (then K_q y < 0), and Q_PB − Q_BT = −K_q y g(Δ_b).
+        let g_a = self.orifice_law(at.drop[0]);
+        let g_b = self.orifice_law(at.drop[1]);
+        // dΔ/dt = ∓ dp/dt: the sign of each drop against its pressure.
+        let (sign_a, sign_b) = match open {
+            Opening::SupplyToA => (-1.0, 1.0),
+            Opening::SupplyToB => (1.0, -1.0),
         };
-        let q_a = ky * self.orifice_law(dp_a);
-        let q_b = -ky * self.orifice_law(dp_b);
         // A_a v + C_l (p_a − p_b): what the piston and the seal take from A
         // and give to B.
         let out_of_a = p.area_m2 * v + self.leakage * (pa - pb);
-        let mut dpa = stiffness * vb * (q_a - out_of_a);
-        let mut dpb = stiffness * va * (q_b + out_of_a);
-        if pa <= 0.0 && dpa < 0.0 {
-            dpa = 0.0;
-        }
-        if pb <= 0.0 && dpb < 0.0 {
-            dpb = 0.0;
-        }
+        let (fa, fb) = (f * stiff_a, f * stiff_b);
+        let (fa_ky, fb_ky) = (fa * ky, fb * ky);
+        let rate_a = ky * g_a - out_of_a;
+        let rate_b = -ky * g_b + out_of_a;
+        // The cavitation floor: a chamber at 0 does not fall further.
+        let (dpa, pa_next, drop_a_next) = if pa <= 0.0 && rate_a < 0.0 {
+            (0.0, from.s[2], from.drop[0])
+        } else {
+            let pa_base = from.s[2] - fa * out_of_a;
+            let drop_base = from.drop[0] - sign_a * fa * out_of_a;
+            (
+                stiff_a * rate_a,
+                pa_base + fa_ky * g_a,
+                drop_base + sign_a * fa_ky * g_a,
+            )
+        };
+        let (dpb, pb_next, drop_b_next) = if pb <= 0.0 && rate_b < 0.0 {
+            (0.0, from.s[3], from.drop[1])
+        } else {
+            let pb_base = from.s[3] + fb * out_of_a;
+            let drop_base = from.drop[1] + sign_b * fb * out_of_a;
+            (
+                stiff_b * rate_b,
+                pb_base - fb_ky * g_b,
+                drop_base - sign_b * fb_ky * g_b,
+            )
+        };
         let pressure_force = self.pressure_force(pa, pb) - self.viscous_n_s_m * v;
         let force = if v != 0.0 {
             // F_l sgn(v), bit for bit (F_l ≥ 0, v ≠ 0).
@@ -180,7 +216,11 @@ impl CompressibleHydraulics {
         } else {
             force * self.inverse_mass
         };
-        [v, accel, dpa, dpb]
+        let next = Stage {
+            s: [from.s[0] + f * v, from.s[1] + f * accel, pa_next, pb_next],
+            drop: [drop_a_next, drop_b_next],
+        };
+        ([v, accel, dpa, dpb], next)
     }
 
     /// The turbulent orifice law with a C¹ laminar core: sgn(Δp)√|Δp| for
@@ -211,19 +251,19 @@ impl CompressibleHydraulics {
             Opening::SupplyToB
         };
         let kq = self.piston.kq;
-        let add = |a: [f64; 4], k: [f64; 4], f: f64| {
-            [
-                a[0] + f * k[0],
-                a[1] + f * k[1],
-                a[2] + f * k[2],
-                a[3] + f * k[3],
-            ]
+        let s0 = Stage {
+            s,
+            drop: match open {
+                Opening::SupplyToA => [self.piston.supply_pa - self.pa, self.pb],
+                Opening::SupplyToB => [self.pa, self.piston.supply_pa - self.pb],
+            },
         };
         let half = 0.5 * h;
-        let k1 = self.derivative(s, open, kq * y0);
-        let k2 = self.derivative(add(s, k1, half), open, kq * ym);
-        let k3 = self.derivative(add(s, k2, half), open, kq * ym);
-        let k4 = self.derivative(add(s, k3, h), open, kq * y1);
+        let (k1, s1) = self.stage(&s0, open, kq * y0, &s0, half);
+        let (k2, s2) = self.stage(&s1, open, kq * ym, &s0, half);
+        let (k3, s3) = self.stage(&s2, open, kq * ym, &s0, h);
+        // (k4's next stage is not used.)
+        let (k4, _) = self.stage(&s3, open, kq * y1, &s0, h);
         let mut next = [0.0; 4];
         let sixth = h * (1.0 / 6.0);
         for i in 0..4 {
@@ -232,8 +272,8 @@ impl CompressibleHydraulics {
         let v0 = self.piston.v;
         self.piston.x = next[0];
         self.piston.v = next[1];
-        self.pa = next[2].max(0.0);
-        self.pb = next[3].max(0.0);
+        self.pa = at_least(next[2], 0.0);
+        self.pb = at_least(next[3], 0.0);
         self.piston.apply_stops();
         // Sticking: a piston whose speed crossed zero, or fell into the
         // stiction band, stays put if the pressures cannot break it free.
@@ -245,6 +285,25 @@ impl CompressibleHydraulics {
             self.piston.v = 0.0;
         }
     }
+}
+
+/// max(value, floor) as one `maxsd`: `floor` for a NaN `value`, as
+/// `f64::max` gives, without its NaN test on both operands.
+#[inline(always)]
+fn at_least(value: f64, floor: f64) -> f64 {
+    if value > floor {
+        value
+    } else {
+        floor
+    }
+}
+
+/// An RK4 stage's state: (x, v, p_a, p_b) and the pressure drops across
+/// the two open edges (see [`CompressibleHydraulics::stage`]).
+#[derive(Debug, Clone, Copy)]
+struct Stage {
+    s: [f64; 4],
+    drop: [f64; 2],
 }
 
 /// Which pair of edges a spool of one sign opens.
