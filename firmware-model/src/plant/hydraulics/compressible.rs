@@ -132,7 +132,8 @@ impl CompressibleHydraulics {
     }
 
     /// One RK4 stage: the right-hand side k at the stage state `at` with
-    /// the spool at y, where `open` says which edges y opens and `ky` =
+    /// the spool at y, where `SUPPLY_TO_A` says which edges y opens (y > 0:
+    /// supply to A and B to tank; else the other two) and `ky` =
     /// K_q y, and the next stage's state `from` + f k. The state carries,
     /// besides (x, v, p_a, p_b), the pressure drops across the two open
     /// edges (Δ_a, Δ_b): (p_s − p_a, p_b) for y > 0, (p_a, p_s − p_b) for
@@ -146,7 +147,13 @@ impl CompressibleHydraulics {
     /// β/V share one division (β V_b/(V_a V_b) = β/V_a); 1/M_l and 1/Δp_tr
     /// are precomputed.
     #[inline(always)]
-    fn stage(&self, at: &Stage, open: Opening, ky: f64, from: &Stage, f: f64) -> ([f64; 4], Stage) {
+    fn stage<const SUPPLY_TO_A: bool>(
+        &self,
+        at: &Stage,
+        ky: f64,
+        from: &Stage,
+        f: f64,
+    ) -> ([f64; 4], Stage) {
         let p = &self.piston;
         let [x, v, pa, pb] = at.s;
         // Volumes never drop below a sliver of the dead volume, even when an
@@ -168,9 +175,10 @@ impl CompressibleHydraulics {
         let g_a = self.orifice_law(at.drop[0]);
         let g_b = self.orifice_law(at.drop[1]);
         // dΔ/dt = ∓ dp/dt: the sign of each drop against its pressure.
-        let (sign_a, sign_b) = match open {
-            Opening::SupplyToA => (-1.0, 1.0),
-            Opening::SupplyToB => (1.0, -1.0),
+        let (sign_a, sign_b) = if SUPPLY_TO_A {
+            (-1.0, 1.0)
+        } else {
+            (1.0, -1.0)
         };
         // A_a v + C_l (p_a − p_b): what the piston and the seal take from A
         // and give to B.
@@ -241,29 +249,35 @@ impl CompressibleHydraulics {
     /// `y0` to `y1` (one sign, or 0); then the cavitation floor, the end
     /// stops and sticking.
     pub(super) fn advance_one_sign(&mut self, h: f64, y0: f64, y1: f64) {
-        let s = [self.piston.x, self.piston.v, self.pa, self.pb];
-        let ym = 0.5 * (y0 + y1);
         // A closed valve (y = 0 throughout) passes K_q · 0 · g = 0 either
         // way.
-        let open = if ym > 0.0 {
-            Opening::SupplyToA
+        if y0 + y1 > 0.0 {
+            self.rk4::<true>(h, y0, y1);
         } else {
-            Opening::SupplyToB
-        };
+            self.rk4::<false>(h, y0, y1);
+        }
+    }
+
+    /// [`CompressibleHydraulics::advance_one_sign`] with the open edges
+    /// known (see [`CompressibleHydraulics::stage`]).
+    fn rk4<const SUPPLY_TO_A: bool>(&mut self, h: f64, y0: f64, y1: f64) {
+        let s = [self.piston.x, self.piston.v, self.pa, self.pb];
+        let ym = 0.5 * (y0 + y1);
         let kq = self.piston.kq;
         let s0 = Stage {
             s,
-            drop: match open {
-                Opening::SupplyToA => [self.piston.supply_pa - self.pa, self.pb],
-                Opening::SupplyToB => [self.pa, self.piston.supply_pa - self.pb],
+            drop: if SUPPLY_TO_A {
+                [self.piston.supply_pa - self.pa, self.pb]
+            } else {
+                [self.pa, self.piston.supply_pa - self.pb]
             },
         };
         let half = 0.5 * h;
-        let (k1, s1) = self.stage(&s0, open, kq * y0, &s0, half);
-        let (k2, s2) = self.stage(&s1, open, kq * ym, &s0, half);
-        let (k3, s3) = self.stage(&s2, open, kq * ym, &s0, h);
+        let (k1, s1) = self.stage::<SUPPLY_TO_A>(&s0, kq * y0, &s0, half);
+        let (k2, s2) = self.stage::<SUPPLY_TO_A>(&s1, kq * ym, &s0, half);
+        let (k3, s3) = self.stage::<SUPPLY_TO_A>(&s2, kq * ym, &s0, h);
         // (k4's next stage is not used.)
-        let (k4, _) = self.stage(&s3, open, kq * y1, &s0, h);
+        let (k4, _) = self.stage::<SUPPLY_TO_A>(&s3, kq * y1, &s0, h);
         let mut next = [0.0; 4];
         let sixth = h * (1.0 / 6.0);
         for i in 0..4 {
@@ -304,15 +318,6 @@ fn at_least(value: f64, floor: f64) -> f64 {
 struct Stage {
     s: [f64; 4],
     drop: [f64; 2],
-}
-
-/// Which pair of edges a spool of one sign opens.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Opening {
-    /// y > 0: supply to A, B to tank.
-    SupplyToA,
-    /// y < 0 (or a closed valve): supply to B, A to tank.
-    SupplyToB,
 }
 
 #[cfg(test)]
