@@ -22,6 +22,18 @@
 //! is within F_l + stiction excess stays stuck. Integrated with RK4 at the
 //! fixed step; the floor, the end stops and sticking are applied after each
 //! step.
+//!
+//! The step is bound by latency, not by instructions: each of the four
+//! stages waits on the previous one's pressures, through a square root per
+//! open edge. So the right-hand side is inlined into the step, which edges
+//! are open is settled once a step and K_q y once a stage, and each stage
+//! carries the drops across the open edges (p_s − p_a or p_a, p_b or
+//! p_s − p_b) as well as the pressures, stepping them with the part that
+//! does not wait on the orifice (the piston's flow A_a v and the leak)
+//! summed while the square root is taken: between one stage's drop and the
+//! next only √, a product and a sum remain. Both β/V share one division
+//! (β V_b/(V_a V_b)); 1/M_l and 1/Δp_tr are precomputed. The same RK4 to
+//! round-off (within 5e-15 of p_s over a second of six drives).
 
 use super::piston::Piston;
 use super::HydraulicState;
@@ -38,26 +50,25 @@ pub struct CompressibleHydraulics {
     /// Chamber B pressure (a state), Pa.
     pb: f64,
     bulk_modulus_pa: f64,
-    line_volume_a_m3: f64,
-    line_volume_b_m3: f64,
+    /// V_a with the piston at centre, V_a0 + A_a x_max, m³.
+    volume_a_centre_m3: f64,
+    /// V_b with the piston at centre, V_b0 + A_a x_max, m³.
+    volume_b_centre_m3: f64,
+    /// The least V_a an RK4 stage may see, 1e-3 V_a0, m³.
+    volume_a_floor_m3: f64,
+    /// The least V_b an RK4 stage may see, 1e-3 V_b0, m³.
+    volume_b_floor_m3: f64,
     leakage: f64,
     transition_pa: f64,
-    sqrt_transition: f64,
+    /// 1/Δp_tr, 1/Pa.
+    inverse_transition: f64,
+    /// √Δp_tr/4, √Pa.
+    quarter_sqrt_transition: f64,
+    /// 1/M_l, 1/kg.
+    inverse_mass: f64,
     breakaway_n: f64,
     stiction_velocity_m_s: f64,
     viscous_n_s_m: f64,
-}
-
-/// The turbulent orifice law with a C¹ laminar core: sgn(Δp)√|Δp| for
-/// |Δp| ≥ Δp_tr, (√Δp_tr/4)(5s − s³), s = Δp/Δp_tr, below.
-fn orifice_law(dp: f64, transition_pa: f64, sqrt_transition: f64) -> f64 {
-    if dp.abs() >= transition_pa {
-        // sgn(Δp)√|Δp| bit for bit (Δp ≠ 0 here), without `signum`'s NaN test.
-        libm::sqrt(dp.abs()).copysign(dp)
-    } else {
-        let s = dp / transition_pa;
-        0.25 * sqrt_transition * s * (5.0 - s * s)
-    }
 }
 
 impl CompressibleHydraulics {
@@ -67,16 +78,21 @@ impl CompressibleHydraulics {
     pub fn new(rig: &Rig, config: &PlantConfig) -> Self {
         let c = &config.compressible;
         let load_pa = rig.static_load_n / rig.piston_area_m2;
+        let stroke_m = config.piston_stroke_m;
         CompressibleHydraulics {
             piston: Piston::new(rig, config),
             pa: 0.5 * (rig.supply_pressure_pa + load_pa),
             pb: 0.5 * (rig.supply_pressure_pa - load_pa),
             bulk_modulus_pa: c.bulk_modulus_pa,
-            line_volume_a_m3: c.line_volume_a_m3,
-            line_volume_b_m3: c.line_volume_b_m3,
+            volume_a_centre_m3: c.line_volume_a_m3 + rig.piston_area_m2 * stroke_m,
+            volume_b_centre_m3: c.line_volume_b_m3 + rig.piston_area_m2 * stroke_m,
+            volume_a_floor_m3: 1e-3 * c.line_volume_a_m3,
+            volume_b_floor_m3: 1e-3 * c.line_volume_b_m3,
             leakage: c.leakage_coefficient_m3_s_pa,
             transition_pa: c.laminar_transition_pressure_pa,
-            sqrt_transition: libm::sqrt(c.laminar_transition_pressure_pa),
+            inverse_transition: 1.0 / c.laminar_transition_pressure_pa,
+            quarter_sqrt_transition: 0.25 * libm::sqrt(c.laminar_transition_pressure_pa),
+            inverse_mass: 1.0 / rig.load_mass_kg,
             breakaway_n: rig.friction_n + c.stiction_excess_n,
             stiction_velocity_m_s: c.stiction_velocity_m_s,
             viscous_n_s_m: c.viscous_friction_n_s_m,
@@ -115,34 +131,85 @@ impl CompressibleHydraulics {
         self.piston.area_m2 * (pa - pb) - self.piston.static_load_n
     }
 
-    fn derivative(&self, s: [f64; 4], y: f64) -> [f64; 4] {
+    /// One RK4 stage: the right-hand side k at the stage state `at` with
+    /// the spool at y, where `SUPPLY_TO_A` says which edges y opens (y > 0:
+    /// supply to A and B to tank; else the other two) and `ky` =
+    /// K_q y, and the next stage's state `from` + f k. The state carries,
+    /// besides (x, v, p_a, p_b), the pressure drops across the two open
+    /// edges (Δ_a, Δ_b): (p_s − p_a, p_b) for y > 0, (p_a, p_s − p_b) for
+    /// y < 0, each stepped by ∓f dp/dt like the pressure it follows.
+    ///
+    /// Arranged for a short chain from one stage to the next (the four
+    /// stages wait on one another through the orifices' square roots): the
+    /// next Δ is (Δ⁰ ∓ f β/V (A_a v + C_l (p_a − p_b))) ± f β/V K_q y g(Δ),
+    /// the first term summed while the square root is taken, so that only
+    /// √, a product and a sum lie between one stage's Δ and the next; both
+    /// β/V share one division (β V_b/(V_a V_b) = β/V_a); 1/M_l and 1/Δp_tr
+    /// are precomputed.
+    #[inline(always)]
+    fn stage<const SUPPLY_TO_A: bool>(
+        &self,
+        at: &Stage,
+        ky: f64,
+        from: &Stage,
+        f: f64,
+    ) -> ([f64; 4], Stage) {
         let p = &self.piston;
-        let [x, v, pa, pb] = s;
-        let g = |dp: f64| orifice_law(dp, self.transition_pa, self.sqrt_transition);
+        let [x, v, pa, pb] = at.s;
         // Volumes never drop below a sliver of the dead volume, even when an
         // RK4 stage overshoots a stop.
-        let va = (self.line_volume_a_m3 + p.area_m2 * (x + p.stroke_m))
-            .max(1e-3 * self.line_volume_a_m3);
-        let vb = (self.line_volume_b_m3 + p.area_m2 * (p.stroke_m - x))
-            .max(1e-3 * self.line_volume_b_m3);
+        let va = at_least(
+            self.volume_a_centre_m3 + p.area_m2 * x,
+            self.volume_a_floor_m3,
+        );
+        let vb = at_least(
+            self.volume_b_centre_m3 - p.area_m2 * x,
+            self.volume_b_floor_m3,
+        );
+        let stiffness = self.bulk_modulus_pa / (va * vb);
+        let (stiff_a, stiff_b) = (stiffness * vb, stiffness * va);
         // Only the two edges the spool opens pass oil (the other two terms
-        // are 0 × g; skipping them halves the square roots).
-        let (q_a, q_b) = if y > 0.0 {
-            (p.kq * (y * g(p.supply_pa - pa)), p.kq * -(y * g(pb)))
-        } else if y < 0.0 {
-            (p.kq * -(-y * g(pa)), p.kq * (-y * g(p.supply_pa - pb)))
+        // are 0 × g; skipping them halves the square roots): Q_PA − Q_AT =
+        // K_q y g(Δ_a), with Δ_a = p_s − p_a for y > 0 and p_a for y < 0
+        // (then K_q y < 0), and Q_PB − Q_BT = −K_q y g(Δ_b).
+        let g_a = self.orifice_law(at.drop[0]);
+        let g_b = self.orifice_law(at.drop[1]);
+        // dΔ/dt = ∓ dp/dt: the sign of each drop against its pressure.
+        let (sign_a, sign_b) = if SUPPLY_TO_A {
+            (-1.0, 1.0)
         } else {
-            (0.0, 0.0)
+            (1.0, -1.0)
         };
-        let leak = self.leakage * (pa - pb);
-        let mut dpa = self.bulk_modulus_pa / va * (q_a - p.area_m2 * v - leak);
-        let mut dpb = self.bulk_modulus_pa / vb * (q_b + p.area_m2 * v + leak);
-        if pa <= 0.0 && dpa < 0.0 {
-            dpa = 0.0;
-        }
-        if pb <= 0.0 && dpb < 0.0 {
-            dpb = 0.0;
-        }
+        // A_a v + C_l (p_a − p_b): what the piston and the seal take from A
+        // and give to B.
+        let out_of_a = p.area_m2 * v + self.leakage * (pa - pb);
+        let (fa, fb) = (f * stiff_a, f * stiff_b);
+        let (fa_ky, fb_ky) = (fa * ky, fb * ky);
+        let rate_a = ky * g_a - out_of_a;
+        let rate_b = -ky * g_b + out_of_a;
+        // The cavitation floor: a chamber at 0 does not fall further.
+        let (dpa, pa_next, drop_a_next) = if pa <= 0.0 && rate_a < 0.0 {
+            (0.0, from.s[2], from.drop[0])
+        } else {
+            let pa_base = from.s[2] - fa * out_of_a;
+            let drop_base = from.drop[0] - sign_a * fa * out_of_a;
+            (
+                stiff_a * rate_a,
+                pa_base + fa_ky * g_a,
+                drop_base + sign_a * fa_ky * g_a,
+            )
+        };
+        let (dpb, pb_next, drop_b_next) = if pb <= 0.0 && rate_b < 0.0 {
+            (0.0, from.s[3], from.drop[1])
+        } else {
+            let pb_base = from.s[3] + fb * out_of_a;
+            let drop_base = from.drop[1] + sign_b * fb * out_of_a;
+            (
+                stiff_b * rate_b,
+                pb_base - fb_ky * g_b,
+                drop_base - sign_b * fb_ky * g_b,
+            )
+        };
         let pressure_force = self.pressure_force(pa, pb) - self.viscous_n_s_m * v;
         let force = if v != 0.0 {
             // F_l sgn(v), bit for bit (F_l ≥ 0, v ≠ 0).
@@ -155,37 +222,72 @@ impl CompressibleHydraulics {
         let accel = if p.blocked(x, v, force) {
             0.0
         } else {
-            force / p.mass_kg
+            force * self.inverse_mass
         };
-        [v, accel, dpa, dpb]
+        let next = Stage {
+            s: [from.s[0] + f * v, from.s[1] + f * accel, pa_next, pb_next],
+            drop: [drop_a_next, drop_b_next],
+        };
+        ([v, accel, dpa, dpb], next)
+    }
+
+    /// The turbulent orifice law with a C¹ laminar core: sgn(Δp)√|Δp| for
+    /// |Δp| ≥ Δp_tr, (√Δp_tr/4)(5s − s³), s = Δp/Δp_tr, below.
+    #[inline(always)]
+    fn orifice_law(&self, dp: f64) -> f64 {
+        if dp.abs() >= self.transition_pa {
+            // sgn(Δp)√|Δp| bit for bit (Δp ≠ 0 here), without `signum`'s NaN
+            // test.
+            libm::sqrt(dp.abs()).copysign(dp)
+        } else {
+            let s = dp * self.inverse_transition;
+            self.quarter_sqrt_transition * s * (5.0 - s * s)
+        }
     }
 
     /// One RK4 step of length `h` > 0 with the spool moving linearly from
-    /// `y0` to `y1`; then the cavitation floor, the end stops and sticking.
+    /// `y0` to `y1` (one sign, or 0); then the cavitation floor, the end
+    /// stops and sticking.
     pub(super) fn advance_one_sign(&mut self, h: f64, y0: f64, y1: f64) {
+        // A closed valve (y = 0 throughout) passes K_q · 0 · g = 0 either
+        // way.
+        if y0 + y1 > 0.0 {
+            self.rk4::<true>(h, y0, y1);
+        } else {
+            self.rk4::<false>(h, y0, y1);
+        }
+    }
+
+    /// [`CompressibleHydraulics::advance_one_sign`] with the open edges
+    /// known (see [`CompressibleHydraulics::stage`]).
+    fn rk4<const SUPPLY_TO_A: bool>(&mut self, h: f64, y0: f64, y1: f64) {
         let s = [self.piston.x, self.piston.v, self.pa, self.pb];
         let ym = 0.5 * (y0 + y1);
-        let add = |a: [f64; 4], k: [f64; 4], f: f64| {
-            [
-                a[0] + f * k[0],
-                a[1] + f * k[1],
-                a[2] + f * k[2],
-                a[3] + f * k[3],
-            ]
+        let kq = self.piston.kq;
+        let s0 = Stage {
+            s,
+            drop: if SUPPLY_TO_A {
+                [self.piston.supply_pa - self.pa, self.pb]
+            } else {
+                [self.pa, self.piston.supply_pa - self.pb]
+            },
         };
-        let k1 = self.derivative(s, y0);
-        let k2 = self.derivative(add(s, k1, 0.5 * h), ym);
-        let k3 = self.derivative(add(s, k2, 0.5 * h), ym);
-        let k4 = self.derivative(add(s, k3, h), y1);
+        let half = 0.5 * h;
+        let (k1, s1) = self.stage::<SUPPLY_TO_A>(&s0, kq * y0, &s0, half);
+        let (k2, s2) = self.stage::<SUPPLY_TO_A>(&s1, kq * ym, &s0, half);
+        let (k3, s3) = self.stage::<SUPPLY_TO_A>(&s2, kq * ym, &s0, h);
+        // (k4's next stage is not used.)
+        let (k4, _) = self.stage::<SUPPLY_TO_A>(&s3, kq * y1, &s0, h);
         let mut next = [0.0; 4];
+        let sixth = h * (1.0 / 6.0);
         for i in 0..4 {
-            next[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            next[i] = s[i] + sixth * ((k1[i] + k4[i]) + 2.0 * (k2[i] + k3[i]));
         }
         let v0 = self.piston.v;
         self.piston.x = next[0];
         self.piston.v = next[1];
-        self.pa = next[2].max(0.0);
-        self.pb = next[3].max(0.0);
+        self.pa = at_least(next[2], 0.0);
+        self.pb = at_least(next[3], 0.0);
         self.piston.apply_stops();
         // Sticking: a piston whose speed crossed zero, or fell into the
         // stiction band, stays put if the pressures cannot break it free.
@@ -199,20 +301,41 @@ impl CompressibleHydraulics {
     }
 }
 
+/// max(value, floor) as one `maxsd`: `floor` for a NaN `value`, as
+/// `f64::max` gives, without its NaN test on both operands.
+#[inline(always)]
+fn at_least(value: f64, floor: f64) -> f64 {
+    if value > floor {
+        value
+    } else {
+        floor
+    }
+}
+
+/// An RK4 stage's state: (x, v, p_a, p_b) and the pressure drops across
+/// the two open edges (see [`CompressibleHydraulics::stage`]).
+#[derive(Debug, Clone, Copy)]
+struct Stage {
+    s: [f64; 4],
+    drop: [f64; 2],
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn orifice_law_is_c1_at_the_transition() {
+        let m = CompressibleHydraulics::new(&Rig::FIG11, &PlantConfig::DEFAULT);
         let d = 1.0e4;
-        let sd = libm::sqrt(d);
-        let below = orifice_law(d * (1.0 - 1e-9), d, sd);
-        let above = orifice_law(d * (1.0 + 1e-9), d, sd);
+        assert_eq!(m.transition_pa, d);
+        let g = |dp: f64| m.orifice_law(dp);
+        let below = g(d * (1.0 - 1e-9));
+        let above = g(d * (1.0 + 1e-9));
         assert!((below - above).abs() < 1e-6);
-        let slope = |x: f64| (orifice_law(x + 1e-3, d, sd) - orifice_law(x - 1e-3, d, sd)) / 2e-3;
+        let slope = |x: f64| (g(x + 1e-3) - g(x - 1e-3)) / 2e-3;
         assert!((slope(d - 1.0) - slope(d + 1.0)).abs() / slope(d + 1.0) < 1e-3);
-        assert_eq!(orifice_law(-4.0e6, d, sd), -2.0e3);
-        assert_eq!(orifice_law(0.0, d, sd), 0.0);
+        assert_eq!(g(-4.0e6), -2.0e3);
+        assert_eq!(g(0.0), 0.0);
     }
 }
