@@ -64,6 +64,9 @@ fn the_written_config_passes_check_config_with_the_chosen_dither() {
     let text = std::fs::read_to_string(&out).unwrap();
     assert!(text.contains("damping_ratio = 0.9"), "{text}");
     assert!(text.contains("[control.dither]"), "{text}");
+    // The input's comments and layout stay; only the tuned keys change.
+    assert!(text.contains("# mine\n[control]\n"), "{text}");
+    assert!(!text.contains("frequency_hz = 125.0"), "{text}");
     let checked = json(&["check-config", "--config", o, "--json"]);
     let chosen = &report["candidates"][report["choice"].as_u64().unwrap() as usize];
     assert_eq!(checked["dither_m_omega"], chosen["m_omega"]);

@@ -356,8 +356,9 @@ fn same_file(a: &Path, b: &Path) -> bool {
 
 /// Writes the input configuration (or an empty one: the defaults) with
 /// `control.dither` = `dither` and `control.loop_hz` = `loop_hz`, and the
-/// rig as an absolute path; checked as `servod check-config` checks a file
-/// before it is written.
+/// rig as an absolute path, every other line (comments and layout
+/// included) as the input has it (`toml_edit`); checked as `servod
+/// check-config` checks a file before it is written.
 fn write_config(
     args: &Args,
     loaded: &config::Loaded,
@@ -365,14 +366,14 @@ fn write_config(
     loop_hz: f64,
     out: &Path,
 ) -> Result<()> {
-    let mut doc: toml::Table = match &args.config {
+    let mut doc: toml_edit::DocumentMut = match &args.config {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("reading config {}", p.display()))?;
             text.parse()
                 .with_context(|| format!("in config {}", p.display()))?
         }
-        None => toml::Table::new(),
+        None => toml_edit::DocumentMut::new(),
     };
     // The rig that was tuned for, as a path that resolves from anywhere.
     let rig_path = args.rig.clone().or_else(|| {
@@ -387,30 +388,28 @@ fn write_config(
         let absolute = p
             .canonicalize()
             .with_context(|| format!("rig file {}", p.display()))?;
-        doc.insert(
-            "rig".into(),
-            toml::Value::String(absolute.to_string_lossy().into_owned()),
-        );
+        doc["rig"] = toml_edit::value(absolute.to_string_lossy().into_owned());
     }
-    let control = doc
+    let Some(control) = doc
         .entry("control")
-        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-    let Some(control) = control.as_table_mut() else {
+        .or_insert(toml_edit::table())
+        .as_table_like_mut()
+    else {
         bail!("`control` in the config is not a table");
     };
-    control.insert("loop_hz".into(), toml::Value::Float(loop_hz));
-    let mut d = toml::Table::new();
-    d.insert("amplitude_a".into(), toml::Value::Float(dither.amplitude_a));
-    d.insert(
-        "frequency_hz".into(),
-        toml::Value::Float(dither.frequency_hz),
-    );
-    control.insert("dither".into(), toml::Value::Table(d));
+    control.insert("loop_hz", toml_edit::value(loop_hz));
+    let Some(d) = control
+        .entry("dither")
+        .or_insert(toml_edit::table())
+        .as_table_like_mut()
+    else {
+        bail!("`control.dither` in the config is not a table");
+    };
+    d.insert("amplitude_a", toml_edit::value(dither.amplitude_a));
+    d.insert("frequency_hz", toml_edit::value(dither.frequency_hz));
     let text = format!(
         "# Written by `servod tune dither` ({} Hz, ripple bound {} m).\n{}",
-        loop_hz,
-        args.ripple_bound_m,
-        toml::to_string(&doc).context("writing the tuned configuration as TOML")?
+        loop_hz, args.ripple_bound_m, doc
     );
     // What check-config would say of it, before it exists.
     let (config, rig) = config::parse(&text, Some(out), None)
