@@ -35,14 +35,7 @@ fn identify(truth: &RigFile, faults: FaultConfig, prior: &RigFile) -> Identifica
     let plan = Plan::new(prior, &settings).unwrap();
     let mut bus = PairBus::new(truth, faults, settings.period_s).unwrap();
     let records = run(&mut bus, Session::new(plan, prior), |_| {}).unwrap();
-    let id = analyse(
-        prior,
-        &records,
-        settings.period_s,
-        &FitSettings::default(),
-        |_, _| {},
-    )
-    .unwrap();
+    let id = fit_with_defaults(prior, &records, settings.period_s);
     eprintln!(
         "identified in {:.2} s ({} iterations, {:.2} s simulated)",
         started.elapsed().as_secs_f64(),
@@ -50,6 +43,15 @@ fn identify(truth: &RigFile, faults: FaultConfig, prior: &RigFile) -> Identifica
         bus.sim_time_s()
     );
     id
+}
+
+/// The records analysed with the default fit settings.
+fn fit_with_defaults(
+    prior: &RigFile,
+    records: &[hil_sim::identify::session::TestRecord],
+    period_s: f64,
+) -> Identification {
+    analyse(prior, records, period_s, &FitSettings::default(), |_, _| {}).unwrap()
 }
 
 /// Eq. 33 written out here: T_v = m/(3 tau-per-second), K_v = V/sqrt(2).
@@ -321,14 +323,7 @@ fn the_63_percent_time_grows_with_the_opening_and_tests_swing_about_mid() {
     // After the last test the hold brought the piston back to mid-stroke.
     let end = bus.pair().last_sample().unwrap().outputs.piston_position_m;
     assert!((end - s.mid_m).abs() < 2e-5, "ended at {end}");
-    let id = analyse(
-        &prior,
-        &records,
-        s.period_s,
-        &FitSettings::default(),
-        |_, _| {},
-    )
-    .unwrap();
+    let id = fit_with_defaults(&prior, &records, s.period_s);
     let t63: Vec<f64> = id.steps.iter().map(|s| s.measured.t63_s).collect();
     assert_eq!(t63.len(), 3);
     assert!(t63[0] < t63[1] && t63[1] < t63[2], "{t63:?}");
@@ -429,14 +424,7 @@ fn dropped_feedback_frames_are_skipped_not_fatal() {
         .map(|r| r.positions_m.iter().filter(|x| x.is_nan()).count())
         .sum();
     assert!(missing > 5, "{missing} samples missing");
-    let id = analyse(
-        &RigFile::FIG11,
-        &records,
-        s.period_s,
-        &FitSettings::default(),
-        |_, _| {},
-    )
-    .unwrap();
+    let id = fit_with_defaults(&RigFile::FIG11, &records, s.period_s);
     check("2 % of frames dropped", &truth, &id, 0.05);
     let total: usize = records.iter().map(|r| r.positions_m.len()).sum();
     assert_eq!(id.fit.samples, total - missing);
@@ -458,14 +446,7 @@ fn wall_clock_nodes_on_a_timed_bus_with_the_command_delay_modelled() {
     let mean = delays.iter().sum::<f64>() / delays.len() as f64;
     eprintln!("command delay {:.1} us on average", mean * 1e6);
     assert!((5e-4..7e-4).contains(&mean), "{mean}");
-    let id = analyse(
-        &RigFile::FIG11,
-        &records,
-        s.period_s,
-        &FitSettings::default(),
-        |_, _| {},
-    )
-    .unwrap();
+    let id = fit_with_defaults(&RigFile::FIG11, &records, s.period_s);
     check("wall clock", &truth, &id, 0.05);
     // Ignoring the delay fits worse.
     let blind: Vec<_> = records
@@ -476,14 +457,7 @@ fn wall_clock_nodes_on_a_timed_bus_with_the_command_delay_modelled() {
             r
         })
         .collect();
-    let worse = analyse(
-        &RigFile::FIG11,
-        &blind,
-        s.period_s,
-        &FitSettings::default(),
-        |_, _| {},
-    )
-    .unwrap();
+    let worse = fit_with_defaults(&RigFile::FIG11, &blind, s.period_s);
     eprintln!(
         "rms {:.2e} m with the delay, {:.2e} m without",
         id.fit.residual_rms_m, worse.fit.residual_rms_m
