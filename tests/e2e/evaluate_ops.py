@@ -254,12 +254,13 @@ def register(g):
         change_s = change_wall - syncs[0]
         errs = []
         kv = [(r["time_s"], r["model_kv_per_s"]) for r in rows if not math.isnan(r.get("model_kv_per_s", math.nan))]
-        before = [k for t, k in kv if change_s - 1.0 <= t < change_s]
-        after = [k for t, k in kv if t >= rows[-1]["time_s"] - 1.0]
+        before = [k for t, k in kv if change_s - 2.0 <= t < change_s]
+        after = [k for t, k in kv if t >= rows[-1]["time_s"] - 2.0]
         if not before or not after:
-            raise Fail(f"the record has {len(before)} estimates in the second before the change at "
-                       f"{change_s:.1f} s and {len(after)} in the last second")
-        k0, k1 = before[-1], after[-1]
+            raise Fail(f"the record has {len(before)} estimates in the 2 s before the change at "
+                       f"{change_s:.1f} s and {len(after)} in the last 2 s")
+        # Medians over 2 s: the estimate wanders with the guest's timing.
+        k0, k1 = g["median"](before), g["median"](after)
         drifts = [t for t in log_times(log, "model drift: the estimate") if t > change_wall]
         reschedules = [t for t in log_times(log, "new gain schedule: model estimate") if t > change_wall]
         figs.update(kv_before=k0, kv_after=k1, drift_after_s=(drifts[0] - change_wall) if drifts else None,
@@ -269,7 +270,7 @@ def register(g):
         early = [t for t in log_times(log, "model drift: the estimate") if t <= change_wall]
         if early:
             errs.append(f"a drift warning {change_wall - early[0]:.1f} s before the rig changed")
-        if not k1 <= 0.7 * k0:
+        if not k1 <= 0.8 * k0:
             errs.append(f"the estimate did not fall with 4x the mass ({k0:.1f} -> {k1:.1f} 1/s)")
         if not drifts:
             errs.append("no 'model drift' warning after the change")

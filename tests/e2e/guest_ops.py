@@ -164,8 +164,12 @@ def register(g):
         with open(g["CFG"]) as f:
             text = f.read()
         # The estimate is compared after 3 s (300 cycles at 100 Hz).
-        text += ("\n[model_tracking]\nreschedule = true\ndrift_fraction = 0.25\nmin_samples = 300\n"
-                 "memory_s = 2.0\n")
+        # At 10 kg the estimate wanders by about 10 % in the guest (its
+        # timing noise; five runs: 276-357 1/s against the schedule's 339),
+        # the change takes it down by about 40 %: a drift of 0.3 and a 4 s
+        # memory tell the two apart.
+        text += ("\n[model_tracking]\nreschedule = true\ndrift_fraction = 0.3\nmin_samples = 300\n"
+                 "memory_s = 4.0\n")
         with open(cfg, "w") as f:
             f.write(text)
         with s.bus("--rig-change", f"load_mass_kg=40@{MODEL_CHANGE_S}"):
