@@ -14,6 +14,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 const PATIENCE: Duration = Duration::from_secs(60);
+/// What Prometheus asks.
+const SCRAPE: &str = "GET /metrics HTTP/1.1\r\nHost: servod\r\n\r\n";
 
 /// A `servod run --loopback` serving metrics; SIGTERM when dropped.
 struct Run {
@@ -45,9 +47,12 @@ impl Run {
             addr,
             _dir: dir,
         };
+        // Ready when a whole scrape is answered: a bare connect can succeed
+        // before servod serves (a TCP self-connect to a port nobody
+        // listens on yet, or a backlog that servod's exit resets).
         let start = Instant::now();
-        while TcpStream::connect(addr).is_err() {
-            assert!(start.elapsed() < PATIENCE, "nothing listens on {addr}");
+        while !matches!(run.try_get(SCRAPE), Ok((200, _, _))) {
+            assert!(start.elapsed() < PATIENCE, "nothing serves on {addr}");
             std::thread::sleep(Duration::from_millis(10));
         }
         run
@@ -55,18 +60,22 @@ impl Run {
 
     /// One request; the status code and the body.
     fn get(&self, request: &str) -> (u16, String, String) {
-        let mut s = TcpStream::connect(self.addr).unwrap();
-        s.set_read_timeout(Some(PATIENCE)).unwrap();
-        s.write_all(request.as_bytes()).unwrap();
+        self.try_get(request).unwrap()
+    }
+
+    fn try_get(&self, request: &str) -> std::io::Result<(u16, String, String)> {
+        let mut s = TcpStream::connect(self.addr)?;
+        s.set_read_timeout(Some(PATIENCE))?;
+        s.write_all(request.as_bytes())?;
         let mut out = String::new();
-        s.read_to_string(&mut out).unwrap();
+        s.read_to_string(&mut out)?;
         let (head, body) = out.split_once("\r\n\r\n").expect("a response head");
         let code = head.split_whitespace().nth(1).unwrap().parse().unwrap();
-        (code, head.to_string(), body.to_string())
+        Ok((code, head.to_string(), body.to_string()))
     }
 
     fn scrape(&self) -> String {
-        let (code, head, body) = self.get("GET /metrics HTTP/1.1\r\nHost: servod\r\n\r\n");
+        let (code, head, body) = self.get(SCRAPE);
         assert_eq!(code, 200, "{head}");
         assert!(
             head.contains("Content-Type: text/plain; version=0.0.4"),
