@@ -5,7 +5,7 @@
 //! and fit as `--simulate`; only the frames' way differs.
 
 use firmware_model::protocol::{
-    Codec, ControlWord, Message, NodeIds, SyncCounter, SyncObject, ValveCommand, ValveCommandFd,
+    Codec, ControlWord, Message, NodeIds, SyncCounter, SyncObject, ValveCommand,
 };
 use hil_sim::identify::session::Feedback;
 
@@ -120,7 +120,7 @@ impl<B: Bus> hil_sim::identify::bus::CycleBus for RunBus<B> {
         // whole window.
         let deadline = (self.next_sync_ns + self.window_ns).max(rt_sys::now_ns() + self.window_ns);
         let mut feedback = Feedback::default();
-        while feedback.position_m.is_none() || feedback.valve.is_none() {
+        while !feedback.is_complete() {
             let Some(rx) = self.bus.recv_until(deadline) else {
                 break;
             };
@@ -129,17 +129,8 @@ impl<B: Bus> hil_sim::identify::bus::CycleBus for RunBus<B> {
             }
             // Frames of other cycles, other messages and bad frames are
             // not this cycle's feedback.
-            match self.codec.parse(rx.id, rx.data()) {
-                Ok(Message::ActuatorPosition(p)) if p.sync_counter == counter => {
-                    feedback.position_m = Some(p.position_m);
-                }
-                Ok(Message::ValveStatus(s)) if s.sync_counter == counter => {
-                    feedback.valve = Some(s.status_word.state());
-                }
-                Ok(Message::ValveFeedbackFd(f)) if f.status.sync_counter == counter => {
-                    feedback.valve = Some(f.status.status_word.state());
-                }
-                _ => {}
+            if let Ok(message) = self.codec.parse(rx.id, rx.data()) {
+                feedback.take(&message, counter);
             }
         }
         Ok(feedback)
@@ -155,15 +146,7 @@ impl<B: Bus> hil_sim::identify::bus::CycleBus for RunBus<B> {
             current_setpoint_a: current_a,
             sync_counter: self.counter,
         };
-        let message = if self.fd {
-            Message::ValveCommandFd(ValveCommandFd {
-                command,
-                dither_current_a: 0.0,
-                dither_half_period_cycles: 0,
-            })
-        } else {
-            Message::ValveCommand(command)
-        };
+        let message = command.into_message(self.fd);
         let sent_ns = rt_sys::now_ns();
         self.send(&message, "valve_command")?;
         self.counter = self.counter.next();

@@ -196,18 +196,7 @@ impl CycleBus for PairBus {
         }
         let mut feedback = Feedback::default();
         for (_, message) in self.pair.messages_from(Sender::Nodes) {
-            match message {
-                Message::ActuatorPosition(p) if p.sync_counter == counter => {
-                    feedback.position_m = Some(p.position_m);
-                }
-                Message::ValveStatus(s) if s.sync_counter == counter => {
-                    feedback.valve = Some(s.status_word.state());
-                }
-                Message::ValveFeedbackFd(f) if f.status.sync_counter == counter => {
-                    feedback.valve = Some(f.status.status_word.state());
-                }
-                _ => {}
-            }
+            feedback.take(&message, counter);
         }
         Ok(feedback)
     }

@@ -16,7 +16,7 @@
 //! beyond the limit ends the session with an error that names the test;
 //! the shell then commands the safe state ([`SAFE_COMMAND`]: HOLD, 0 A).
 
-use firmware_model::protocol::{ControlWord, ValveState};
+use firmware_model::protocol::{ControlWord, Message, SyncCounter, ValveState};
 use firmware_model::rig_file::RigFile;
 use thiserror::Error;
 
@@ -30,6 +30,32 @@ pub struct Feedback {
     pub position_m: Option<f64>,
     /// The valve's state from `valve_status` of this SYNC.
     pub valve: Option<ValveState>,
+}
+
+impl Feedback {
+    /// Takes `message` if it is this cycle's (SYNC `counter`) position or
+    /// valve state: `actuator_position`, `valve_status` or, in FD mode,
+    /// `valve_feedback_fd`; anything else (another cycle's, another
+    /// message) is left.
+    pub fn take(&mut self, message: &Message, counter: SyncCounter) {
+        match message {
+            Message::ActuatorPosition(p) if p.sync_counter == counter => {
+                self.position_m = Some(p.position_m);
+            }
+            Message::ValveStatus(s) if s.sync_counter == counter => {
+                self.valve = Some(s.status_word.state());
+            }
+            Message::ValveFeedbackFd(f) if f.status.sync_counter == counter => {
+                self.valve = Some(f.status.status_word.state());
+            }
+            _ => {}
+        }
+    }
+
+    /// Both the position and the valve state are in.
+    pub fn is_complete(&self) -> bool {
+        self.position_m.is_some() && self.valve.is_some()
+    }
 }
 
 /// The command of one cycle.

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use crate::fault_config::FaultConfig;
 use firmware_model::protocol::{
-    ControlWord, EmitError, Frame, Message, SyncCounter, SyncObject, ValveCommand, ValveCommandFd,
+    ControlWord, EmitError, Frame, Message, SyncCounter, SyncObject, ValveCommand,
 };
 use firmware_model::rig_file::RigFile;
 
@@ -80,15 +80,7 @@ impl Pair {
             sync_counter: counter,
         };
         // Nodes in FD mode take their command as valve_command_fd (no dither).
-        let message = if self.nodes.config().fd {
-            Message::ValveCommandFd(ValveCommandFd {
-                command,
-                dither_current_a: 0.0,
-                dither_half_period_cycles: 0,
-            })
-        } else {
-            Message::ValveCommand(command)
-        };
+        let message = command.into_message(self.nodes.config().fd);
         if let Err(e) = self.inject_message(&message) {
             panic!("Pair::inject_command: cannot encode {message:?}: {e}");
         }

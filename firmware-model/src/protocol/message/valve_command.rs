@@ -67,6 +67,22 @@ impl MessageRepr for ValveCommand {
 }
 
 impl ValveCommand {
+    /// This command as the message of the bus's mode: `valve_command`, or
+    /// with `fd` `valve_command_fd` carrying no dither (a test tool's or
+    /// an open-loop master's command; the controller sends its dither in
+    /// it, `control::cycle`).
+    pub fn into_message(self, fd: bool) -> super::Message {
+        if fd {
+            super::Message::ValveCommandFd(super::ValveCommandFd {
+                command: self,
+                dither_current_a: 0.0,
+                dither_half_period_cycles: 0,
+            })
+        } else {
+            super::Message::ValveCommand(self)
+        }
+    }
+
     /// The three signals, from bytes 0..7 of `valve_command` or of
     /// `valve_command_fd`, which starts with them.
     pub(super) fn read(r: &Reader<'_>) -> Result<Self, ParseError> {
