@@ -66,8 +66,8 @@ use crate::analysis::normalize::Normalization;
 use crate::analysis::trapezoid::{height_ratio, Trapezoid};
 use crate::control::config::{ConfigError, ControlConfig, DitherConfig};
 use crate::control::dither_signal::DitherTrapezoid;
-use crate::control::dither_signal::{self, PilotResponse};
 use crate::control::schedule::{self, AlphaBeta, Schedule, SPOOL_LIMIT_FRACTION};
+pub use crate::control::schedule::{dither_model, DitherModel};
 use crate::plant::PilotConfig;
 use crate::rig::Rig;
 
@@ -199,59 +199,6 @@ pub struct Candidate {
     pub loop_gain_per_dither_rad: Option<f64>,
     /// The outcome.
     pub verdict: Verdict,
-}
-
-/// What a dither makes of the valve: the spool trapezoid the pilot gives
-/// it, its mΩ and the equivalent first-order model of Eq. 49.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DitherModel {
-    /// The least-squares trapezoid of the spool's dither motion.
-    pub trapezoid: DitherTrapezoid,
-    /// mΩ of Eq. 26 with y₀ = the trapezoid's equivalent amplitude.
-    pub m_omega: f64,
-    /// α of Eq. 46 (Fig. 8) for that trapezoid at that mΩ.
-    pub alpha: f64,
-    /// β of Eq. 46 (Fig. 10) for that trapezoid at that mΩ.
-    pub beta: f64,
-    /// K_v of Eq. 49, 1/s.
-    pub kv_per_s: f64,
-    /// T_v of Eq. 49, s.
-    pub tv_s: f64,
-}
-
-/// The dither `dither` (amplitude > 0) through `pilot` on `rig`: the fitted
-/// spool trapezoid ([`dither_signal::trapezoid`]), its mΩ (Eq. 26) and
-/// K_v = α K_q √Δ/A_a, T_v = β m/τ-per-second (Eq. 49): what
-/// [`schedule::compute`] computes for the dither (without a measured supply
-/// pressure), step for step; `daemon/tests/tune_cli.rs` checks that
-/// `servod check-config` of the written config finds the same mΩ and gain.
-pub fn dither_model(
-    rig: &Rig,
-    pilot: &PilotConfig,
-    dither: &DitherConfig,
-    coefficients: &impl AlphaBeta,
-) -> DitherModel {
-    let trapezoid = dither_signal::trapezoid(
-        dither.amplitude_a,
-        dither.frequency_hz,
-        &PilotResponse {
-            gain_m_per_a: schedule::pilot_gain_m_per_a(rig, pilot),
-            time_constant_s: pilot.time_constant_s,
-            slew_m_s: pilot.slew_limit_m_s(),
-        },
-    );
-    let n = Normalization::new(rig, trapezoid.equivalent_amplitude_m);
-    let m_omega = n.m_omega_from_rad_s(2.0 * core::f64::consts::PI * dither.frequency_hz);
-    let (alpha, beta) = coefficients.alpha_beta(m_omega, trapezoid.ramp_angle_rad);
-    DitherModel {
-        trapezoid,
-        m_omega,
-        alpha,
-        beta,
-        // Eq. 49.
-        kv_per_s: alpha * rig.tau_per_second(),
-        tv_s: n.time_from_tau(beta * n.m()),
-    }
 }
 
 /// The candidate frequencies at `loop_hz`: (n, loop_hz / (2n)) for

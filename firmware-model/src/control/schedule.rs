@@ -19,7 +19,7 @@
 use crate::analysis::normalize::Normalization;
 use crate::analysis::response::{Breakpoint, Propagator};
 use crate::analysis::transfer_function;
-use crate::control::config::ControlConfig;
+use crate::control::config::{ControlConfig, DitherConfig};
 use crate::control::dither_signal::{self, DitherTrapezoid, PilotResponse};
 use crate::plant::PilotConfig;
 use crate::rig::Rig;
@@ -270,24 +270,8 @@ pub fn compute(
     }
     let gain_m_per_a = pilot_gain_m_per_a(&rig, pilot);
     let (kv, tv, m_omega, dither) = if config.dither.is_on() {
-        let trapezoid = dither_signal::trapezoid(
-            config.dither.amplitude_a,
-            config.dither.frequency_hz,
-            &PilotResponse {
-                gain_m_per_a,
-                time_constant_s: pilot.time_constant_s,
-                slew_m_s: pilot.slew_limit_m_s(),
-            },
-        );
-        let y0 = trapezoid.equivalent_amplitude_m;
-        let n = Normalization::new(&rig, y0);
-        let m_omega =
-            n.m_omega_from_rad_s(2.0 * core::f64::consts::PI * config.dither.frequency_hz);
-        let (alpha, beta) = coefficients.alpha_beta(m_omega, trapezoid.ramp_angle_rad);
-        // Eq. 49.
-        let kv = alpha * rig.tau_per_second();
-        let tv = n.time_from_tau(beta * n.m());
-        (kv, tv, m_omega, trapezoid)
+        let d = dither_model(&rig, pilot, &config.dither, coefficients);
+        (d.kv_per_s, d.tv_s, d.m_omega, d.trapezoid)
     } else {
         let g = transfer_function::sinusoid(&rig, rig.spool_stroke_m);
         let none = DitherTrapezoid {
@@ -330,6 +314,58 @@ pub fn compute(
         load_mass_kg: rig.load_mass_kg,
         steady_velocity_m_s,
         step_time_constant_s_per_m: transfer_function::step(&rig, 1.0).time_constant_s,
+    }
+}
+
+/// What a dither makes of the valve: the spool trapezoid the pilot gives
+/// it, its mΩ and the equivalent first-order model of Eq. 49.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DitherModel {
+    /// The least-squares trapezoid of the spool's dither motion.
+    pub trapezoid: DitherTrapezoid,
+    /// mΩ of Eq. 26 with y₀ = the trapezoid's equivalent amplitude.
+    pub m_omega: f64,
+    /// α of Eq. 46 (Fig. 8) for that trapezoid at that mΩ.
+    pub alpha: f64,
+    /// β of Eq. 46 (Fig. 10) for that trapezoid at that mΩ.
+    pub beta: f64,
+    /// K_v of Eq. 49, 1/s.
+    pub kv_per_s: f64,
+    /// T_v of Eq. 49, s.
+    pub tv_s: f64,
+}
+
+/// The dither `dither` (amplitude > 0) through `pilot` on `rig`: the fitted
+/// spool trapezoid ([`dither_signal::trapezoid`]), its mΩ (Eq. 26) and
+/// K_v = α K_q √Δ/A_a, T_v = β m/τ-per-second (Eq. 49): the model
+/// [`compute`] schedules with dither, and `servod tune dither` evaluates
+/// each candidate with (`control::dither_tuning`).
+pub fn dither_model(
+    rig: &Rig,
+    pilot: &PilotConfig,
+    dither: &DitherConfig,
+    coefficients: &impl AlphaBeta,
+) -> DitherModel {
+    let trapezoid = dither_signal::trapezoid(
+        dither.amplitude_a,
+        dither.frequency_hz,
+        &PilotResponse {
+            gain_m_per_a: pilot_gain_m_per_a(rig, pilot),
+            time_constant_s: pilot.time_constant_s,
+            slew_m_s: pilot.slew_limit_m_s(),
+        },
+    );
+    let n = Normalization::new(rig, trapezoid.equivalent_amplitude_m);
+    let m_omega = n.m_omega_from_rad_s(2.0 * core::f64::consts::PI * dither.frequency_hz);
+    let (alpha, beta) = coefficients.alpha_beta(m_omega, trapezoid.ramp_angle_rad);
+    DitherModel {
+        trapezoid,
+        m_omega,
+        alpha,
+        beta,
+        // Eq. 49.
+        kv_per_s: alpha * rig.tau_per_second(),
+        tv_s: n.time_from_tau(beta * n.m()),
     }
 }
 
