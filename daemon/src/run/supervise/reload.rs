@@ -15,20 +15,31 @@ use crate::run::schedule_for;
 /// The tables of the config that a reload does not apply (they take
 /// effect when servod starts), of those that changed from `was` to `now`.
 fn not_reloaded(was: &ServodConfig, now: &ServodConfig) -> Vec<&'static str> {
-    let mut changed = Vec::new();
-    let mut check = |name, differs: bool| {
-        if differs {
-            changed.push(name);
-        }
-    };
-    check("[can]", was.can != now.can);
-    check("[nodes]", was.nodes != now.nodes);
-    check("[realtime]", was.realtime != now.realtime);
-    check("[canopen]", was.canopen != now.canopen);
-    check("[control_socket]", was.control_socket != now.control_socket);
-    check("[metrics]", was.metrics != now.metrics);
-    check("[model_tracking]", was.model_tracking != now.model_tracking);
-    changed
+    // Every table by name, so that a new one has to be placed: applied by
+    // the reload (as `rig` and `control`) or listed here.
+    let ServodConfig {
+        rig: _,
+        control: _,
+        can,
+        nodes,
+        realtime,
+        canopen,
+        control_socket,
+        metrics,
+        model_tracking,
+    } = now;
+    [
+        ("[can]", was.can != *can),
+        ("[nodes]", was.nodes != *nodes),
+        ("[realtime]", was.realtime != *realtime),
+        ("[canopen]", was.canopen != *canopen),
+        ("[control_socket]", was.control_socket != *control_socket),
+        ("[metrics]", was.metrics != *metrics),
+        ("[model_tracking]", was.model_tracking != *model_tracking),
+    ]
+    .into_iter()
+    .filter_map(|(name, differs)| differs.then_some(name))
+    .collect()
 }
 
 /// Re-reads the config (and its rig, or the `--rig` given at start):
