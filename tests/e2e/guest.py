@@ -97,19 +97,21 @@ class Scenario:
         self.dump.terminate()
         self.dump.wait()
 
-    def start_sim(self, *opts):
-        """hil-sim, ready when its filter for valve_command (0x210) is
+    def start_sim(self, *opts, rig=RIG, nmt="pre-operational", clock=("--clock", "wall"),
+                  command_id=0x210):
+        """hil-sim, ready when its filter for the valve's command
+        (`command_id`: valve_command 0x210, valve_command_fd with --fd) is
         installed. It stands for hardware, so it runs at nice -10: on the
         guest's one CPU it must not wait behind this script. Its nodes boot
         pre-operational and wait for servod's NMT start, as CiA 301 devices
-        do."""
+        do (unless `nmt` says otherwise)."""
         self.sim_started_wall = time.time()
         self.sim = subprocess.Popen(
-            [HILSIM, "--iface", "vcan0", "--clock", "wall", "--rig", RIG, "--nmt", "pre-operational",
+            [HILSIM, "--iface", "vcan0", *clock, "--rig", rig, "--nmt", nmt,
              "--command-timeout-ms", str(SIM_TIMEOUT_MS), *opts],
             stdout=open(self.path("sim.log"), "w"), stderr=subprocess.STDOUT)
         os.setpriority(os.PRIO_PROCESS, self.sim.pid, -10)
-        if not wait_for(lambda: filter_installed(0x210)):
+        if not wait_for(lambda: filter_installed(command_id)):
             self.ev("hil-sim did not install its filter")
         self.ev("hil-sim started " + " ".join(opts))
 

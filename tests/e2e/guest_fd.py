@@ -16,7 +16,6 @@ candump keeps in real time; hil-sim/tests/closed_loop_fd.rs runs it at
 2 kHz in process.
 """
 
-import os
 import re
 import subprocess
 import time
@@ -61,9 +60,7 @@ def set_mtu(mtu):
 def register(g):
     """Adds the scenario's sc_* function to tests/e2e/guest.py's globals
     `g`; returns its name."""
-    hilsim, rig, cfg = g["HILSIM"], g["RIG"], g["CFG"]
-    sim_timeout_ms, wait_for, filter_installed = g["SIM_TIMEOUT_MS"], g["wait_for"], g["filter_installed"]
-    write, exit_status = g["write"], g["exit_status"]
+    rig, cfg = g["RIG"], g["CFG"]
 
     def wait_active_fd(s, timeout_s=40.0):
         """Until a controller_status (0x181, an FD frame now) says active."""
@@ -83,14 +80,7 @@ def register(g):
             f.write(fd_config(cfg, rig, LOOP_HZ))
         try:
             s.start_dump()
-            s.sim = subprocess.Popen(
-                [hilsim, "--iface", "vcan0", "--clock", "wall", "--rig", rig, "--nmt", "pre-operational",
-                 "--command-timeout-ms", str(sim_timeout_ms), "--fd"],
-                stdout=open(s.path("sim.log"), "w"), stderr=subprocess.STDOUT)
-            os.setpriority(os.PRIO_PROCESS, s.sim.pid, -10)
-            if not wait_for(lambda: filter_installed(VALVE_COMMAND_FD)):
-                s.ev("hil-sim did not install its filter")
-            s.ev("hil-sim started --fd")
+            s.start_sim("--fd", command_id=VALVE_COMMAND_FD)
             s.servod = subprocess.Popen(
                 [g["SERVOD"], "run", "--iface", "vcan0", "--config", path, "--record", s.path("csv"),
                  "--summary-json", s.path("json"), "--reference", "step:0.002@0.5", "--duration-s", "4"],

@@ -19,7 +19,6 @@ evaluate_identify.py runs `servod identify --simulate` of the same rig on
 the host and compares.
 """
 
-import os
 import re
 import subprocess
 
@@ -31,7 +30,6 @@ TRUE_CHANGES = {"load_mass_kg": 25.0, "orifice_width_m": 1.5e-3}
 # (higher mOmega needs more than 10 cycles a period, lower ones more
 # stroke than +-20 mm).
 M_OMEGA = "0.5,1"
-VALVE_COMMAND = 0x210
 # servod-vm.toml's 100 Hz.
 SYNC_PERIOD_US = 10_000
 
@@ -56,14 +54,8 @@ def register(g):
         with open(rig, "w") as f:
             f.write(true_rig(g["RIG"]))
         s.start_dump()
-        s.sim = subprocess.Popen(
-            [g["HILSIM"], "--iface", "vcan0", "--clock", "sync", "--sync-period-us", str(SYNC_PERIOD_US),
-             "--rig", rig, "--nmt", "auto-start", "--command-timeout-ms", str(g["SIM_TIMEOUT_MS"])],
-            stdout=open(s.path("sim.log"), "w"), stderr=subprocess.STDOUT)
-        os.setpriority(os.PRIO_PROCESS, s.sim.pid, -10)
-        if not g["wait_for"](lambda: g["filter_installed"](VALVE_COMMAND)):
-            s.ev("hil-sim did not install its filter")
-        s.ev("hil-sim started with " + ", ".join(f"{k} = {v}" for k, v in TRUE_CHANGES.items()))
+        s.start_sim(rig=rig, nmt="auto-start", clock=("--clock", "sync", "--sync-period-us", str(SYNC_PERIOD_US)))
+        s.ev("hil-sim's rig: " + ", ".join(f"{k} = {v}" for k, v in TRUE_CHANGES.items()))
         s.servod = subprocess.Popen(
             [g["SERVOD"], "identify", "--iface", "vcan0", "--config", g["CFG"], "--rig", g["RIG"],
              "--m-omega", M_OMEGA, "--commands-act-from", "sync", "--out", s.path("fitted.toml"), "--plot", s.path("svg"), "--json"],
