@@ -278,7 +278,12 @@ impl Telemetry {
                 let active = rec.state == ControllerState::Active.raw();
                 t.add(rec.position_m, rec.spool_demand_m, active);
             }
-            let model = self.model.as_ref().and_then(Tracker::estimate);
+            // The estimate goes into a record file only: not computed
+            // for every cycle when there is none.
+            let recording = self.mcap.is_some() || self.csv.is_some();
+            let model = recording
+                .then(|| self.model.as_ref().and_then(Tracker::estimate))
+                .flatten();
             if let Some(m) = self.mcap.as_mut() {
                 m.write(&r, model.as_ref())?;
             }
