@@ -111,6 +111,7 @@ pub enum SegmentError {
 }
 
 /// φ(mν) = √(1 + ½ (4/mν)²) (Eq. 6; printed as ψ from Eq. 5 on).
+#[inline(always)]
 pub fn phi(m_nu: f64) -> f64 {
     if m_nu < 1e-100 {
         // √8/mν · √(1 + (mν)²/8): 8/(mν)² would overflow below mν ≈ 1e-154.
@@ -124,6 +125,7 @@ pub fn phi(m_nu: f64) -> f64 {
 /// (mν/4)(8/(mν)²)/(φ + 1). Subtracting 1 from φ loses all digits once
 /// 8/(mν)² < 1e-16 (mν > 3e8) and half of them at mν = 1e4; the slope
 /// tends to 1/(mν) (all of the pressure accelerates the mass).
+#[inline(always)]
 fn opening_slope(m_nu: f64) -> f64 {
     if m_nu < 1e-100 {
         // (mν/4)φ = √(1 + (mν)²/8)/√2 without φ, which overflows for a
@@ -156,6 +158,7 @@ pub struct StraightSolutions {
 
 /// The straight solutions of Eqs. 4 and 10 at mν (> 0), for |ν| as the
 /// slope of η (φ − 1 without cancellation).
+#[inline(always)]
 pub fn straight_solutions(m_nu: f64) -> StraightSolutions {
     let plus = if m_nu < 1e-100 {
         FRAC_1_SQRT_2 * libm::sqrt(1.0 + m_nu * m_nu / 8.0) + m_nu / 4.0
@@ -235,6 +238,7 @@ impl Opening {
 
     /// q at τ and, where the series converges fast, ξ: φ's power once, as
     /// 2^(φ log₂e ln(1 + τ/τ₁₀)) (see [`Segment::end`]).
+    #[inline(always)]
     fn end(&self, tau: f64) -> (f64, Option<f64>) {
         let t0 = self.tau1_start;
         let x = tau / t0;
@@ -275,6 +279,7 @@ impl Closing {
     }
 
     /// As [`Opening::end`], with τ₂/τ₂₀ = 1 − τ/τ₂₀ (0 once η reaches 0).
+    #[inline(always)]
     fn end(&self, tau: f64) -> (f64, Option<f64>) {
         let t0 = self.tau2_start;
         let tau2 = (t0 - tau).max(0.0);
@@ -311,7 +316,7 @@ pub struct Segment {
 impl Segment {
     /// Solves Eq. 3 (Eq. 43 with `load_ratio` λ ≠ 0) on `line` from the
     /// initial velocity `q0` with mass parameter `m`.
-    #[inline]
+    #[inline(always)]
     pub fn solve(m: f64, load_ratio: f64, line: Line, q0: f64) -> Result<Segment, SegmentError> {
         let finite = line.eta0.is_finite()
             && line.nu.is_finite()
@@ -392,6 +397,7 @@ impl Segment {
     }
 
     /// The closed form in the η ≥ 0, load-free frame.
+    #[inline(always)]
     fn shape(m: f64, eta0: f64, nu: f64, q0: f64) -> Shape {
         if eta0 == 0.0 && nu == 0.0 {
             return Shape::Closed;
@@ -508,7 +514,7 @@ impl Segment {
     /// displacement of Eq. 11 is taken with τ₂₀ − τ₂ as τ, not as a
     /// difference, which loses the digits of τ where τ ≪ τ₂₀
     /// (`displacement_end` 1e-10 at τ/τ₂₀ = 4e-7).
-    #[inline]
+    #[inline(always)]
     pub fn end(&self) -> (f64, Option<f64>) {
         let tau = self.line.duration * self.sqrt_kappa;
         let (q, xi) = match self.shape {
