@@ -121,25 +121,6 @@ pub fn phi(m_nu: f64) -> f64 {
     }
 }
 
-/// (mν/4)(φ(mν) − 1), the opening slope of Eq. 4, without cancellation:
-/// (mν/4)(8/(mν)²)/(φ + 1). Subtracting 1 from φ loses all digits once
-/// 8/(mν)² < 1e-16 (mν > 3e8) and half of them at mν = 1e4; the slope
-/// tends to 1/(mν) (all of the pressure accelerates the mass).
-#[inline(always)]
-fn opening_slope(m_nu: f64) -> f64 {
-    if m_nu < 1e-100 {
-        // (mν/4)φ = √(1 + (mν)²/8)/√2 without φ, which overflows for a
-        // subnormal mν; no cancellation.
-        return FRAC_1_SQRT_2 * libm::sqrt(1.0 + m_nu * m_nu / 8.0) - m_nu / 4.0;
-    }
-    if m_nu > 1e100 {
-        // 8/(mν)² would underflow: 2/(mν(φ + 1)), the same algebraically.
-        return 2.0 / (m_nu * (phi(m_nu) + 1.0));
-    }
-    let x = 8.0 / m_nu / m_nu;
-    m_nu / 4.0 * (x / (libm::sqrt(1.0 + x) + 1.0))
-}
-
 /// The coefficients w of the straight solutions of Eqs. 4 and 10,
 /// q = ν τ₁ w while opening and q = ν τ₂ w while closing, with
 /// w = (mν/4)(s ± φ), s = −1 (Eq. 4) or +1 (Eq. 10), for mν > 0.
@@ -154,23 +135,41 @@ pub struct StraightSolutions {
     pub closing: f64,
     /// Eq. 10 "−", −(mν/4)(φ − 1) < 0: not valid.
     pub closing_invalid: f64,
+    /// φ(mν) itself ([`phi`]), which the general solutions take as the
+    /// exponent of Eqs. 5 and 11.
+    pub phi: f64,
 }
 
 /// The straight solutions of Eqs. 4 and 10 at mν (> 0), for |ν| as the
-/// slope of η (φ − 1 without cancellation).
+/// slope of η, and φ, from one division and one square root:
+/// x = 8/(mν)², φ = √(1 + x), and φ − 1 without cancellation as
+/// x/(φ + 1) (subtracting 1 from φ loses all digits once x < 1e-16,
+/// mν > 3e8, and half of them at mν = 1e4; the opening slope tends to
+/// 1/(mν), all of the pressure accelerating the mass).
 #[inline(always)]
 pub fn straight_solutions(m_nu: f64) -> StraightSolutions {
-    let plus = if m_nu < 1e-100 {
-        FRAC_1_SQRT_2 * libm::sqrt(1.0 + m_nu * m_nu / 8.0) + m_nu / 4.0
+    let quarter = m_nu / 4.0;
+    let (phi, plus, minus) = if m_nu < 1e-100 {
+        // x would overflow below mν ≈ 1e-154, and φ for a subnormal mν:
+        // (mν/4)φ = √(1 + (mν)²/8)/√2 without it, no cancellation.
+        let quarter_phi = FRAC_1_SQRT_2 * libm::sqrt(1.0 + m_nu * m_nu / 8.0);
+        (phi(m_nu), quarter_phi + quarter, quarter_phi - quarter)
+    } else if m_nu > 1e100 {
+        // x would underflow: φ − 1 = 8/((mν)²(φ + 1)), the same
+        // algebraically.
+        let phi = phi(m_nu);
+        (phi, quarter * (phi + 1.0), 2.0 / (m_nu * (phi + 1.0)))
     } else {
-        m_nu / 4.0 * (phi(m_nu) + 1.0)
+        let x = 8.0 / (m_nu * m_nu);
+        let phi = libm::sqrt(1.0 + x);
+        (phi, quarter * (phi + 1.0), quarter * (x / (phi + 1.0)))
     };
-    let minus = opening_slope(m_nu);
     StraightSolutions {
         opening: minus,
         opening_invalid: -plus,
         closing: plus,
         closing_invalid: -minus,
+        phi,
     }
 }
 
@@ -412,8 +411,8 @@ impl Segment {
         }
         let m_nu = m * libm::fabs(nu);
         let a = m_nu / 4.0;
-        let phi = phi(m_nu);
         let straight = straight_solutions(m_nu);
+        let phi = straight.phi;
         if nu > 0.0 {
             let w_plus = straight.opening;
             let tau1_start = eta0 / nu;

@@ -130,6 +130,10 @@ struct Eq2 {
     tau_per_s: f64,
     /// K_q y₀ √Δ / A_a: piston speed per unit q, m/s.
     velocity_scale_m_s: f64,
+    /// 1/y₀ and 1/(K_q y₀ √Δ / A_a): the normalization as products
+    /// (a division each would stand in every piece's chain).
+    per_y0_m: f64,
+    per_velocity_scale_s_m: f64,
     /// m = K_q² y₀ M_l / A_a³.
     m: f64,
     /// λ = (P_l/A_a)/Δ (Eq. 45).
@@ -155,6 +159,8 @@ impl PaperHydraulics {
                     y0_m,
                     tau_per_s,
                     velocity_scale_m_s: tau_per_s * y0_m,
+                    per_y0_m: 1.0 / y0_m,
+                    per_velocity_scale_s_m: 1.0 / (tau_per_s * y0_m),
                     m: kq * kq * y0_m * rig.load_mass_kg / (a * a * a),
                     load_ratio: rig.load_ratio(),
                 }
@@ -223,13 +229,13 @@ impl PaperHydraulics {
     fn exact_segment(&mut self, h: f64, y0: f64, y1: f64) -> bool {
         let n = self.eq2;
         let duration = h * n.tau_per_s;
-        let eta0 = y0 / n.y0_m;
+        let eta0 = y0 * n.per_y0_m;
         let line = Line {
             eta0,
-            nu: (y1 / n.y0_m - eta0) / duration,
+            nu: (y1 * n.per_y0_m - eta0) / duration,
             duration,
         };
-        let q0 = self.piston.v / n.velocity_scale_m_s;
+        let q0 = self.piston.v * n.per_velocity_scale_s_m;
         let Ok(segment) = Segment::solve(n.m, n.load_ratio, line, q0) else {
             return false;
         };
