@@ -381,6 +381,79 @@ proptest! {
     fn end_matches_near_spool_null((m, lambda, line, q0) in near_null_case()) {
         check_end(m, lambda, line, q0);
     }
+
+    #[test]
+    fn prepared_is_solve_to_the_bit((m, lambda, line, q0) in arbitrary_case()) {
+        check_prepared(m, lambda, line, q0);
+    }
+
+    #[test]
+    fn prepared_is_solve_to_the_bit_near_spool_null((m, lambda, line, q0) in near_null_case()) {
+        check_prepared(m, lambda, line, q0);
+    }
+}
+
+/// `Segment::prepare(..)?.solve(q0)` (the plant's path, the end's
+/// transcendentals computed before the velocity is known) against
+/// `Segment::solve`: the same q and ξ at the end and inside, bit for bit.
+fn check_prepared(m: f64, load_ratio: f64, line: Line, q0: f64) {
+    let direct = Segment::solve(m, load_ratio, line, q0).unwrap();
+    let prepared = Segment::prepare(m, load_ratio, line).unwrap();
+    assert_eq!(prepared.line(), line);
+    let seg = prepared.solve(q0).unwrap();
+    let bits = |(q, xi): (f64, Option<f64>)| (q.to_bits(), xi.map(f64::to_bits));
+    assert_eq!(
+        bits(seg.end()),
+        bits(direct.end()),
+        "{line:?} m={m} q0={q0} lambda={load_ratio}"
+    );
+    for tau in [0.0, 0.3 * line.duration, line.duration] {
+        assert_eq!(
+            seg.q(tau).to_bits(),
+            direct.q(tau).to_bits(),
+            "q at {tau} of {line:?}"
+        );
+        assert_eq!(
+            seg.displacement(tau).to_bits(),
+            direct.displacement(tau).to_bits(),
+            "xi at {tau} of {line:?}"
+        );
+    }
+}
+
+#[test]
+fn prepared_rejects_what_solve_rejects() {
+    let line = Line {
+        eta0: 1.0,
+        nu: 0.0,
+        duration: 1.0,
+    };
+    // The line's errors when prepared, the velocity's when solved.
+    let crossing = Line {
+        nu: -1.0,
+        duration: 2.0,
+        ..line
+    };
+    assert!(matches!(
+        Segment::prepare(1.0, 0.0, crossing),
+        Err(SegmentError::CrossesZero { .. })
+    ));
+    assert!(matches!(
+        Segment::prepare(0.0, 0.0, line),
+        Err(SegmentError::InvalidMass { .. })
+    ));
+    assert!(matches!(
+        Segment::prepare(1.0, -1.0, line),
+        Err(SegmentError::InvalidLoadRatio { .. })
+    ));
+    let prepared = Segment::prepare(1.0, 0.0, line).unwrap();
+    for (q0, expected) in [
+        (-0.1, Segment::solve(1.0, 0.0, line, -0.1)),
+        (f64::NAN, Segment::solve(1.0, 0.0, line, f64::NAN)),
+    ] {
+        let (got, expected) = (prepared.solve(q0).unwrap_err(), expected.unwrap_err());
+        assert_eq!(format!("{got:?}"), format!("{expected:?}"));
+    }
 }
 
 #[test]

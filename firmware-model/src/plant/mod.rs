@@ -131,11 +131,58 @@ impl Run {
     }
 }
 
-/// Hands the piece (duration, start, end) to `hydraulics`, or, when it is
-/// `straight` (to be merged) and continues the pending `run`, adds it to
-/// the run; a piece that does not continue it hands the run over first.
+/// The pieces on their way to the hydraulics: one by one where the model
+/// gains nothing from more, for the `paper` model split into pieces of one
+/// spool sign and handed over [`hydraulics::BATCH_PIECES`] at a time.
+struct Pieces<'a> {
+    hydraulics: &'a mut Hydraulics,
+    batched: bool,
+    buffer: [(f64, f64, f64); hydraulics::BATCH_PIECES],
+    len: usize,
+    /// Where the last piece pushed ends.
+    spool_end_m: f64,
+}
+
+impl<'a> Pieces<'a> {
+    fn new(hydraulics: &'a mut Hydraulics) -> Self {
+        Pieces {
+            batched: hydraulics.exact_on_any_line(),
+            spool_end_m: hydraulics.spool_m(),
+            hydraulics,
+            buffer: [(0.0, 0.0, 0.0); hydraulics::BATCH_PIECES],
+            len: 0,
+        }
+    }
+
+    /// The piece (duration, start, end), after those before it.
+    fn push(&mut self, (h, y0, y1): (f64, f64, f64)) {
+        self.spool_end_m = y1;
+        if !self.batched {
+            self.hydraulics.advance(h, y0, y1);
+            return;
+        }
+        for piece in hydraulics::one_sign_pieces(h, y0, y1) {
+            if self.len == self.buffer.len() {
+                self.flush();
+            }
+            self.buffer[self.len] = piece;
+            self.len += 1;
+        }
+    }
+
+    /// Everything pushed is integrated.
+    fn flush(&mut self) {
+        self.hydraulics
+            .advance_one_sign_pieces(&self.buffer[..self.len], self.spool_end_m);
+        self.len = 0;
+    }
+}
+
+/// Hands the piece (duration, start, end) on, or, when it is `straight`
+/// (to be merged) and continues the pending `run`, adds it to the run; a
+/// piece that does not continue it hands the run over first.
 fn feed(
-    hydraulics: &mut Hydraulics,
+    pieces: &mut Pieces<'_>,
     run: &mut Option<Run>,
     (duration_s, y0, y1): (f64, f64, f64),
     straight: bool,
@@ -146,7 +193,7 @@ fn feed(
             r.end_m = y1;
             return;
         }
-        hydraulics.advance(r.duration_s, r.start_m, r.end_m);
+        pieces.push((r.duration_s, r.start_m, r.end_m));
         *run = None;
     }
     if straight {
@@ -156,7 +203,7 @@ fn feed(
             end_m: y1,
         });
     } else {
-        hydraulics.advance(duration_s, y0, y1);
+        pieces.push((duration_s, y0, y1));
     }
 }
 
@@ -264,20 +311,21 @@ impl Plant {
                         .pilot
                         .commanded_spool_m(inputs.current_a, inputs.enabled);
                     let mut run: Option<Run> = None;
+                    let mut pieces = Pieces::new(&mut self.hydraulics);
                     for _ in 0..n {
-                        let hydraulics = &mut self.hydraulics;
                         if let Some((y0, y1, straight)) = self.pilot.fast_step(h, target_m) {
-                            feed(hydraulics, &mut run, (h, y0, y1), straight && merge);
+                            feed(&mut pieces, &mut run, (h, y0, y1), straight && merge);
                             continue;
                         }
                         let path = self.pilot.advance(h, inputs.current_a, inputs.enabled);
                         for (duration, y0, y1, straight) in path.pieces() {
-                            feed(hydraulics, &mut run, (duration, y0, y1), straight && merge);
+                            feed(&mut pieces, &mut run, (duration, y0, y1), straight && merge);
                         }
                     }
                     if let Some(r) = run {
-                        self.hydraulics.advance(r.duration_s, r.start_m, r.end_m);
+                        pieces.push((r.duration_s, r.start_m, r.end_m));
                     }
+                    pieces.flush();
                 }
             }
             self.time_s += dt_s;
@@ -305,5 +353,62 @@ impl Plant {
             pressure_b_pa: state.pressure_b_pa,
             measured: self.sensors.sample(&truth),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::config::PlantConfig;
+
+    #[test]
+    fn the_paper_models_batches_are_its_pieces_one_by_one_to_the_bit() {
+        // Pieces that cross y = 0, touch it, rest on it, have no length or
+        // a NaN length, and more than a batch of them, from a moving piston.
+        let rig = Rig::FIG11;
+        let mut pieces = [(0.0, 0.0, 0.0); 3 * hydraulics::BATCH_PIECES + 5];
+        let mut y = 2e-6;
+        for (k, piece) in pieces.iter_mut().enumerate() {
+            let next = match k % 7 {
+                0 => -y,
+                1 => 0.0,
+                2 => 0.0,
+                _ => y + 1e-6 * (k as f64).sin(),
+            };
+            let h = match k % 11 {
+                4 => 0.0,
+                9 => f64::NAN,
+                _ => 1e-5 * (1.0 + 0.1 * (k % 3) as f64),
+            };
+            *piece = (h, y, next);
+            y = next;
+        }
+        let mut start = Hydraulics::new(&rig, &PlantConfig::DEFAULT);
+        start.set_state(HydraulicState {
+            piston_position_m: 1e-3,
+            piston_velocity_m_s: 2e-3,
+            pressure_a_pa: 0.0,
+            pressure_b_pa: 0.0,
+        });
+        let (mut batched, mut one_by_one) = (start, start);
+        let mut through = Pieces::new(&mut batched);
+        assert!(through.batched);
+        for &piece in &pieces {
+            through.push(piece);
+        }
+        through.flush();
+        for &(h, y0, y1) in &pieces {
+            one_by_one.advance(h, y0, y1);
+        }
+        let bits = |h: &Hydraulics| {
+            let s = h.state();
+            [
+                s.piston_position_m.to_bits(),
+                s.piston_velocity_m_s.to_bits(),
+                h.spool_m().to_bits(),
+            ]
+        };
+        assert_eq!(bits(&batched), bits(&one_by_one));
+        assert_ne!(bits(&batched), bits(&start), "the pieces moved nothing");
     }
 }

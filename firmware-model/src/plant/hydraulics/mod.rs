@@ -154,30 +154,51 @@ impl Hydraulics {
     /// [`Hydraulics::exact_on_any_line`]) with the spool moving linearly
     /// from `y0` to `y1`.
     pub(crate) fn advance(&mut self, h: f64, y0: f64, y1: f64) {
-        if h.is_nan() || h <= 0.0 {
-            self.piston_mut().spool_m = y1;
-            return;
-        }
-        if y0 * y1 < 0.0 {
-            // The valve closes and reopens within the step: split there.
-            let crossing = h * y0 / (y0 - y1);
-            self.advance_one_sign(crossing, y0, 0.0);
-            self.advance_one_sign(h - crossing, 0.0, y1);
-        } else {
-            self.advance_one_sign(h, y0, y1);
+        for (h, y0, y1) in one_sign_pieces(h, y0, y1) {
+            match self {
+                Hydraulics::Paper(m) => m.advance_one_sign(h, y0, y1),
+                Hydraulics::Compressible(m) => m.advance_one_sign(h, y0, y1),
+            }
         }
         self.piston_mut().spool_m = y1;
     }
 
-    fn advance_one_sign(&mut self, h: f64, y0: f64, y1: f64) {
-        if h <= 0.0 {
-            return;
-        }
+    /// Pieces of one spool sign each as [`one_sign_pieces`] gives them, in
+    /// turn, the spool then at `spool_end_m`: [`Hydraulics::advance`] on
+    /// the pieces they came from. The `paper` model prepares their exact
+    /// solutions together ([`PaperHydraulics::advance_batch`]), with the
+    /// same result.
+    pub(crate) fn advance_one_sign_pieces(&mut self, pieces: &[(f64, f64, f64)], spool_end_m: f64) {
         match self {
-            Hydraulics::Paper(m) => m.advance_one_sign(h, y0, y1),
-            Hydraulics::Compressible(m) => m.advance_one_sign(h, y0, y1),
+            Hydraulics::Paper(m) => m.advance_batch(pieces),
+            Hydraulics::Compressible(m) => {
+                for &(h, y0, y1) in pieces {
+                    m.advance_one_sign(h, y0, y1);
+                }
+            }
         }
+        self.piston_mut().spool_m = spool_end_m;
     }
+}
+
+/// How many pieces the `paper` model prepares together
+/// ([`PaperHydraulics::advance_batch`]).
+pub(crate) const BATCH_PIECES: usize = 32;
+
+/// The piece `(h, y0, y1)` as the pieces of one spool sign each that the
+/// models integrate: none for a NaN or non-positive `h`, two where the
+/// valve closes and reopens within it (split at the crossing), else itself;
+/// pieces of zero length are dropped.
+pub(crate) fn one_sign_pieces(h: f64, y0: f64, y1: f64) -> impl Iterator<Item = (f64, f64, f64)> {
+    let pieces = if h.is_nan() || h <= 0.0 {
+        [None, None]
+    } else if y0 * y1 < 0.0 {
+        let crossing = h * y0 / (y0 - y1);
+        [Some((crossing, y0, 0.0)), Some((h - crossing, 0.0, y1))]
+    } else {
+        [Some((h, y0, y1)), None]
+    };
+    pieces.into_iter().flatten().filter(|&(h, _, _)| h > 0.0)
 }
 
 /// ⌈dt/h⌉ (at least 1), tolerant of dt being a rounded multiple of h.

@@ -47,13 +47,16 @@
 //! p_s, outside Eq. 1. So an initial q of the opposite sign is rejected, and
 //! at η = 0 the closed valve holds the piston, q = 0.
 
-use core::f64::consts::{FRAC_1_SQRT_2, LOG2_E, SQRT_2};
+use core::f64::consts::{FRAC_1_SQRT_2, SQRT_2};
 
 use thiserror::Error;
 
-use crate::analysis::beta_integral::{
-    integral_t_over_one_plus_power, integral_t_over_one_plus_power_series,
-};
+mod general;
+mod prepared;
+
+use general::{Closing, EndRatio, Opening};
+use prepared::LineShape;
+pub use prepared::Prepared;
 
 /// Why a segment cannot be solved.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
@@ -210,93 +213,6 @@ enum Shape {
     Closing(Closing),
 }
 
-/// Opening, general solution Eq. 5: q = ν τ₁ (w₊ − 2Aφ / (1 + u)), with
-/// u = u₀ (τ₁/τ₁₀)^φ (Eq. 7 times τ₁A^φ).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Opening {
-    nu: f64,
-    tau1_start: f64,
-    w_plus: f64,
-    two_a_phi: f64,
-    phi: f64,
-    u_start: f64,
-}
-
-impl Opening {
-    fn q(&self, tau: f64) -> f64 {
-        let tau1 = self.tau1_start + tau;
-        let u = self.u_start * libm::pow(tau1 / self.tau1_start, self.phi);
-        self.nu * tau1 * (self.w_plus - self.two_a_phi / (1.0 + u))
-    }
-
-    fn displacement(&self, tau: f64) -> f64 {
-        let t0 = self.tau1_start;
-        let j = integral_t_over_one_plus_power(self.u_start, t0, self.phi, t0, t0 + tau);
-        self.nu * (self.w_plus * tau * (t0 + 0.5 * tau) - self.two_a_phi * j)
-    }
-
-    /// q at τ and, where the series converges fast, ξ: φ's power once, as
-    /// 2^(φ log₂e ln(1 + τ/τ₁₀)) (see [`Segment::end`]).
-    #[inline(always)]
-    fn end(&self, tau: f64) -> (f64, Option<f64>) {
-        let t0 = self.tau1_start;
-        let x = tau / t0;
-        let ln_r = libm::log1p(x);
-        let u = self.u_start * libm::exp2(self.phi * ln_r * LOG2_E);
-        let q = self.nu * (t0 + tau) * (self.w_plus - self.two_a_phi / (1.0 + u));
-        let xi = integral_t_over_one_plus_power_series(t0, self.phi, x, ln_r, self.u_start, u)
-            .map(|j| self.nu * (self.w_plus * tau * (t0 + 0.5 * tau) - self.two_a_phi * j));
-        (q, xi)
-    }
-}
-
-/// Closing, general solution Eq. 11: q = ν τ₂ (2Aφ / (1 + u) − (Aφ − 1)),
-/// with u = u₀ (τ₂/τ₂₀)^φ (Eq. 12 times τ₂C^φ).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Closing {
-    nu: f64,
-    tau2_start: f64,
-    a_phi_minus_one: f64,
-    two_a_phi: f64,
-    phi: f64,
-    u_start: f64,
-}
-
-impl Closing {
-    fn q(&self, tau: f64) -> f64 {
-        let tau2 = libm::fmax(self.tau2_start - tau, 0.0);
-        let u = self.u_start * libm::pow(tau2 / self.tau2_start, self.phi);
-        self.nu * tau2 * (self.two_a_phi / (1.0 + u) - self.a_phi_minus_one)
-    }
-
-    fn displacement(&self, tau: f64) -> f64 {
-        let t0 = self.tau2_start;
-        let tau2 = libm::fmax(t0 - tau, 0.0);
-        let j = integral_t_over_one_plus_power(self.u_start, t0, self.phi, tau2, t0);
-        let mean_tau2 = 0.5 * (t0 + tau2);
-        self.nu * (self.two_a_phi * j - self.a_phi_minus_one * (t0 - tau2) * mean_tau2)
-    }
-
-    /// As [`Opening::end`], with τ₂/τ₂₀ = 1 − τ/τ₂₀ (0 once η reaches 0).
-    #[inline(always)]
-    fn end(&self, tau: f64) -> (f64, Option<f64>) {
-        let t0 = self.tau2_start;
-        let tau2 = (t0 - tau).max(0.0);
-        let x = (-tau / t0).max(-1.0);
-        let ln_r = libm::log1p(x);
-        let u = self.u_start * libm::exp2(self.phi * ln_r * LOG2_E);
-        let q = self.nu * tau2 * (self.two_a_phi / (1.0 + u) - self.a_phi_minus_one);
-        // ∫ τ₂ dτ over the run, (t0 − τ₂)(t0 + τ₂)/2 with t0 − τ₂ as τ,
-        // not as a difference, which loses the digits of τ ≪ t0.
-        let run = tau.min(t0);
-        let straight = self.a_phi_minus_one * run * (t0 - 0.5 * run);
-        // The series integrates from τ₂₀ down to τ₂: −J.
-        let xi = integral_t_over_one_plus_power_series(t0, self.phi, x, ln_r, self.u_start, u)
-            .map(|j| self.nu * (-self.two_a_phi * j - straight));
-        (q, xi)
-    }
-}
-
 /// The exact solution on one straight input segment: q(τ) and ξ(τ) = ∫₀^τ q.
 ///
 /// Built by [`Segment::solve`]; `q` and `displacement` take τ measured from
@@ -310,6 +226,8 @@ pub struct Segment {
     sign: f64,
     /// √κ of the static-load rescaling (1 without load).
     sqrt_kappa: f64,
+    /// The end's ratio when [`Segment::prepare`] computed it.
+    end: Option<EndRatio>,
 }
 
 impl Segment {
@@ -317,16 +235,35 @@ impl Segment {
     /// initial velocity `q0` with mass parameter `m`.
     #[inline(always)]
     pub fn solve(m: f64, load_ratio: f64, line: Line, q0: f64) -> Result<Segment, SegmentError> {
+        Self::validate(m, load_ratio, line, Some(q0))?;
+        Ok(Self::prepare_valid(m, load_ratio, line, false).solve_valid(q0))
+    }
+
+    /// The part of [`Segment::solve`] that needs no initial velocity,
+    /// including the transcendental work of [`Segment::end`], with the
+    /// errors that do not concern the velocity: `prepare(m, λ, line)?
+    /// .solve(q0)` is `solve(m, λ, line, q0)`, and its `end()` the same to
+    /// the bit.
+    #[inline(always)]
+    pub fn prepare(m: f64, load_ratio: f64, line: Line) -> Result<Prepared, SegmentError> {
+        Self::validate(m, load_ratio, line, None)?;
+        Ok(Self::prepare_valid(m, load_ratio, line, true))
+    }
+
+    /// The checks of [`Segment::solve`] in their order, those of `q0` only
+    /// when it is given.
+    #[inline(always)]
+    fn validate(m: f64, load_ratio: f64, line: Line, q0: Option<f64>) -> Result<(), SegmentError> {
         let finite = line.eta0.is_finite()
             && line.nu.is_finite()
             && line.duration.is_finite()
-            && q0.is_finite();
+            && q0.map_or(true, f64::is_finite);
         if !finite {
             for (name, value) in [
                 ("eta0", line.eta0),
                 ("nu", line.nu),
                 ("duration", line.duration),
-                ("q0", q0),
+                ("q0", q0.unwrap_or(0.0)),
             ] {
                 if !value.is_finite() {
                     return Err(SegmentError::NotFinite { name, value });
@@ -355,12 +292,19 @@ impl Segment {
                 duration: line.duration,
             });
         }
-        if q0 * line.eta0 < 0.0 {
-            return Err(SegmentError::VelocityAgainstOpening {
+        match q0 {
+            Some(q0) if q0 * line.eta0 < 0.0 => Err(SegmentError::VelocityAgainstOpening {
                 q0,
                 eta0: line.eta0,
-            });
+            }),
+            _ => Ok(()),
         }
+    }
+
+    /// [`Segment::prepare`] for valid inputs; the end's ratio only
+    /// `with_end`.
+    #[inline(always)]
+    fn prepare_valid(m: f64, load_ratio: f64, line: Line, with_end: bool) -> Prepared {
         // Mirror η < 0 onto η > 0 (Eq. 3 is odd in (η, q)).
         let negative = line.eta0 < 0.0 || (line.eta0 == 0.0 && line.nu < 0.0);
         let sign = if negative { -1.0 } else { 1.0 };
@@ -378,93 +322,19 @@ impl Segment {
         } else {
             sign * line.nu / sqrt_kappa
         };
-        // At η₀ = 0 the closed valve holds the piston whatever came before.
-        let q0 = if eta0 == 0.0 {
-            0.0
-        } else if unloaded {
-            sign * q0
+        let shape = LineShape::new(m, eta0, nu);
+        let end = if with_end {
+            shape.end_ratio(line.duration * sqrt_kappa)
         } else {
-            sign * q0 / sqrt_kappa
+            None
         };
-        let shape = Self::shape(m, eta0, nu, q0);
-        Ok(Segment {
+        Prepared {
             line,
-            shape,
             sign,
             sqrt_kappa,
-        })
-    }
-
-    /// The closed form in the η ≥ 0, load-free frame.
-    #[inline(always)]
-    fn shape(m: f64, eta0: f64, nu: f64, q0: f64) -> Shape {
-        if eta0 == 0.0 && nu == 0.0 {
-            return Shape::Closed;
-        }
-        if nu == 0.0 {
-            return Shape::Constant {
-                eta0,
-                k: SQRT_2 / (m * eta0),
-                s: SQRT_2 * q0 / eta0,
-                m,
-            };
-        }
-        let m_nu = m * libm::fabs(nu);
-        let a = m_nu / 4.0;
-        let straight = straight_solutions(m_nu);
-        let phi = straight.phi;
-        if nu > 0.0 {
-            let w_plus = straight.opening;
-            let tau1_start = eta0 / nu;
-            // At η₀ = 0 the valve is closed at the start, q = 0, and only the
-            // straight solution of Eq. 4 leaves the origin with q ≥ 0.
-            if eta0 == 0.0 {
-                return Shape::OpeningStraight {
-                    nu,
-                    tau1: tau1_start,
-                    w: w_plus,
-                };
-            }
-            let w_start = q0 / eta0;
-            if w_start == w_plus {
-                return Shape::OpeningStraight {
-                    nu,
-                    tau1: tau1_start,
-                    w: w_plus,
-                };
-            }
-            // Eq. 7 times τ₁A^φ.
-            let u_start = (straight.closing + w_start) / (w_plus - w_start);
-            Shape::Opening(Opening {
-                nu,
-                tau1_start,
-                w_plus,
-                two_a_phi: 2.0 * a * phi,
-                phi,
-                u_start,
-            })
-        } else {
-            let nu = -nu;
-            let tau2_start = eta0 / nu;
-            let w_straight = straight.closing;
-            let w_start = q0 / eta0;
-            if w_start == w_straight {
-                return Shape::ClosingStraight {
-                    nu,
-                    tau2_start,
-                    w: w_straight,
-                };
-            }
-            // Eq. 12 times τ₂C^φ.
-            let u_start = (w_straight - w_start) / (straight.opening + w_start);
-            Shape::Closing(Closing {
-                nu,
-                tau2_start,
-                a_phi_minus_one: straight.opening,
-                two_a_phi: 2.0 * a * phi,
-                phi,
-                u_start,
-            })
+            eta0,
+            shape,
+            end,
         }
     }
 
@@ -517,8 +387,16 @@ impl Segment {
     pub fn end(&self) -> (f64, Option<f64>) {
         let tau = self.line.duration * self.sqrt_kappa;
         let (q, xi) = match self.shape {
-            Shape::Opening(o) => o.end(tau),
-            Shape::Closing(c) => c.end(tau),
+            Shape::Opening(o) => o.end(
+                tau,
+                self.end
+                    .unwrap_or_else(|| EndRatio::opening(tau, o.tau1_start, o.phi)),
+            ),
+            Shape::Closing(c) => c.end(
+                tau,
+                self.end
+                    .unwrap_or_else(|| EndRatio::closing(tau, c.tau2_start, c.phi)),
+            ),
             _ => (self.q_frame(tau), Some(self.displacement_frame(tau))),
         };
         (self.sign * self.sqrt_kappa * q, xi.map(|xi| self.sign * xi))
