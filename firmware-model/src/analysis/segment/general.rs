@@ -21,9 +21,11 @@ pub(super) struct Opening {
 }
 
 impl Opening {
+    /// q at τ; φ's power as in [`EndRatio`] (not `pow` of the rounded
+    /// ratio τ₁/τ₁₀, whose rounding φ amplifies).
     pub(super) fn q(&self, tau: f64) -> f64 {
         let tau1 = self.tau1_start + tau;
-        let u = self.u_start * libm::pow(tau1 / self.tau1_start, self.phi);
+        let u = self.u_start * EndRatio::opening(tau, self.tau1_start, self.phi).power;
         self.nu * tau1 * (self.w_plus - self.two_a_phi / (1.0 + u))
     }
 
@@ -60,9 +62,10 @@ pub(super) struct Closing {
 }
 
 impl Closing {
+    /// q at τ, φ's power as in [`Opening::q`].
     pub(super) fn q(&self, tau: f64) -> f64 {
         let tau2 = libm::fmax(self.tau2_start - tau, 0.0);
-        let u = self.u_start * libm::pow(tau2 / self.tau2_start, self.phi);
+        let u = self.u_start * EndRatio::closing(tau, self.tau2_start, self.phi).power;
         self.nu * tau2 * (self.two_a_phi / (1.0 + u) - self.a_phi_minus_one)
     }
 
