@@ -131,12 +131,11 @@ impl Run {
     }
 }
 
-/// The pieces on their way to the hydraulics: one by one where the model
-/// gains nothing from more, for the `paper` model split into pieces of one
-/// spool sign and handed over [`hydraulics::BATCH_PIECES`] at a time.
+/// The pieces on their way to the `paper` model, split into pieces of one
+/// spool sign and handed over [`hydraulics::BATCH_PIECES`] at a time
+/// ([`Hydraulics::advance_one_sign_pieces`]).
 struct Pieces<'a> {
     hydraulics: &'a mut Hydraulics,
-    batched: bool,
     buffer: [(f64, f64, f64); hydraulics::BATCH_PIECES],
     len: usize,
     /// Where the last piece pushed ends.
@@ -146,7 +145,6 @@ struct Pieces<'a> {
 impl<'a> Pieces<'a> {
     fn new(hydraulics: &'a mut Hydraulics) -> Self {
         Pieces {
-            batched: hydraulics.exact_on_any_line(),
             spool_end_m: hydraulics.spool_m(),
             hydraulics,
             buffer: [(0.0, 0.0, 0.0); hydraulics::BATCH_PIECES],
@@ -155,19 +153,16 @@ impl<'a> Pieces<'a> {
     }
 
     /// The piece (duration, start, end), after those before it.
+    #[inline(always)]
     fn push(&mut self, (h, y0, y1): (f64, f64, f64)) {
         self.spool_end_m = y1;
-        if !self.batched {
-            self.hydraulics.advance(h, y0, y1);
-            return;
-        }
-        for piece in hydraulics::one_sign_pieces(h, y0, y1) {
+        hydraulics::split_by_sign(h, y0, y1, |h, y0, y1| {
             if self.len == self.buffer.len() {
                 self.flush();
             }
-            self.buffer[self.len] = piece;
+            self.buffer[self.len] = (h, y0, y1);
             self.len += 1;
-        }
+        });
     }
 
     /// Everything pushed is integrated.
@@ -178,11 +173,62 @@ impl<'a> Pieces<'a> {
     }
 }
 
+/// Where the pilot's pieces go: straight into the hydraulics, or into a
+/// batch of [`Pieces`].
+trait PieceSink {
+    /// The piece (duration, start, end), after those before it.
+    fn push(&mut self, piece: (f64, f64, f64));
+}
+
+impl PieceSink for Hydraulics {
+    #[inline(always)]
+    fn push(&mut self, (h, y0, y1): (f64, f64, f64)) {
+        self.advance(h, y0, y1);
+    }
+}
+
+impl PieceSink for Pieces<'_> {
+    #[inline(always)]
+    fn push(&mut self, piece: (f64, f64, f64)) {
+        Pieces::push(self, piece);
+    }
+}
+
+/// `n` internal steps of `h` of the pilot with `inputs`, its path handed to
+/// `sink` piece by piece; with `merge`, its straight pieces (slewing, at
+/// rest) that continue one another as one line.
+#[inline(always)]
+fn pilot_pieces(
+    pilot: &mut PilotStage,
+    sink: &mut impl PieceSink,
+    merge: bool,
+    n: usize,
+    h: f64,
+    inputs: &Inputs,
+) {
+    let target_m = pilot.commanded_spool_m(inputs.current_a, inputs.enabled);
+    let mut run: Option<Run> = None;
+    for _ in 0..n {
+        if let Some((y0, y1, straight)) = pilot.fast_step(h, target_m) {
+            feed(sink, &mut run, (h, y0, y1), straight && merge);
+            continue;
+        }
+        let path = pilot.advance(h, inputs.current_a, inputs.enabled);
+        for (duration, y0, y1, straight) in path.pieces() {
+            feed(sink, &mut run, (duration, y0, y1), straight && merge);
+        }
+    }
+    if let Some(r) = run {
+        sink.push((r.duration_s, r.start_m, r.end_m));
+    }
+}
+
 /// Hands the piece (duration, start, end) on, or, when it is `straight`
 /// (to be merged) and continues the pending `run`, adds it to the run; a
 /// piece that does not continue it hands the run over first.
+#[inline(always)]
 fn feed(
-    pieces: &mut Pieces<'_>,
+    sink: &mut impl PieceSink,
     run: &mut Option<Run>,
     (duration_s, y0, y1): (f64, f64, f64),
     straight: bool,
@@ -193,7 +239,7 @@ fn feed(
             r.end_m = y1;
             return;
         }
-        pieces.push((r.duration_s, r.start_m, r.end_m));
+        sink.push((r.duration_s, r.start_m, r.end_m));
         *run = None;
     }
     if straight {
@@ -203,7 +249,7 @@ fn feed(
             end_m: y1,
         });
     } else {
-        pieces.push((duration_s, y0, y1));
+        sink.push((duration_s, y0, y1));
     }
 }
 
@@ -304,28 +350,15 @@ impl Plant {
                     // The pilot's straight pieces (slewing, at rest) that
                     // continue one another are handed over as one line when
                     // the hydraulics are exact on a line of any length (the
-                    // `paper` model); the chords of the exponential approach
-                    // one by one.
-                    let merge = self.hydraulics.exact_on_any_line();
-                    let target_m = self
-                        .pilot
-                        .commanded_spool_m(inputs.current_a, inputs.enabled);
-                    let mut run: Option<Run> = None;
-                    let mut pieces = Pieces::new(&mut self.hydraulics);
-                    for _ in 0..n {
-                        if let Some((y0, y1, straight)) = self.pilot.fast_step(h, target_m) {
-                            feed(&mut pieces, &mut run, (h, y0, y1), straight && merge);
-                            continue;
-                        }
-                        let path = self.pilot.advance(h, inputs.current_a, inputs.enabled);
-                        for (duration, y0, y1, straight) in path.pieces() {
-                            feed(&mut pieces, &mut run, (duration, y0, y1), straight && merge);
-                        }
+                    // `paper` model, which takes them in batches); the
+                    // chords of the exponential approach one by one.
+                    if self.hydraulics.exact_on_any_line() {
+                        let mut pieces = Pieces::new(&mut self.hydraulics);
+                        pilot_pieces(&mut self.pilot, &mut pieces, true, n, h, inputs);
+                        pieces.flush();
+                    } else {
+                        pilot_pieces(&mut self.pilot, &mut self.hydraulics, false, n, h, inputs);
                     }
-                    if let Some(r) = run {
-                        pieces.push((r.duration_s, r.start_m, r.end_m));
-                    }
-                    pieces.flush();
                 }
             }
             self.time_s += dt_s;
@@ -391,8 +424,8 @@ mod tests {
             pressure_b_pa: 0.0,
         });
         let (mut batched, mut one_by_one) = (start, start);
+        assert!(batched.exact_on_any_line());
         let mut through = Pieces::new(&mut batched);
-        assert!(through.batched);
         for &piece in &pieces {
             through.push(piece);
         }

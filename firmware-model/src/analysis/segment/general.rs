@@ -18,6 +18,8 @@ pub(super) struct Opening {
     pub(super) two_a_phi: f64,
     pub(super) phi: f64,
     pub(super) u_start: f64,
+    /// u_start as the fraction it was formed from (numerator, denominator).
+    pub(super) u_fraction: (f64, f64),
 }
 
 impl Opening {
@@ -41,7 +43,8 @@ impl Opening {
     pub(super) fn end(&self, tau: f64, end: EndRatio) -> (f64, Option<f64>) {
         let t0 = self.tau1_start;
         let u = self.u_start * end.power;
-        let q = self.nu * (t0 + tau) * (self.w_plus - self.two_a_phi / (1.0 + u));
+        let (n, d) = self.u_fraction;
+        let q = self.nu * (t0 + tau) * (self.w_plus - self.two_a_phi * d / (d + end.power * n));
         let xi =
             integral_t_over_one_plus_power_series(t0, self.phi, end.x, end.ln_r, self.u_start, u)
                 .map(|j| self.nu * (self.w_plus * tau * (t0 + 0.5 * tau) - self.two_a_phi * j));
@@ -59,6 +62,8 @@ pub(super) struct Closing {
     pub(super) two_a_phi: f64,
     pub(super) phi: f64,
     pub(super) u_start: f64,
+    /// u_start as the fraction it was formed from (numerator, denominator).
+    pub(super) u_fraction: (f64, f64),
 }
 
 impl Closing {
@@ -83,7 +88,8 @@ impl Closing {
         let t0 = self.tau2_start;
         let tau2 = (t0 - tau).max(0.0);
         let u = self.u_start * end.power;
-        let q = self.nu * tau2 * (self.two_a_phi / (1.0 + u) - self.a_phi_minus_one);
+        let (n, d) = self.u_fraction;
+        let q = self.nu * tau2 * (self.two_a_phi * d / (d + end.power * n) - self.a_phi_minus_one);
         // ∫ τ₂ dτ over the run, (t0 − τ₂)(t0 + τ₂)/2 with t0 − τ₂ as τ,
         // not as a difference, which loses the digits of τ ≪ t0.
         let run = tau.min(t0);
@@ -112,22 +118,56 @@ impl EndRatio {
     /// Opening after τ from τ₁₀ = `t0`: r = 1 + τ/τ₁₀.
     #[inline(always)]
     pub(super) fn opening(tau: f64, t0: f64, phi: f64) -> Self {
-        Self::new(tau / t0, phi)
+        Self::new(Self::opening_x(tau, t0), phi)
     }
 
     /// Closing after τ from τ₂₀ = `t0`: r = 1 − τ/τ₂₀, 0 once η reaches 0.
     #[inline(always)]
     pub(super) fn closing(tau: f64, t0: f64, phi: f64) -> Self {
-        Self::new((-tau / t0).max(-1.0), phi)
+        Self::new(Self::closing_x(tau, t0), phi)
+    }
+
+    /// r − 1 of [`EndRatio::opening`].
+    #[inline(always)]
+    pub(super) fn opening_x(tau: f64, t0: f64) -> f64 {
+        tau / t0
+    }
+
+    /// r − 1 of [`EndRatio::closing`].
+    #[inline(always)]
+    pub(super) fn closing_x(tau: f64, t0: f64) -> f64 {
+        (-tau / t0).max(-1.0)
     }
 
     #[inline(always)]
     fn new(x: f64, phi: f64) -> Self {
-        let ln_r = libm::log1p(x);
+        let mut ratio = Self::pending(x);
+        ratio.take_log();
+        ratio.take_power(phi);
+        ratio
+    }
+
+    /// The ratio with r − 1 = `x` alone; [`EndRatio::take_log`] and then
+    /// [`EndRatio::take_power`] complete it (a batch takes each step for
+    /// all of its segments in turn, [`super::Segment::prepare_batch`]).
+    #[inline(always)]
+    pub(super) fn pending(x: f64) -> Self {
         EndRatio {
             x,
-            ln_r,
-            power: libm::exp2(phi * ln_r * LOG2_E),
+            ln_r: f64::NAN,
+            power: f64::NAN,
         }
+    }
+
+    /// ln r.
+    #[inline(always)]
+    pub(super) fn take_log(&mut self) {
+        self.ln_r = libm::log1p(self.x);
+    }
+
+    /// r^φ, after [`EndRatio::take_log`].
+    #[inline(always)]
+    pub(super) fn take_power(&mut self, phi: f64) {
+        self.power = libm::exp2(phi * self.ln_r * LOG2_E);
     }
 }

@@ -213,6 +213,17 @@ enum Shape {
     Closing(Closing),
 }
 
+/// What [`Segment::prepare_valid`] does with the end's ratio.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum End {
+    /// Nothing ([`Segment::solve`]: `end` computes it if asked).
+    Skip,
+    /// r − 1 alone, completed by [`Segment::prepare_batch`]'s later passes.
+    Pending,
+    /// All of it ([`Segment::prepare`]).
+    Complete,
+}
+
 /// The exact solution on one straight input segment: q(τ) and ξ(τ) = ∫₀^τ q.
 ///
 /// Built by [`Segment::solve`]; `q` and `displacement` take τ measured from
@@ -236,7 +247,7 @@ impl Segment {
     #[inline(always)]
     pub fn solve(m: f64, load_ratio: f64, line: Line, q0: f64) -> Result<Segment, SegmentError> {
         Self::validate(m, load_ratio, line, Some(q0))?;
-        Ok(Self::prepare_valid(m, load_ratio, line, false).solve_valid(q0))
+        Ok(Self::prepare_valid(m, load_ratio, line, End::Skip).solve_valid(q0))
     }
 
     /// The part of [`Segment::solve`] that needs no initial velocity,
@@ -247,7 +258,35 @@ impl Segment {
     #[inline(always)]
     pub fn prepare(m: f64, load_ratio: f64, line: Line) -> Result<Prepared, SegmentError> {
         Self::validate(m, load_ratio, line, None)?;
-        Ok(Self::prepare_valid(m, load_ratio, line, true))
+        Ok(Self::prepare_valid(m, load_ratio, line, End::Complete))
+    }
+
+    /// [`Segment::prepare`] on each of `lines`, into the same place of
+    /// `out` (`None` where `prepare` fails; `out` as long as `lines` or
+    /// longer): the same results to the bit, in three passes over the
+    /// batch (each line's constants, then every `log1p`, then every
+    /// `exp2`), so that the processor overlaps the segments' chains of
+    /// divisions and transcendentals, which need nothing of one another,
+    /// instead of waiting on one after the other.
+    #[inline(always)]
+    pub fn prepare_batch(m: f64, load_ratio: f64, lines: &[Line], out: &mut [Option<Prepared>]) {
+        for (slot, &line) in out.iter_mut().zip(lines) {
+            *slot = Self::validate(m, load_ratio, line, None)
+                .ok()
+                .map(|()| Self::prepare_valid(m, load_ratio, line, End::Pending));
+        }
+        let n = lines.len();
+        for p in out.iter_mut().take(n).flatten() {
+            if let Some(end) = p.end.as_mut() {
+                end.take_log();
+            }
+        }
+        for p in out.iter_mut().take(n).flatten() {
+            let phi = p.shape.phi();
+            if let Some(end) = p.end.as_mut() {
+                end.take_power(phi);
+            }
+        }
     }
 
     /// The checks of [`Segment::solve`] in their order, those of `q0` only
@@ -301,10 +340,9 @@ impl Segment {
         }
     }
 
-    /// [`Segment::prepare`] for valid inputs; the end's ratio only
-    /// `with_end`.
+    /// [`Segment::prepare`] for valid inputs, the end's ratio as `end` says.
     #[inline(always)]
-    fn prepare_valid(m: f64, load_ratio: f64, line: Line, with_end: bool) -> Prepared {
+    fn prepare_valid(m: f64, load_ratio: f64, line: Line, end: End) -> Prepared {
         // Mirror η < 0 onto η > 0 (Eq. 3 is odd in (η, q)).
         let negative = line.eta0 < 0.0 || (line.eta0 == 0.0 && line.nu < 0.0);
         let sign = if negative { -1.0 } else { 1.0 };
@@ -323,10 +361,11 @@ impl Segment {
             sign * line.nu / sqrt_kappa
         };
         let shape = LineShape::new(m, eta0, nu);
-        let end = if with_end {
-            shape.end_ratio(line.duration * sqrt_kappa)
-        } else {
-            None
+        let tau = line.duration * sqrt_kappa;
+        let end = match end {
+            End::Skip => None,
+            End::Pending => shape.end_ratio(tau, false),
+            End::Complete => shape.end_ratio(tau, true),
         };
         Prepared {
             line,

@@ -22,16 +22,35 @@ pub(super) enum LineShape {
     Opening {
         nu: f64,
         tau1_start: f64,
-        straight: StraightSolutions,
+        straight: Slopes,
         two_a_phi: f64,
     },
     /// Closing (Eqs. 10–11), |ν| = `nu`.
     Closing {
         nu: f64,
         tau2_start: f64,
-        straight: StraightSolutions,
+        straight: Slopes,
         two_a_phi: f64,
     },
+}
+
+/// The two valid straight solutions' slopes and φ ([`StraightSolutions`]
+/// without the invalid ones, which a prepared piece does not carry).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Slopes {
+    opening: f64,
+    closing: f64,
+    phi: f64,
+}
+
+impl From<StraightSolutions> for Slopes {
+    fn from(s: StraightSolutions) -> Self {
+        Slopes {
+            opening: s.opening,
+            closing: s.closing,
+            phi: s.phi,
+        }
+    }
 }
 
 /// A segment's solution before its initial velocity is known: the input
@@ -116,7 +135,7 @@ impl LineShape {
         }
         let m_nu = m * libm::fabs(nu);
         let a = m_nu / 4.0;
-        let straight = straight_solutions(m_nu);
+        let straight = Slopes::from(straight_solutions(m_nu));
         let two_a_phi = 2.0 * a * straight.phi;
         if nu > 0.0 {
             let tau1_start = eta0 / nu;
@@ -145,21 +164,39 @@ impl LineShape {
     }
 
     /// The ratio at the segment end, τ (frame) after the start, where the
-    /// general solutions need it.
+    /// general solutions need it, with its r − 1 alone
+    /// ([`EndRatio::pending`]) unless `complete`.
     #[inline(always)]
-    pub(super) fn end_ratio(&self, tau: f64) -> Option<EndRatio> {
-        match *self {
+    pub(super) fn end_ratio(&self, tau: f64, complete: bool) -> Option<EndRatio> {
+        let (x, phi) = match *self {
             LineShape::Opening {
                 tau1_start,
                 straight,
                 ..
-            } => Some(EndRatio::opening(tau, tau1_start, straight.phi)),
+            } => (EndRatio::opening_x(tau, tau1_start), straight.phi),
             LineShape::Closing {
                 tau2_start,
                 straight,
                 ..
-            } => Some(EndRatio::closing(tau, tau2_start, straight.phi)),
-            _ => None,
+            } => (EndRatio::closing_x(tau, tau2_start), straight.phi),
+            _ => return None,
+        };
+        let mut ratio = EndRatio::pending(x);
+        if complete {
+            ratio.take_log();
+            ratio.take_power(phi);
+        }
+        Some(ratio)
+    }
+
+    /// φ of the general solutions (NaN for the other shapes).
+    #[inline(always)]
+    pub(super) fn phi(&self) -> f64 {
+        match *self {
+            LineShape::Opening { straight, .. } | LineShape::Closing { straight, .. } => {
+                straight.phi
+            }
+            _ => f64::NAN,
         }
     }
 
@@ -191,7 +228,8 @@ impl LineShape {
                     };
                 }
                 // Eq. 7 times τ₁A^φ.
-                let u_start = (straight.closing + w_start) / (w_plus - w_start);
+                let u_fraction = (straight.closing + w_start, w_plus - w_start);
+                let u_start = u_fraction.0 / u_fraction.1;
                 Shape::Opening(Opening {
                     nu,
                     tau1_start,
@@ -199,6 +237,7 @@ impl LineShape {
                     two_a_phi,
                     phi: straight.phi,
                     u_start,
+                    u_fraction,
                 })
             }
             LineShape::Closing {
@@ -217,7 +256,8 @@ impl LineShape {
                     };
                 }
                 // Eq. 12 times τ₂C^φ.
-                let u_start = (w_straight - w_start) / (straight.opening + w_start);
+                let u_fraction = (w_straight - w_start, straight.opening + w_start);
+                let u_start = u_fraction.0 / u_fraction.1;
                 Shape::Closing(Closing {
                     nu,
                     tau2_start,
@@ -225,6 +265,7 @@ impl LineShape {
                     two_a_phi,
                     phi: straight.phi,
                     u_start,
+                    u_fraction,
                 })
             }
         }

@@ -154,16 +154,14 @@ impl Hydraulics {
     /// [`Hydraulics::exact_on_any_line`]) with the spool moving linearly
     /// from `y0` to `y1`.
     pub(crate) fn advance(&mut self, h: f64, y0: f64, y1: f64) {
-        for (h, y0, y1) in one_sign_pieces(h, y0, y1) {
-            match self {
-                Hydraulics::Paper(m) => m.advance_one_sign(h, y0, y1),
-                Hydraulics::Compressible(m) => m.advance_one_sign(h, y0, y1),
-            }
-        }
+        split_by_sign(h, y0, y1, |h, y0, y1| match self {
+            Hydraulics::Paper(m) => m.advance_one_sign(h, y0, y1),
+            Hydraulics::Compressible(m) => m.advance_one_sign(h, y0, y1),
+        });
         self.piston_mut().spool_m = y1;
     }
 
-    /// Pieces of one spool sign each as [`one_sign_pieces`] gives them, in
+    /// Pieces of one spool sign each as [`split_by_sign`] gives them, in
     /// turn, the spool then at `spool_end_m`: [`Hydraulics::advance`] on
     /// the pieces they came from. The `paper` model prepares their exact
     /// solutions together ([`PaperHydraulics::advance_batch`]), with the
@@ -186,19 +184,25 @@ impl Hydraulics {
 pub(crate) const BATCH_PIECES: usize = 32;
 
 /// The piece `(h, y0, y1)` as the pieces of one spool sign each that the
-/// models integrate: none for a NaN or non-positive `h`, two where the
-/// valve closes and reopens within it (split at the crossing), else itself;
-/// pieces of zero length are dropped.
-pub(crate) fn one_sign_pieces(h: f64, y0: f64, y1: f64) -> impl Iterator<Item = (f64, f64, f64)> {
-    let pieces = if h.is_nan() || h <= 0.0 {
-        [None, None]
-    } else if y0 * y1 < 0.0 {
+/// models integrate, each handed to `piece`: none for a NaN or
+/// non-positive `h`, two where the valve closes and reopens within it
+/// (split at the crossing), else itself; pieces of no length are dropped.
+#[inline(always)]
+pub(crate) fn split_by_sign(h: f64, y0: f64, y1: f64, mut piece: impl FnMut(f64, f64, f64)) {
+    if h.is_nan() || h <= 0.0 {
+        return;
+    }
+    if y0 * y1 < 0.0 {
         let crossing = h * y0 / (y0 - y1);
-        [Some((crossing, y0, 0.0)), Some((h - crossing, 0.0, y1))]
+        if crossing > 0.0 {
+            piece(crossing, y0, 0.0);
+        }
+        if h - crossing > 0.0 {
+            piece(h - crossing, 0.0, y1);
+        }
     } else {
-        [Some((h, y0, y1)), None]
-    };
-    pieces.into_iter().flatten().filter(|&(h, _, _)| h > 0.0)
+        piece(h, y0, y1);
+    }
 }
 
 /// ⌈dt/h⌉ (at least 1), tolerant of dt being a rounded multiple of h.

@@ -141,17 +141,6 @@ struct Eq2 {
     load_ratio: f64,
 }
 
-/// One piece of the spool's path (length `h`, from `y0` to `y1`, one sign)
-/// with its [`Prepared`] exact solution, `None` where the piece is taken
-/// the old way.
-#[derive(Debug, Clone, Copy)]
-struct Piece {
-    h: f64,
-    y0: f64,
-    y1: f64,
-    prepared: Option<Prepared>,
-}
-
 impl PaperHydraulics {
     /// The model of `rig` with the stroke and step of `config` (both
     /// valid), piston at rest at centre.
@@ -220,66 +209,59 @@ impl PaperHydraulics {
     /// One step of length `h` > 0 with the spool moving linearly from `y0`
     /// to `y1`, which do not differ in sign.
     pub(super) fn advance_one_sign(&mut self, h: f64, y0: f64, y1: f64) {
-        let piece = self.prepare(h, y0, y1);
-        self.finish(piece);
+        let prepared = Segment::prepare(self.eq2.m, self.eq2.load_ratio, self.line(h, y0, y1));
+        self.finish(h, y0, y1, prepared.ok().as_ref());
     }
 
     /// [`PaperHydraulics::advance_one_sign`] on each of `pieces` in turn,
     /// [`BATCH_PIECES`] at a time with all of their exact solutions
-    /// prepared ([`Segment::prepare`]) first: the preparations need only
-    /// the spool's path and not one another, so their chains of divisions,
-    /// square root, `log1p` and `exp2` overlap, and what is left for the
-    /// pieces in turn is the velocity's chain. The same arithmetic in
-    /// another order: the same result to the bit.
+    /// prepared first ([`Segment::prepare_batch`]): the preparations need
+    /// only the spool's path and not one another, so their chains of
+    /// divisions, square root, `log1p` and `exp2` overlap, and what is left
+    /// for the pieces in turn is the velocity's chain. The same arithmetic
+    /// in another order: the same result to the bit.
     pub(super) fn advance_batch(&mut self, pieces: &[(f64, f64, f64)]) {
-        for chunk in pieces.chunks(BATCH_PIECES) {
-            let mut prepared = [None; BATCH_PIECES];
-            for (slot, &(h, y0, y1)) in prepared.iter_mut().zip(chunk) {
-                *slot = Some(self.prepare(h, y0, y1));
-            }
-            for piece in prepared.iter().flatten() {
-                self.finish(*piece);
-            }
-        }
-    }
-
-    /// The piece from `y0` to `y1` over `h` with what its exact solution
-    /// needs of the spool's path alone; `None` for a valve closed
-    /// throughout and where the segment solutions reject the line.
-    #[inline(always)]
-    fn prepare(&self, h: f64, y0: f64, y1: f64) -> Piece {
         let n = self.eq2;
-        let prepared = if y0 == 0.0 && y1 == 0.0 {
-            None
-        } else {
-            let duration = h * n.tau_per_s;
-            let eta0 = y0 * n.per_y0_m;
-            let line = Line {
-                eta0,
-                nu: (y1 * n.per_y0_m - eta0) / duration,
-                duration,
-            };
-            Segment::prepare(n.m, n.load_ratio, line).ok()
-        };
-        Piece {
-            h,
-            y0,
-            y1,
-            prepared,
+        for chunk in pieces.chunks(BATCH_PIECES) {
+            let mut lines = [Line {
+                eta0: 0.0,
+                nu: 0.0,
+                duration: 0.0,
+            }; BATCH_PIECES];
+            for (line, &(h, y0, y1)) in lines.iter_mut().zip(chunk) {
+                *line = self.line(h, y0, y1);
+            }
+            let mut prepared = [None; BATCH_PIECES];
+            // `chunks` gives at most BATCH_PIECES pieces: the slice is in range.
+            Segment::prepare_batch(n.m, n.load_ratio, &lines[..chunk.len()], &mut prepared);
+            for (&(h, y0, y1), prepared) in chunk.iter().zip(&prepared) {
+                self.finish(h, y0, y1, prepared.as_ref());
+            }
         }
     }
 
-    /// Advances over a prepared piece.
+    /// The piece from `y0` to `y1` over `h` as a segment's input line in
+    /// the normalization of Eq. 2.
     #[inline(always)]
-    fn finish(&mut self, piece: Piece) {
-        let Piece {
-            h,
-            y0,
-            y1,
-            prepared,
-        } = piece;
+    fn line(&self, h: f64, y0: f64, y1: f64) -> Line {
+        let n = self.eq2;
+        let duration = h * n.tau_per_s;
+        let eta0 = y0 * n.per_y0_m;
+        Line {
+            eta0,
+            nu: (y1 * n.per_y0_m - eta0) / duration,
+            duration,
+        }
+    }
+
+    /// Advances over the piece from `y0` to `y1` over `h` with its
+    /// prepared exact solution (`None` where the segment solutions reject
+    /// its line).
+    #[inline(always)]
+    fn finish(&mut self, h: f64, y0: f64, y1: f64, prepared: Option<&Prepared>) {
         // A closed valve throughout, or a state outside Eq. 3: the old way.
-        if !prepared.is_some_and(|p| self.exact_segment(h, y0, y1, p)) {
+        let closed = y0 == 0.0 && y1 == 0.0;
+        if closed || !prepared.is_some_and(|p| self.exact_segment(h, y0, y1, p)) {
             // In internal steps: the piece may be longer (a spool at rest).
             let n = super::step_count(h, self.piston.internal_step_s);
             let dy = (y1 - y0) / n as f64;
@@ -297,7 +279,7 @@ impl PaperHydraulics {
     /// The piece solved exactly (see the module doc); false, with nothing
     /// changed, when the state lies outside Eq. 3's domain.
     #[inline(always)]
-    fn exact_segment(&mut self, h: f64, y0: f64, y1: f64, prepared: Prepared) -> bool {
+    fn exact_segment(&mut self, h: f64, y0: f64, y1: f64, prepared: &Prepared) -> bool {
         let n = self.eq2;
         let line = prepared.line();
         let duration = line.duration;
