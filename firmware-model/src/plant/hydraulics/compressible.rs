@@ -172,8 +172,7 @@ impl CompressibleHydraulics {
         // are 0 × g; skipping them halves the square roots): Q_PA − Q_AT =
         // K_q y g(Δ_a), with Δ_a = p_s − p_a for y > 0 and p_a for y < 0
         // (then K_q y < 0), and Q_PB − Q_BT = −K_q y g(Δ_b).
-        let g_a = self.orifice_law(at.drop[0]);
-        let g_b = self.orifice_law(at.drop[1]);
+
         // dΔ/dt = ∓ dp/dt: the sign of each drop against its pressure.
         let (sign_a, sign_b) = if SUPPLY_TO_A {
             (-1.0, 1.0)
@@ -185,6 +184,8 @@ impl CompressibleHydraulics {
         let out_of_a = p.area_m2 * v + self.leakage * (pa - pb);
         let (fa, fb) = (f * stiff_a, f * stiff_b);
         let (fa_ky, fb_ky) = (fa * ky, fb * ky);
+        let (g_a, fa_ky_g_a) = self.orifice_flow(at.drop[0], fa_ky);
+        let (g_b, fb_ky_g_b) = self.orifice_flow(at.drop[1], fb_ky);
         let rate_a = ky * g_a - out_of_a;
         let rate_b = -ky * g_b + out_of_a;
         // The cavitation floor: a chamber at 0 does not fall further.
@@ -195,8 +196,8 @@ impl CompressibleHydraulics {
             let drop_base = from.drop[0] - sign_a * fa * out_of_a;
             (
                 stiff_a * rate_a,
-                pa_base + fa_ky * g_a,
-                drop_base + sign_a * fa_ky * g_a,
+                pa_base + fa_ky_g_a,
+                drop_base + sign_a * fa_ky_g_a,
             )
         };
         let (dpb, pb_next, drop_b_next) = if pb <= 0.0 && rate_b < 0.0 {
@@ -206,8 +207,8 @@ impl CompressibleHydraulics {
             let drop_base = from.drop[1] + sign_b * fb * out_of_a;
             (
                 stiff_b * rate_b,
-                pb_base - fb_ky * g_b,
-                drop_base - sign_b * fb_ky * g_b,
+                pb_base - fb_ky_g_b,
+                drop_base - sign_b * fb_ky_g_b,
             )
         };
         let pressure_force = self.pressure_force(pa, pb) - self.viscous_n_s_m * v;
@@ -229,6 +230,23 @@ impl CompressibleHydraulics {
             drop: [drop_a_next, drop_b_next],
         };
         ([v, accel, dpa, dpb], next)
+    }
+
+    /// g(Δp) ([`CompressibleHydraulics::orifice_law`]) and c g(Δp), the
+    /// product formed as √|Δp| times c with Δp's sign, which is c g(Δp) to
+    /// the bit (multiplying by ±1 is exact, and a product's sign is its
+    /// factors' signs combined): the sign is applied to c while the root is
+    /// taken, so that only the root and one product stand between one RK4
+    /// stage's pressure drop and the next.
+    #[inline(always)]
+    fn orifice_flow(&self, dp: f64, c: f64) -> (f64, f64) {
+        if dp.abs() >= self.transition_pa {
+            let root = libm::sqrt(dp.abs());
+            (root.copysign(dp), root * (c * 1.0f64.copysign(dp)))
+        } else {
+            let g = self.orifice_law(dp);
+            (g, c * g)
+        }
     }
 
     /// The turbulent orifice law with a C¹ laminar core: sgn(Δp)√|Δp| for
