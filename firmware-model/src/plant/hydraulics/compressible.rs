@@ -294,13 +294,19 @@ impl CompressibleHydraulics {
         let (k1, s1) = self.stage::<SUPPLY_TO_A>(&s0, kq * y0, &s0, half);
         let (k2, s2) = self.stage::<SUPPLY_TO_A>(&s1, kq * ym, &s0, half);
         let (k3, s3) = self.stage::<SUPPLY_TO_A>(&s2, kq * ym, &s0, h);
-        // (k4's next stage is not used.)
-        let (k4, _) = self.stage::<SUPPLY_TO_A>(&s3, kq * y1, &s0, h);
-        let mut next = [0.0; 4];
+        // The step's end, s + h/6 (k1 + 2 k2 + 2 k3) + h/6 k4, is the last
+        // stage's "next" from the first three terms: summed before k4 is
+        // known, so that k4 reaches the new state (and the next step's
+        // drops) as any stage reaches the next.
+        // (The drops it also carries are not used: the next step takes
+        // them from the pressures after the cavitation floor.)
         let sixth = h * (1.0 / 6.0);
+        let mut partial = s0;
         for i in 0..4 {
-            next[i] = s[i] + sixth * ((k1[i] + k4[i]) + 2.0 * (k2[i] + k3[i]));
+            partial.s[i] = s[i] + sixth * (k1[i] + 2.0 * (k2[i] + k3[i]));
         }
+        let (_, end) = self.stage::<SUPPLY_TO_A>(&s3, kq * y1, &partial, sixth);
+        let next = end.s;
         let v0 = self.piston.v;
         self.piston.x = next[0];
         self.piston.v = next[1];
