@@ -55,12 +55,13 @@ impl From<StraightSolutions> for Slopes {
 
 /// A segment's solution before its initial velocity is known: the input
 /// line validated and mirrored, the straight solutions and φ, and at the
-/// segment end the ratio of [`EndRatio`] with its `log1p` and `exp2`.
-/// [`Prepared::solve`] adds the velocity. A simulator stepping piece after
-/// piece prepares the next piece before it finishes this one, so that the
-/// next piece's chain of divisions, square root and transcendentals, which
-/// needs only the spool's path, runs beside this piece's velocity chain
-/// instead of after it (`crate::plant::hydraulics::paper`).
+/// segment end the ratio r of τ there to its start, with its `log1p` and
+/// `exp2`; [`Prepared::solve`] adds the velocity. A simulator stepping
+/// piece after piece prepares a batch of pieces before it finishes any
+/// ([`Segment::prepare_batch`]), so that their chains of divisions, square
+/// root and transcendentals, which need only the spool's path, overlap
+/// instead of each waiting on the velocity of the piece before
+/// (`crate::plant::hydraulics::paper`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prepared {
     pub(super) line: Line,

@@ -47,6 +47,15 @@
 //! null costs what a moving one does. A closed valve (y = 0) holds the
 //! piston: v = 0 there.
 //!
+//! **In batches.** Each piece's solution waits on the one before only
+//! through the piston's velocity; the rest (the line's constants, the
+//! straight solutions, φ and the end's `log1p` and `exp2`) needs only the
+//! spool's path. So [`PaperHydraulics::advance_batch`] prepares a whole
+//! batch first ([`Segment::prepare_batch`]), where the processor overlaps
+//! the pieces, and then finishes them in turn ([`Prepared::solve`]): the
+//! same arithmetic as one piece after the other, to the bit, in half the
+//! time near spool null (docs/performance.md, section 5).
+//!
 //! **Outside Eq. 3's domain** (a piston moving against the opened valve,
 //! reachable only through [`super::Hydraulics::set_state`]) the segment
 //! solutions do not apply; the piece is then integrated as before: classical
