@@ -20,7 +20,7 @@
 use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU16, AtomicU64, AtomicU8, Ordering};
 
 use firmware_model::control::config::ControlConfig;
-use firmware_model::control::cycle::{Controller, CycleRecord, ReferenceSource};
+use firmware_model::control::cycle::{Controller, CycleOutput, CycleRecord, ReferenceSource};
 use firmware_model::control::schedule::Schedule;
 use firmware_model::control::supervisor::State;
 use firmware_model::protocol::EmcyCode;
@@ -196,6 +196,8 @@ pub fn run_loop(
     // SYNC slots since the loop became active (skipped slots count).
     let mut active_since: Option<u64> = None;
     let mut cursor = Cursor::default();
+    // The controller's output, written in place each cycle.
+    let mut out = CycleOutput::NONE;
     let period_s = controller.config().period_s();
     loop {
         let deadline = start + k * period_ns;
@@ -257,7 +259,7 @@ pub fn run_loop(
         let compute_start = rt_sys::now_ns();
         let since_s = active_since.map_or(0.0, |a| (k - a) as f64 * period_s);
         let sample = trajectory.map(|t| t.sample(&mut cursor, since_s));
-        let out = controller.end_cycle(overrun, sample);
+        controller.end_cycle_into(overrun, sample, &mut out);
         if matches!(out.state, State::Ready | State::Active) {
             bus_health.running();
         }

@@ -134,10 +134,21 @@ impl SignalLayout {
     /// dropped.
     pub fn insert_raw<const N: usize>(&self, raw: i64, data: &mut [u8; N]) {
         let shift = self.start_bit % 8;
+        let first = self.first_byte();
+        if u32::from(shift) + u32::from(self.size) <= 64 && first + 8 <= N {
+            // The field lies in 8 bytes (every signal of the classic
+            // frames): the same bits through a u64 window, about half the
+            // work of the 16-byte one.
+            let mask = self.mask() << shift;
+            let mut w = [0u8; 8];
+            w.copy_from_slice(&data[first..first + 8]);
+            let word = (u64::from_le_bytes(w) & !mask) | (((raw as u64) << shift) & mask);
+            data[first..first + 8].copy_from_slice(&word.to_le_bytes());
+            return;
+        }
         let mask = u128::from(self.mask()) << shift;
         let word = (self.window(data) & !mask) | ((u128::from(raw as u64) << shift) & mask);
         let bytes = word.to_le_bytes();
-        let first = self.first_byte();
         if first < N {
             let end = if first + 16 < N { first + 16 } else { N };
             data[first..end].copy_from_slice(&bytes[..end - first]);

@@ -485,8 +485,12 @@ impl Pair {
             self.phase = Phase::Stopped;
             return;
         };
-        // Computing takes no simulated time, so no cycle overruns.
-        let out = controller.end_cycle(false, None);
+        // Computing takes no simulated time, so no cycle overruns. (Into
+        // a local: the count of tools/bench-cycle-cost covers what the
+        // real-time thread runs, which keeps its output from cycle to
+        // cycle.)
+        let mut out = CycleOutput::NONE;
+        controller.end_cycle_into(false, None, &mut out);
         self.phase = if out.state == State::Stopped {
             Phase::Stopped
         } else {

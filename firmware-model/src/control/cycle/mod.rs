@@ -7,6 +7,7 @@ use crate::control::law::{self, LawInput};
 use crate::control::reference::Reference;
 use crate::control::schedule::Schedule;
 mod command;
+mod frames;
 mod report;
 
 pub use report::{Counters, CycleOutput, CycleRecord};
@@ -18,9 +19,9 @@ use crate::protocol::layout::{
 };
 use crate::protocol::message::saturate;
 use crate::protocol::{
-    Codec, ControllerStatus, Emcy, EmcyCode, EmitError, ErrorRegister, Frame, Freshness,
-    FreshnessTracker, Heartbeat, Message, MessageKind, MessageRepr, NmtState, NodeIds, NodeRole,
-    ParseError, StatusWord, SyncCounter, SyncObject, ValveFeedbackFd,
+    Codec, ControllerStatus, EmcyCode, EmitError, Frame, Freshness, FreshnessTracker, Message,
+    MessageKind, NodeIds, NodeRole, ParseError, StatusWord, SyncCounter, SyncObject,
+    ValveFeedbackFd,
 };
 
 /// Where the reference comes from.
@@ -258,6 +259,21 @@ impl Controller {
     /// sample (offset m, velocity m/s) for [`ReferenceSource::External`].
     #[must_use = "the frames must be sent"]
     pub fn end_cycle(&mut self, overrun: bool, external: Option<(f64, f64)>) -> CycleOutput {
+        let mut output = CycleOutput::NONE;
+        self.end_cycle_into(overrun, external, &mut output);
+        output
+    }
+
+    /// [`Controller::end_cycle`] into `output`, which the caller keeps from
+    /// one cycle to the next: the output is about 300 bytes (four frames of
+    /// CAN FD size), which a return by value copies (`memcpy`) on every
+    /// cycle of the real-time thread.
+    pub fn end_cycle_into(
+        &mut self,
+        overrun: bool,
+        external: Option<(f64, f64)>,
+        output: &mut CycleOutput,
+    ) {
         let obs = self.observe(overrun);
         let before = self.supervisor.state();
         let decision = self.supervisor.step(&obs, &self.config);
@@ -292,8 +308,12 @@ impl Controller {
         } else {
             0.0
         };
-        let frames = self.frames(&decision, current_a, dither_a);
-        let record = CycleRecord {
+        // The frames are written in place (a local array moved into the
+        // output would be another copy of its 280 bytes).
+        output.frames = [None; 4];
+        output.state = decision.state;
+        self.frames(&decision, current_a, dither_a, &mut output.frames);
+        output.record = CycleRecord {
             cycle: self.cycle,
             sync_counter: self.counter.get(),
             state: decision.state.wire().raw(),
@@ -306,11 +326,6 @@ impl Controller {
             gain_a_per_m: self.schedule.gain_a_per_m,
         };
         self.cycle += 1;
-        CycleOutput {
-            frames,
-            record,
-            state: decision.state,
-        }
     }
 
     /// What the supervisor sees of this cycle; counts the cycle, the
@@ -378,77 +393,6 @@ impl Controller {
                 (self.origin_m + p, v)
             }
         }
-    }
-
-    /// valve_command, then EMCY, controller_status and heartbeat as due,
-    /// packed from the front (a frame that failed to encode leaves no gap).
-    fn frames(&mut self, decision: &Decision, current_a: f64, dither_a: f64) -> [Option<Frame>; 4] {
-        let mut frames = [None; 4];
-        let mut next = 0;
-        let mut push = |frame: Option<Frame>| {
-            if let Some(f) = frame {
-                frames[next] = Some(f);
-                next += 1;
-            }
-        };
-        push(self.emit_command(decision.control_word, current_a, dither_a));
-        // The fault's own EMCY first; an announced one waits a cycle then.
-        let emcy = decision.emcy.or_else(|| self.announced.take());
-        if let Some(code) = emcy {
-            let register = if code == EmcyCode::NO_ERROR {
-                ErrorRegister(0)
-            } else {
-                ErrorRegister(ErrorRegister::GENERIC)
-            };
-            push(self.emit_or_count(&Emcy {
-                node: NodeRole::Controller,
-                error_code: code,
-                error_register: register,
-                vendor_data: [0; 5],
-            }));
-        }
-        if due(
-            self.tick,
-            &mut self.next_status_tick,
-            self.config.status_every_cycles,
-        ) {
-            push(self.emit_or_count(&self.status()));
-        }
-        if due(
-            self.tick,
-            &mut self.next_heartbeat_tick,
-            self.config.heartbeat_every_cycles,
-        ) {
-            let state = match decision.state {
-                State::Init => NmtState::PreOperational,
-                State::Stopped => NmtState::Stopped,
-                _ => NmtState::Operational,
-            };
-            // A heartbeat's fields hold only encodable values.
-            let Ok(frame) = self.codec.emit_repr(&Heartbeat {
-                node: NodeRole::Controller,
-                state,
-            });
-            push(Some(frame));
-        }
-        frames
-    }
-
-    /// The frame of `message`, or `None` with the error counted in
-    /// [`Counters::encode_errors`] and kept for [`Controller::last_encode_error`].
-    fn emit_or_count<M: MessageRepr<EmitError = EmitError>>(
-        &mut self,
-        message: &M,
-    ) -> Option<Frame> {
-        self.codec
-            .emit_repr(message)
-            .map_err(|e| self.count_encode_error(e))
-            .ok()
-    }
-
-    fn count_encode_error(&mut self, e: EmitError) {
-        self.counters.encode_errors += 1;
-        self.last_encode_error = Some(e);
     }
 
     /// The `controller_status` of now.
@@ -580,19 +524,6 @@ fn feedback_ids(codec: &Codec, nodes: NodeIds) -> [(u16, MessageKind, NodeRole);
             _ => (u16::MAX, layout.kind, node),
         }
     })
-}
-
-/// Whether a frame sent every `every` ticks is due at `tick`; moves `next`
-/// to the next multiple of `every` after `tick`. With consecutive ticks
-/// from 0 that is `tick % every == 0`; after skipped slots the frame goes
-/// out at once rather than waiting for the next multiple.
-fn due(tick: u64, next: &mut u64, every: u32) -> bool {
-    let every = u64::from(every.max(1));
-    if tick < *next {
-        return false;
-    }
-    *next = (tick / every + 1) * every;
-    true
 }
 
 #[cfg(test)]

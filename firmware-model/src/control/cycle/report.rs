@@ -79,3 +79,24 @@ pub struct CycleOutput {
     /// The state after this cycle.
     pub state: State,
 }
+
+impl CycleOutput {
+    /// No frames, an empty record, state `Init`: what a caller of
+    /// [`super::Controller::end_cycle_into`] starts from.
+    pub const NONE: CycleOutput = CycleOutput {
+        frames: [None; 4],
+        record: CycleRecord {
+            cycle: 0,
+            sync_counter: 0,
+            state: 0,
+            reference_m: 0.0,
+            position_m: 0.0,
+            spool_m: 0.0,
+            spool_demand_m: 0.0,
+            current_a: 0.0,
+            dither_sign: 0.0,
+            gain_a_per_m: 0.0,
+        },
+        state: State::Init,
+    };
+}

@@ -1,5 +1,6 @@
 //! The controller's own encode-error paths and the due-tick rule.
 
+use super::frames::due;
 use super::*;
 use crate::control::reference::{Basic, Reference};
 use crate::control::schedule;
