@@ -22,7 +22,7 @@
 //! See docs/performance.md for the figures of one machine.
 
 use std::path::PathBuf;
-use std::process::Command;
+use std::process::{Child, Command, Stdio};
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
@@ -62,9 +62,17 @@ pub struct LoopArgs {
     #[arg(long)]
     no_mlock: bool,
     /// Also run cyclictest (Debian's rt-tests) at the same interval,
-    /// priority and duration before and after, and compare.
+    /// priority and duration before and after (or during, `--alongside`),
+    /// and compare.
     #[arg(long)]
     vs_cyclictest: bool,
+    /// With --vs-cyclictest: run cyclictest during the loop instead of
+    /// before and after it, so that both see the same stalls of the
+    /// machine. Each then has the other beside it (a thread waking at the
+    /// same rate, at the same priority: a few µs when both wake on one
+    /// CPU).
+    #[arg(long, requires = "vs_cyclictest")]
+    alongside: bool,
     /// The laptop comparison: hold no /dev/cpu_dma_latency request (the
     /// CPUs may sleep in deep idle states), and run cyclictest with
     /// `--laptop`, which does the same.
@@ -129,7 +137,8 @@ struct Report {
     /// file could not be opened).
     cpu_dma_latency_us: Option<u32>,
     /// `floor` (cyclictest at its defaults, the latency request held by
-    /// both) or `laptop` (`--laptop`: held by neither).
+    /// both) or `laptop` (`--laptop`: held by neither), with `, alongside`
+    /// when cyclictest ran during the loop (`--alongside`).
     comparison: &'static str,
     /// The simulated rig's thread ran under SCHED_FIFO (at priority − 1).
     rig_sched_fifo: bool,
@@ -178,7 +187,7 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         latency_us: latency_request_us,
     };
     let mut cyclictest = Vec::new();
-    if a.vs_cyclictest {
+    if a.vs_cyclictest && !a.alongside {
         cyclictest.push(run_cyclictest("before", &cyclictest_args)?);
     }
     let (bus, rig_thread) = loopback::pair_in_mode(
@@ -198,12 +207,19 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
     // Held for the loop only (cyclictest holds its own), opened before the
     // real-time thread starts.
     let latency = rt_sys::hold_cpu_dma_latency(latency_request_us);
+    let during = if a.alongside {
+        Some(spawn_cyclictest(&cyclictest_args)?)
+    } else {
+        None
+    };
     let summary = run::supervise(Default::default(), prepared, bus, settings, None, None);
     let held_us = latency.as_ref().map(rt_sys::LatencyRequest::us);
     drop(latency);
     let summary = summary?;
     drop(rig_thread);
-    if a.vs_cyclictest {
+    if let Some(child) = during {
+        cyclictest.push(finish_cyclictest("during", child)?);
+    } else if a.vs_cyclictest {
         cyclictest.push(run_cyclictest("after", &cyclictest_args)?);
     }
     let report = Report {
@@ -221,7 +237,12 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         sched_fifo: summary.loop_figures.sched_fifo,
         mlockall: summary.loop_figures.mlockall,
         cpu_dma_latency_us: held_us,
-        comparison: if a.laptop { "laptop" } else { "floor" },
+        comparison: match (a.laptop, a.alongside) {
+            (false, false) => "floor",
+            (false, true) => "floor, alongside",
+            (true, false) => "laptop",
+            (true, true) => "laptop, alongside",
+        },
         rig_sched_fifo,
         keep_active: a.keep_active,
         final_state: summary.final_state,
@@ -401,10 +422,22 @@ fn cyclictest_command_args(c: &CyclictestArgs) -> Vec<String> {
 
 /// Runs cyclictest with a histogram and reads its percentiles.
 fn run_cyclictest(when: &'static str, c: &CyclictestArgs) -> Result<CyclictestFigures> {
-    let out = Command::new("cyclictest")
+    finish_cyclictest(when, spawn_cyclictest(c)?)
+}
+
+/// Starts cyclictest with a histogram, its output captured.
+fn spawn_cyclictest(c: &CyclictestArgs) -> Result<Child> {
+    Command::new("cyclictest")
         .args(cyclictest_command_args(c))
-        .output()
-        .context("running cyclictest (install Debian's rt-tests: apt-get install rt-tests)")?;
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .context("running cyclictest (install Debian's rt-tests: apt-get install rt-tests)")
+}
+
+/// Waits for a cyclictest of [`spawn_cyclictest`] and reads its percentiles.
+fn finish_cyclictest(when: &'static str, child: Child) -> Result<CyclictestFigures> {
+    let out = child.wait_with_output().context("waiting for cyclictest")?;
     if !out.status.success() {
         bail!(
             "cyclictest failed: {}",

@@ -121,3 +121,10 @@ fn bench_loop_cpu_gets_its_range() {
         "is not a CPU of this machine",
     );
 }
+
+/// `servod bench loop --alongside` is a way to run cyclictest: without
+/// `--vs-cyclictest` it is refused, naming what it needs.
+#[test]
+fn bench_loop_alongside_needs_vs_cyclictest() {
+    fails_with(&["bench", "loop", "--alongside"], "--vs-cyclictest");
+}
