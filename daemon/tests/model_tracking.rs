@@ -78,7 +78,10 @@ fn the_estimate_reaches_the_summary_and_the_record() {
         m["kv_per_s"].as_f64().unwrap(),
         s["kv_per_s"].as_f64().unwrap(),
     );
-    assert!(m["samples"].as_u64().unwrap() >= 50, "{m}");
+    let samples = m["samples"].as_u64().unwrap();
+    assert!(samples >= 50, "{m}");
+    // Settling until model_tracking.min_samples (default 1000).
+    assert_eq!(m["settling"], samples < 1000, "{m}");
     assert!(kv.is_finite() && kv > 0.0, "{m}");
     // No drift at 1000 %: the schedule stays.
     assert_eq!(m["drifted"], false, "{m} vs {schedule_kv}");

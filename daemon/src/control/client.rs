@@ -250,12 +250,12 @@ pub fn render_status(s: &Status) -> String {
         "model estimate",
         s.model.map_or("-".into(), |m| {
             format!(
-                "K_v {} ± {} 1/s, T_v {}, {} samples{}",
+                "K_v {} ± {} 1/s, T_v {}, {}{}",
                 sig(m.kv_per_s, 4),
                 sig(m.kv_std_per_s, 2),
                 m.tv_s
                     .map_or("unresolved".into(), |t| format!("{} s", sig(t, 3))),
-                m.samples,
+                m.samples_label(),
                 if m.drifted {
                     ", drifted from the schedule"
                 } else {

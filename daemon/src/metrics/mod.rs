@@ -60,7 +60,7 @@ pub struct Metrics {
 }
 
 /// The gauges set from a status: name and help.
-const GAUGES: [(&str, &str); 18] = [
+const GAUGES: [(&str, &str); 19] = [
     (
         "servod_state",
         "Controller state as on the wire (controller_status.state)",
@@ -126,6 +126,10 @@ const GAUGES: [(&str, &str); 18] = [
     (
         "servod_model_drift",
         "1 while the model estimate differs from the schedule by more than model_tracking.drift_fraction",
+    ),
+    (
+        "servod_model_settling",
+        "1 while the model estimate has fewer than model_tracking.min_samples samples (still settling, not compared with the schedule)",
     ),
 ];
 
@@ -226,7 +230,7 @@ impl Metrics {
         let tracking_error = status.position_m.map_or(0.0, |p| status.reference_m - p);
         let s = &status.schedule;
         let model = status.model.as_ref();
-        let values: [(&str, f64); 18] = [
+        let values: [(&str, f64); 19] = [
             ("servod_state", f64::from(state_raw)),
             ("servod_fault_code", f64::from(status.fault.code)),
             (
@@ -265,6 +269,10 @@ impl Metrics {
             (
                 "servod_model_drift",
                 f64::from(u8::from(model.is_some_and(|m| m.drifted))),
+            ),
+            (
+                "servod_model_settling",
+                f64::from(u8::from(model.is_some_and(|m| m.settling))),
             ),
         ];
         for (name, value) in values {

@@ -179,12 +179,12 @@ impl Summary {
         match &self.model {
             Some(m) => {
                 line!(
-                    "  model estimate         K_v {:.1} ± {:.1} 1/s, T_v {}, {} samples{}",
+                    "  model estimate         K_v {:.1} ± {:.1} 1/s, T_v {}, {}{}",
                     m.kv_per_s,
                     m.kv_std_per_s,
                     m.tv_s
                         .map_or("unresolved".to_string(), |t| format!("{:.3} ms", t * 1e3)),
-                    m.samples,
+                    m.samples_label(),
                     if m.drifted {
                         ", drifted from the schedule"
                     } else {

@@ -72,11 +72,16 @@ pub struct ModelFigures {
     /// The estimate differs from the running schedule by more than
     /// `model_tracking.drift_fraction`.
     pub drifted: bool,
+    /// Fewer than `model_tracking.min_samples` samples: the estimate is
+    /// still settling (its first figures can be far off, with a standard
+    /// deviation to match) and is not yet compared with the schedule.
+    #[serde(default)]
+    pub settling: bool,
 }
 
 impl ModelFigures {
-    /// `e`, with whether it has drifted.
-    pub fn of(e: &Estimate, drifted: bool) -> ModelFigures {
+    /// `e`, with whether it has drifted and whether it has `min_samples`.
+    pub fn of(e: &Estimate, drifted: bool, min_samples: u64) -> ModelFigures {
         ModelFigures {
             kv_per_s: e.kv_per_s,
             kv_std_per_s: e.kv_std_per_s,
@@ -84,6 +89,17 @@ impl ModelFigures {
             tv_std_s: e.tv_std_s,
             samples: e.samples,
             drifted,
+            settling: e.samples < min_samples,
+        }
+    }
+
+    /// How `ctl status` and the summary label the estimate's samples:
+    /// "N samples", or "settling, N samples" before `min_samples`.
+    pub fn samples_label(&self) -> String {
+        if self.settling {
+            format!("settling, {} samples", self.samples)
+        } else {
+            format!("{} samples", self.samples)
         }
     }
 }

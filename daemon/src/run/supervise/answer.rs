@@ -310,10 +310,13 @@ impl Supervisor {
             },
             counters,
             recording: self.telemetry.recording().map(|p| p.display().to_string()),
-            model: self
-                .telemetry
-                .model()
-                .map(|e| ModelFigures::of(&e, self.model_drifted)),
+            model: self.telemetry.model().map(|e| {
+                ModelFigures::of(
+                    &e,
+                    self.model_drifted,
+                    self.loaded.config.model_tracking.min_samples,
+                )
+            }),
         }
     }
 
