@@ -329,8 +329,9 @@ fn extreme_slopes_meet_the_limits_of_eq_4() {
     }
 }
 
-/// `Segment::end` (φ's power once, the series where it converges) against
-/// `q_end` and `displacement_end` (`pow`, the incomplete beta function).
+/// `Segment::end` (q from U's fraction, the series where it converges)
+/// against `q_end` and `displacement_end` (q from 1/(1 + U), the incomplete
+/// beta function); q itself is checked against the integrator by `check`.
 fn check_end(m: f64, load_ratio: f64, line: Line, q0: f64) {
     let seg = Segment::solve(m, load_ratio, line, q0).unwrap();
     let (q, xi) = seg.end();

@@ -407,11 +407,11 @@ impl Segment {
         self.displacement(self.line.duration)
     }
 
-    /// q and ξ at the segment end with φ's power computed once for both:
-    /// `exp2` of φ log₂e times a `log1p` (`exp2` is a table and a
-    /// polynomial; `exp` has a division), where [`Segment::q_end`] takes
-    /// `pow`: the same to round-off, and more accurate for large φ, where
-    /// `pow`'s rounded ratio τ₁/τ₁₀ is amplified φ times. ξ is the same integral as
+    /// q and ξ at the segment end with φ's power computed once for both
+    /// (`exp2` of φ log₂e times a `log1p`, as [`Segment::q`] takes it: not
+    /// `pow` of the rounded ratio τ₁/τ₁₀, whose rounding φ amplifies; from
+    /// [`Segment::prepare`] when the segment was prepared), q from U's
+    /// fraction (one division after the velocity is known). ξ is the same integral as
     /// [`Segment::displacement_end`]'s incomplete beta function summed as a
     /// geometric series in U or 1/U from U at both ends, a few terms, where
     /// U stays a decade or more from 1 on the segment and changes by a
