@@ -471,18 +471,24 @@ def loop_rate(ctx, rows, s):
 
 
 def common(ctx, name, figs, expect_rc=0):
+    s = summary_figs(ctx, name, figs, expect_rc)
+    return s, ctx.record(name)
+
+
+def summary_figs(ctx, name, figs, expect_rc=0):
+    """servod's exit status (expect_rc) and summary; its loop figures into
+    figs. The summary."""
     rc = ctx.rc(name)
     if rc != expect_rc:
         raise Fail(f"servod exited {rc}, expected {expect_rc}: {ctx.servod_tail(name)}")
     s = ctx.summary(name)
-    rows = ctx.record(name)
     lf = s["loop_figures"]
     figs["cycles"] = lf["cycles"]
     figs["overruns"] = lf["overruns"]
     figs["wakeup_p99_us"] = lf["wakeup_latency_us"]["p99"]
     figs["receive_p50_us"] = lf["receive_latency_us"]["p50"]
     figs["missing_feedback"] = s["counters"]["missing_feedback"]
-    return s, rows
+    return s
 
 
 def feedback_lateness(frames, loop_hz):

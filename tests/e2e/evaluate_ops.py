@@ -284,4 +284,44 @@ def register(g):
             errs.append(f"the last schedule's K_v {s['kv_per_s']:.1f} is not the estimate's {k1:.1f}")
         return verdict(text, errs, g["timing_text"](figs))
 
-    g["SCENARIOS"].update({"operate": sc_operate, "model-drift": sc_model_drift})
+    def sc_record_mid(ctx, name, figs):
+        frames = ctx.log(name)
+        g["summary_figs"](ctx, name, figs)
+        by_tag = exchanges(ctx, name)
+        errs = []
+        start = (by_tag.get("record-start") or [{}])[-1].get("response") or {}
+        stop = (by_tag.get("record-stop") or [{}])[-1].get("response") or {}
+        if start.get("ok") is not True or not str((start.get("record") or {}).get("path", "")).endswith(".mcap"):
+            raise Fail(f"record start: {start}")
+        rows = (stop.get("record") or {}).get("rows")
+        if stop.get("ok") is not True or not rows:
+            errs.append(f"record stop: {stop}")
+        if not ctx.exists(name, "mcap"):
+            raise Fail(f"no {name}.mcap: the guest found no record file ({start})")
+        text = mcap_frames(ctx, name, frames, errs, figs)
+        from mcap.reader import make_reader
+        cycles, first_frame = [], None
+        with open(ctx.path(name, "mcap"), "rb") as f:
+            for _schema, channel, msg in make_reader(f).iter_messages(topics=["/servod/cycle", "/servod/can"]):
+                d = json.loads(msg.data)
+                if channel.topic == "/servod/cycle":
+                    cycles.append(d["cycle"])
+                elif first_frame is None:
+                    first_frame = d["t_ns"] / 1e9
+        # Opened mid-run: the record's frames begin well after the bus's
+        # first (servod was active for a second and more before it), and its
+        # cycles are a run of the loop's, in order.
+        first_bus = frames[0].t
+        if first_frame is None or first_frame - first_bus < 1.0:
+            errs.append(f"the record's first frame at {first_frame} is not a second after the bus's {first_bus}")
+        if not cycles:
+            errs.append("the MCAP record has no /servod/cycle messages")
+        elif any(b <= a for a, b in zip(cycles, cycles[1:])) or cycles[0] == 0:
+            errs.append(f"cycles {cycles[0]}..{cycles[-1]} ({len(cycles)}): not a run of a started loop in order")
+        figs.update(mcap_cycles=len(cycles), mcap_rows_said=rows)
+        if rows and cycles and len(cycles) != rows:
+            errs.append(f"record stop said {rows} rows, the MCAP holds {len(cycles)} cycles")
+        text = f"record started mid-run (cycles {cycles[0] if cycles else '-'}..{cycles[-1] if cycles else '-'}): " + text
+        return verdict(text, errs, g["timing_text"](figs))
+
+    g["SCENARIOS"].update({"operate": sc_operate, "record-mid": sc_record_mid, "model-drift": sc_model_drift})

@@ -129,9 +129,10 @@ class Scenario:
         self.stop_dump()
 
     def start_servod(self, *opts, record=None):
-        """record: the --record file (default NAME.csv)."""
+        """record: the --record file (default NAME.csv; False: none)."""
+        recording = [] if record is False else ["--record", record or self.path("csv")]
         self.servod = subprocess.Popen(
-            [SERVOD, "run", "--iface", "vcan0", "--config", CFG, "--record", record or self.path("csv"),
+            [SERVOD, "run", "--iface", "vcan0", "--config", CFG, *recording,
              "--summary-json", self.path("json"), *opts],
             stdout=open(self.path("servod.log"), "w"), stderr=subprocess.STDOUT)
         self.ev("servod started " + " ".join(opts))

@@ -20,6 +20,12 @@ NAME.ctl-status.rc (`servod ctl status`), NAME.mcap (servod's --record: the
 host reads its frame channel with the python `mcap` package; NAME.csv is its
 cycles, by `servod record export --csv`).
 
+  record-mid  servod without a record at its start; `record start` with
+            `"format": "mcap"` over the socket once it is active, `record
+            stop` 3 s later: the MCAP file servod wrote into its state
+            directory, copied to NAME.mcap, whose frame channel (opened mid-run
+            on vcan0) must hold every frame candump saw meanwhile.
+
   model-drift  servod ([model_tracking] reschedule = true) follows a small
             sine (0.1 mm at 1 Hz + 20 µm at 7 Hz) while hil-sim's load mass
             goes from 10 to 40 kg at plant time MODEL_CHANGE_S
@@ -29,6 +35,7 @@ cycles, by `servod record export --csv`).
 
 import json
 import os
+import shutil
 import socket
 import subprocess
 import time
@@ -36,7 +43,7 @@ import urllib.request
 
 import can
 
-SCENARIOS = ["operate", "model-drift"]
+SCENARIOS = ["operate", "record-mid", "model-drift"]
 # hil-sim's plant time of the mass change (servod is active from 3-5 s on).
 MODEL_CHANGE_S = 12.0
 METRICS = "127.0.0.1:9464"
@@ -159,6 +166,35 @@ def register(g):
                              stderr=subprocess.STDOUT)
         s.ev(f"servod record export --csv: exit {rc}")
 
+    def sc_record_mid(s):
+        sock_path, state = s.path("sock"), s.path("state")
+        os.makedirs(state, exist_ok=True)
+        log = open(s.path("ctl.jsonl"), "w", buffering=1)
+        with s.bus():
+            s.start_servod("--reference", "sine:0.0005:2", "--control-socket", sock_path, "--state-dir", state,
+                           record=False)
+            s.wait_active()
+            if not g["wait_for"](lambda: os.path.exists(sock_path)):
+                s.ev("no control socket")
+            c = Socket(sock_path, log, up)
+            wait_state(c, STATE_ACTIVE, 20.0, "status-first")
+            time.sleep(1.0)
+            s.ev("record start, mcap")
+            started = c.ask(b'{"cmd": "record", "action": "start", "format": "mcap"}', "record-start")
+            time.sleep(3.0)
+            s.ev("record stop")
+            c.ask(b'{"cmd": "record", "action": "stop"}', "record-stop")
+            time.sleep(0.5)
+            c.close()
+            s.stop_servod()
+        log.close()
+        path = ((started or {}).get("record") or {}).get("path")
+        if path and os.path.exists(path):
+            shutil.copyfile(path, s.path("mcap"))
+            s.ev(f"record {path} copied")
+        else:
+            s.ev(f"no record file: {started}")
+
     def sc_model_drift(s):
         cfg = s.path("toml")
         with open(g["CFG"]) as f:
@@ -179,5 +215,5 @@ def register(g):
             s.stop_servod()
         s.ev(f"rig change at wall={s.sim_started_wall + MODEL_CHANGE_S:.6f}")
 
-    g.update(sc_operate=sc_operate, sc_model_drift=sc_model_drift)
+    g.update(sc_operate=sc_operate, sc_record_mid=sc_record_mid, sc_model_drift=sc_model_drift)
     return SCENARIOS
