@@ -139,8 +139,9 @@ impl EndRatio {
         (-tau / t0).max(-1.0)
     }
 
+    /// The whole ratio from r − 1 = `x`.
     #[inline(always)]
-    fn new(x: f64, phi: f64) -> Self {
+    pub(super) fn new(x: f64, phi: f64) -> Self {
         let mut ratio = Self::pending(x);
         ratio.take_log();
         ratio.take_power(phi);

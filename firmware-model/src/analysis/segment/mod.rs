@@ -331,13 +331,27 @@ impl Segment {
                 duration: line.duration,
             });
         }
-        match q0 {
-            Some(q0) if q0 * line.eta0 < 0.0 => Err(SegmentError::VelocityAgainstOpening {
+        q0.map_or(Ok(()), |q0| Self::validate_velocity(line, q0))
+    }
+
+    /// The checks of `q0` on `line`: finite, and not against the opening
+    /// (see the module doc). [`Segment::validate`] tests finiteness first
+    /// with the line's values, so that a NaN is named before the mass.
+    #[inline(always)]
+    fn validate_velocity(line: Line, q0: f64) -> Result<(), SegmentError> {
+        if !q0.is_finite() {
+            return Err(SegmentError::NotFinite {
+                name: "q0",
+                value: q0,
+            });
+        }
+        if q0 * line.eta0 < 0.0 {
+            return Err(SegmentError::VelocityAgainstOpening {
                 q0,
                 eta0: line.eta0,
-            }),
-            _ => Ok(()),
+            });
         }
+        Ok(())
     }
 
     /// [`Segment::prepare`] for valid inputs, the end's ratio as `end` says.

@@ -83,18 +83,7 @@ impl Prepared {
     /// [`Segment::solve`] that concern `q0`.
     #[inline(always)]
     pub fn solve(&self, q0: f64) -> Result<Segment, SegmentError> {
-        if !q0.is_finite() {
-            return Err(SegmentError::NotFinite {
-                name: "q0",
-                value: q0,
-            });
-        }
-        if q0 * self.line.eta0 < 0.0 {
-            return Err(SegmentError::VelocityAgainstOpening {
-                q0,
-                eta0: self.line.eta0,
-            });
-        }
+        Segment::validate_velocity(self.line, q0)?;
         Ok(self.solve_valid(q0))
     }
 
@@ -182,12 +171,11 @@ impl LineShape {
             } => (EndRatio::closing_x(tau, tau2_start), straight.phi),
             _ => return None,
         };
-        let mut ratio = EndRatio::pending(x);
-        if complete {
-            ratio.take_log();
-            ratio.take_power(phi);
-        }
-        Some(ratio)
+        Some(if complete {
+            EndRatio::new(x, phi)
+        } else {
+            EndRatio::pending(x)
+        })
     }
 
     /// φ of the general solutions (NaN for the other shapes).

@@ -232,34 +232,23 @@ impl CompressibleHydraulics {
         ([v, accel, dpa, dpb], next)
     }
 
-    /// g(Δp) ([`CompressibleHydraulics::orifice_law`]) and c g(Δp), the
-    /// product formed as √|Δp| times c with Δp's sign, which is c g(Δp) to
-    /// the bit (multiplying by ±1 is exact, and a product's sign is its
-    /// factors' signs combined): the sign is applied to c while the root is
-    /// taken, so that only the root and one product stand between one RK4
-    /// stage's pressure drop and the next.
+    /// The turbulent orifice law with a C¹ laminar core, g(Δp) =
+    /// sgn(Δp)√|Δp| for |Δp| ≥ Δp_tr, (√Δp_tr/4)(5s − s³), s = Δp/Δp_tr,
+    /// below, and c g(Δp). sgn(Δp)√|Δp| is bit for bit (Δp ≠ 0 there)
+    /// without `signum`'s NaN test. The product is formed as √|Δp| times c
+    /// with Δp's sign, which is c g(Δp) to the bit (multiplying by ±1 is
+    /// exact, and a product's sign is its factors' signs combined): the sign
+    /// is applied to c while the root is taken, so that only the root and
+    /// one product stand between one RK4 stage's pressure drop and the next.
     #[inline(always)]
     fn orifice_flow(&self, dp: f64, c: f64) -> (f64, f64) {
         if dp.abs() >= self.transition_pa {
             let root = libm::sqrt(dp.abs());
             (root.copysign(dp), root * (c * 1.0f64.copysign(dp)))
         } else {
-            let g = self.orifice_law(dp);
-            (g, c * g)
-        }
-    }
-
-    /// The turbulent orifice law with a C¹ laminar core: sgn(Δp)√|Δp| for
-    /// |Δp| ≥ Δp_tr, (√Δp_tr/4)(5s − s³), s = Δp/Δp_tr, below.
-    #[inline(always)]
-    fn orifice_law(&self, dp: f64) -> f64 {
-        if dp.abs() >= self.transition_pa {
-            // sgn(Δp)√|Δp| bit for bit (Δp ≠ 0 here), without `signum`'s NaN
-            // test.
-            libm::sqrt(dp.abs()).copysign(dp)
-        } else {
             let s = dp * self.inverse_transition;
-            self.quarter_sqrt_transition * s * (5.0 - s * s)
+            let g = self.quarter_sqrt_transition * s * (5.0 - s * s);
+            (g, c * g)
         }
     }
 
@@ -353,7 +342,7 @@ mod tests {
         let m = CompressibleHydraulics::new(&Rig::FIG11, &PlantConfig::DEFAULT);
         let d = 1.0e4;
         assert_eq!(m.transition_pa, d);
-        let g = |dp: f64| m.orifice_law(dp);
+        let g = |dp: f64| m.orifice_flow(dp, 1.0).0;
         let below = g(d * (1.0 - 1e-9));
         let above = g(d * (1.0 + 1e-9));
         assert!((below - above).abs() < 1e-6);
