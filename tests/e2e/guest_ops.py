@@ -103,17 +103,23 @@ def register(g):
                 return a
             time.sleep(0.2)
 
+    def active_with_socket(s, log, *opts, record):
+        """servod with its control socket and opts, active; a connection to
+        the socket once its status says active (tagged status-first)."""
+        sock_path = s.path("sock")
+        s.start_servod(*opts, "--control-socket", sock_path, record=record)
+        s.wait_active()
+        if not g["wait_for"](lambda: os.path.exists(sock_path)):
+            s.ev("no control socket")
+        c = Socket(sock_path, log, up)
+        wait_state(c, STATE_ACTIVE, 20.0, "status-first")
+        return c
+
     def sc_operate(s):
         sock_path = s.path("sock")
         log = open(s.path("ctl.jsonl"), "w", buffering=1)
         with s.bus():
-            s.start_servod("--reference", "hold", "--control-socket", sock_path, "--metrics-listen", METRICS,
-                           record=s.path("mcap"))
-            s.wait_active()
-            if not g["wait_for"](lambda: os.path.exists(sock_path)):
-                s.ev("no control socket")
-            c = Socket(sock_path, log, up)
-            wait_state(c, STATE_ACTIVE, 20.0, "status-first")
+            c = active_with_socket(s, log, "--reference", "hold", "--metrics-listen", METRICS, record=s.path("mcap"))
             s.ev("bad requests")
             c.ask(b"status please", "bad-not-json")
             c.ask(b'{"cmd": "launch"}', "bad-unknown-command")
@@ -167,17 +173,11 @@ def register(g):
         s.ev(f"servod record export --csv: exit {rc}")
 
     def sc_record_mid(s):
-        sock_path, state = s.path("sock"), s.path("state")
+        state = s.path("state")
         os.makedirs(state, exist_ok=True)
         log = open(s.path("ctl.jsonl"), "w", buffering=1)
         with s.bus():
-            s.start_servod("--reference", "sine:0.0005:2", "--control-socket", sock_path, "--state-dir", state,
-                           record=False)
-            s.wait_active()
-            if not g["wait_for"](lambda: os.path.exists(sock_path)):
-                s.ev("no control socket")
-            c = Socket(sock_path, log, up)
-            wait_state(c, STATE_ACTIVE, 20.0, "status-first")
+            c = active_with_socket(s, log, "--reference", "sine:0.0005:2", "--state-dir", state, record=False)
             time.sleep(1.0)
             s.ev("record start, mcap")
             started = c.ask(b'{"cmd": "record", "action": "start", "format": "mcap"}', "record-start")
