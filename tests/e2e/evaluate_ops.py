@@ -97,7 +97,7 @@ def register(g):
         same_t = sum((Counter((round(f.t * 1e6), *key(f.id, f.err, f.rtr, f.data)) for f in seen) & times).values())
         syncs = sum(1 for r in recorded if r[1] == 0x080 and not r[2])
         figs.update(mcap_frames=len(recorded), mcap_frames_candump=len(seen), mcap_frames_same_time=same_t,
-                    mcap_syncs=syncs)
+                    mcap_syncs=syncs, mcap_first_frame_s=t0)
         return (f"MCAP frame channel {len(recorded)} frames ({syncs} SYNCs) over {t1 - t0:.2f} s, "
                 f"{len(seen) - sum(missing.values())}/{len(seen)} of candump's there, {same_t} at candump's µs")
 
@@ -300,14 +300,10 @@ def register(g):
             raise Fail(f"no {name}.mcap: the guest found no record file ({start})")
         text = mcap_frames(ctx, name, frames, errs, figs)
         from mcap.reader import make_reader
-        cycles, first_frame = [], None
         with open(ctx.path(name, "mcap"), "rb") as f:
-            for _schema, channel, msg in make_reader(f).iter_messages(topics=["/servod/cycle", "/servod/can"]):
-                d = json.loads(msg.data)
-                if channel.topic == "/servod/cycle":
-                    cycles.append(d["cycle"])
-                elif first_frame is None:
-                    first_frame = d["t_ns"] / 1e9
+            cycles = [json.loads(msg.data)["cycle"]
+                      for _schema, _channel, msg in make_reader(f).iter_messages(topics=["/servod/cycle"])]
+        first_frame = figs.get("mcap_first_frame_s")
         # Opened mid-run: the record's frames begin well after the bus's
         # first (servod was active for a second and more before it), and its
         # cycles are a run of the loop's, in order.
