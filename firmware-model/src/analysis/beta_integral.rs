@@ -229,21 +229,14 @@ pub(crate) fn integral_t_over_one_plus_power_series(
     // 2 − kp once p ≥ 4, as then |2 − kp| ≥ kp/2): no term cancels by more
     // than a factor 4, and none needs the expm1.
     let direct = sign > 0.0 || p >= 4.0;
-    if direct {
-        // Once the test below stops the sum at a term, every later term is
-        // under 1e-18 of the sum (|z| ≤ 0.1 at both ends, |c| growing):
-        // adding it leaves the sum as it is, to the bit. So the first terms
-        // that the bench's pieces near spool null always need (three in U,
-        // four in 1/U) are summed without the test, which would only stop
-        // a branch predictor on its way.
-        for _ in 0..2 + first {
-            sum += (r2 * p1 - p0) / c;
-            p0 *= z0;
-            p1 *= z1;
-            c += step;
-        }
-    }
-    for _ in 1..MAX_SERIES_TERMS {
+    // Once the test below stops the sum at a term, every later direct term
+    // is under 1e-18 of the sum (|z| ≤ 0.1 at both ends, |c| growing):
+    // adding it leaves the sum as it is, to the bit. So the first terms
+    // that the bench's pieces near spool null always need (three in U,
+    // four in 1/U) are summed without the test, which would only stop a
+    // branch predictor on its way.
+    let untested = if direct { 2 + first } else { 0 };
+    for k in 1..MAX_SERIES_TERMS {
         let e = c * ln_r;
         let term = if direct || e.abs() > 0.5 {
             (r2 * p1 - p0) / c
@@ -254,7 +247,7 @@ pub(crate) fn integral_t_over_one_plus_power_series(
             p0 * (libm::expm1(e) / c)
         };
         sum += term;
-        if (r2 * p1).abs() + p0.abs() <= 1e-17 * (c * sum).abs() {
+        if k > untested && (r2 * p1).abs() + p0.abs() <= 1e-17 * (c * sum).abs() {
             break;
         }
         p0 *= z0;
