@@ -1,6 +1,13 @@
 //! `hil-sim bench`: simulated seconds per wall-clock second with
 //! `--clock sync`, through the whole node (codec, device logic, plant) and
 //! for the plant alone.
+//!
+//! Each case runs `repeat` times from the same start, the repetitions of
+//! all cases alternated (the first of every case, then the second, …), and
+//! each case reports its least time. On a shared machine a burst of other
+//! work then lands in one repetition of one case, not in the figure, and
+//! the cases are judged against one another on what they cost, not on
+//! which of them ran while the machine was busy.
 
 use std::time::{Duration, Instant};
 
@@ -19,16 +26,49 @@ pub struct BenchResult {
     pub fidelity: &'static str,
     /// What the current does.
     pub scenario: &'static str,
-    /// Simulated seconds run.
+    /// Simulated seconds run (in each repetition).
     pub sim_s: f64,
-    /// SYNC cycles run.
+    /// SYNC cycles run (in each repetition).
     pub cycles: u64,
+    /// Repetitions run; the figures are each column's least time.
+    pub repeats: u32,
     /// Simulated seconds per wall second through the node.
     pub node_sim_s_per_wall_s: f64,
     /// Simulated seconds per wall second, plant alone.
     pub plant_sim_s_per_wall_s: f64,
     /// Wall time per SYNC cycle through the node, µs.
     pub node_us_per_cycle: f64,
+    /// Wall time per SYNC cycle, plant alone, µs.
+    pub plant_us_per_cycle: f64,
+}
+
+/// The slowest case's cost over the fastest's, per cycle: #16's goal is at
+/// most 2.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spread {
+    /// Through the nodes.
+    pub node: f64,
+    /// The plant alone.
+    pub plant: f64,
+}
+
+impl Spread {
+    /// The spread of `results` (None for fewer than two cases).
+    pub fn of(results: &[BenchResult]) -> Option<Spread> {
+        if results.len() < 2 {
+            return None;
+        }
+        let ratio = |cost: fn(&BenchResult) -> f64| {
+            let costs = results.iter().map(cost);
+            let max = costs.clone().fold(f64::NEG_INFINITY, f64::max);
+            let min = costs.fold(f64::INFINITY, f64::min);
+            max / min
+        };
+        Some(Spread {
+            node: ratio(|r| r.node_us_per_cycle),
+            plant: ratio(|r| r.plant_us_per_cycle),
+        })
+    }
 }
 
 /// The benchmark's current drives: name and current (A) at time t (s).
@@ -54,9 +94,27 @@ pub const MAX_CYCLES: f64 = 1e8;
 /// the figures).
 const PROGRESS_EVERY: u64 = 4096;
 
+/// One fidelity and one drive.
+struct Case {
+    fidelity: &'static str,
+    scenario: &'static str,
+    current_a: fn(&RigFile, f64) -> f64,
+    file: RigFile,
+}
+
+/// A case's least times so far.
+#[derive(Clone, Copy)]
+struct Best {
+    node_wall_s: f64,
+    node_sim_s: f64,
+    plant_wall_s: f64,
+    plant_sim_s: f64,
+}
+
 /// Runs both fidelities and both drives on `file` for `sim_s` simulated
-/// seconds each, with a progress bar on a terminal's stderr.
-pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>> {
+/// seconds each, `repeat` (≥ 1) times alternated, with a progress bar on a
+/// terminal's stderr.
+pub fn run(file: &RigFile, sim_s: f64, period_s: f64, repeat: u32) -> Result<Vec<BenchResult>> {
     let cycles_f = (sim_s / period_s).round().max(1.0);
     if cycles_f.is_nan() || cycles_f > MAX_CYCLES {
         bail!(
@@ -69,70 +127,136 @@ pub fn run(file: &RigFile, sim_s: f64, period_s: f64) -> Result<Vec<BenchResult>
     }
     // Below the limit: a whole number that a u64 holds.
     let cycles = cycles_f as u64;
+    let repeat = repeat.max(1);
+    let cases = cases(file);
     let bar = crate::progress::bar(false, "cycles");
-    // Two fidelities, two drives, the node and the plant alone.
-    bar.set_length(8 * cycles);
+    // Every case through the node and the plant alone, `repeat` times.
+    bar.set_length(2 * cycles * cases.len() as u64 * u64::from(repeat));
     let tick = |k: u64| {
         if k % PROGRESS_EVERY == PROGRESS_EVERY - 1 {
             bar.inc(PROGRESS_EVERY);
         }
     };
-    let mut results = Vec::new();
-    for fidelity in [Fidelity::Paper, Fidelity::Compressible] {
-        let mut f = file.clone();
-        f.plant.fidelity = fidelity;
-        if let Err(e) = f.validate() {
-            // E.g. an internal step too long for the compressible model.
-            bar.inc(4 * cycles);
-            bar.suspend(|| {
-                eprintln!(
-                    "hil-sim bench: {} fidelity skipped: {e}",
-                    hil_sim::experiment::fidelity_name(fidelity)
-                )
-            });
-            continue;
-        }
-        for (scenario, current_a) in SCENARIOS {
+    let mut best: Vec<Option<Best>> = vec![None; cases.len()];
+    for r in 0..repeat {
+        for (case, best) in cases.iter().zip(best.iter_mut()) {
+            bar.set_message(format!(
+                "{} fidelity, {}, repetition {}/{repeat}",
+                case.fidelity,
+                case.scenario,
+                r + 1
+            ));
+            let f = &case.file;
             let config = NodeConfig {
                 clock: Clock::Sync { period_s },
                 ..NodeConfig::default()
             };
-            bar.set_message(format!(
-                "{} fidelity, {scenario}",
-                hil_sim::experiment::fidelity_name(fidelity)
-            ));
             let mut h =
-                Pair::open_loop_rig(config, &f, FaultConfig::NONE).context("building the nodes")?;
+                Pair::open_loop_rig(config, f, FaultConfig::NONE).context("building the nodes")?;
             h.keep = false;
             let period = Duration::from_secs_f64(period_s);
             let start = Instant::now();
             for k in 0..cycles {
                 let t = k as f64 * period_s;
-                h.open_loop_cycle(Some((ControlWord::ACTIVE, current_a(&f, t))), period);
+                h.open_loop_cycle(Some((ControlWord::ACTIVE, (case.current_a)(f, t))), period);
                 tick(k);
             }
             let node_wall_s = start.elapsed().as_secs_f64();
-            let sim_done = h.nodes.sim_time_s();
+            let node_sim_s = h.nodes.sim_time_s();
 
-            let mut plant = Plant::try_from(&f).context("building the plant")?;
+            let mut plant = Plant::try_from(f).context("building the plant")?;
             let start = Instant::now();
             for k in 0..cycles {
                 let t = k as f64 * period_s;
-                plant.step(period_s, &Inputs::current(current_a(&f, t)));
+                plant.step(period_s, &Inputs::current((case.current_a)(f, t)));
                 tick(k);
             }
             let plant_wall_s = start.elapsed().as_secs_f64();
-            results.push(BenchResult {
-                fidelity: hil_sim::experiment::fidelity_name(fidelity),
-                scenario,
-                sim_s: sim_done,
-                cycles,
-                node_sim_s_per_wall_s: sim_done / node_wall_s,
-                plant_sim_s_per_wall_s: plant.time_s() / plant_wall_s,
-                node_us_per_cycle: node_wall_s / cycles as f64 * 1e6,
+            let b = best.get_or_insert(Best {
+                node_wall_s,
+                node_sim_s,
+                plant_wall_s,
+                plant_sim_s: plant.time_s(),
             });
+            // Every repetition simulates the same; only the times differ.
+            b.node_wall_s = b.node_wall_s.min(node_wall_s);
+            b.plant_wall_s = b.plant_wall_s.min(plant_wall_s);
         }
     }
     bar.finish_and_clear();
-    Ok(results)
+    Ok(cases
+        .iter()
+        .zip(best)
+        .filter_map(|(case, best)| {
+            let b = best?;
+            Some(BenchResult {
+                fidelity: case.fidelity,
+                scenario: case.scenario,
+                sim_s: b.node_sim_s,
+                cycles,
+                repeats: repeat,
+                node_sim_s_per_wall_s: b.node_sim_s / b.node_wall_s,
+                plant_sim_s_per_wall_s: b.plant_sim_s / b.plant_wall_s,
+                node_us_per_cycle: b.node_wall_s / cycles as f64 * 1e6,
+                plant_us_per_cycle: b.plant_wall_s / cycles as f64 * 1e6,
+            })
+        })
+        .collect())
+}
+
+/// Every fidelity that `file` allows (a skipped one is said on stderr),
+/// each with both drives.
+fn cases(file: &RigFile) -> Vec<Case> {
+    let mut cases = Vec::new();
+    for fidelity in [Fidelity::Paper, Fidelity::Compressible] {
+        let name = hil_sim::experiment::fidelity_name(fidelity);
+        let mut f = file.clone();
+        f.plant.fidelity = fidelity;
+        if let Err(e) = f.validate() {
+            // E.g. an internal step too long for the compressible model.
+            eprintln!("hil-sim bench: {name} fidelity skipped: {e}");
+            continue;
+        }
+        for (scenario, current_a) in SCENARIOS {
+            cases.push(Case {
+                fidelity: name,
+                scenario,
+                current_a,
+                file: f.clone(),
+            });
+        }
+    }
+    cases
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(node_us: f64, plant_us: f64) -> BenchResult {
+        BenchResult {
+            fidelity: "paper",
+            scenario: "test",
+            sim_s: 1.0,
+            cycles: 1000,
+            repeats: 1,
+            node_sim_s_per_wall_s: 1e3 / node_us,
+            plant_sim_s_per_wall_s: 1e3 / plant_us,
+            node_us_per_cycle: node_us,
+            plant_us_per_cycle: plant_us,
+        }
+    }
+
+    #[test]
+    fn the_spread_is_the_dearest_over_the_cheapest_in_each_column() {
+        let results = [result(2.0, 4.0), result(3.0, 2.0), result(5.0, 3.0)];
+        assert_eq!(
+            Spread::of(&results),
+            Some(Spread {
+                node: 2.5,
+                plant: 2.0
+            })
+        );
+        assert_eq!(Spread::of(&results[..1]), None);
+    }
 }

@@ -279,7 +279,7 @@ fn bench_command(args: &BenchArgs) -> Result<()> {
     if cfg!(debug_assertions) {
         eprintln!("hil-sim bench: this is a debug build; use --release for meaningful figures");
     }
-    let results = bench::run(&file, args.sim_seconds, period_s)?;
+    let results = bench::run(&file, args.sim_seconds, period_s, args.repeat)?;
     let mut out = std::io::stdout().lock();
     if args.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&results)?)?;
@@ -287,30 +287,46 @@ fn bench_command(args: &BenchArgs) -> Result<()> {
         writeln!(
             out,
             "Simulated seconds per wall-clock second, --clock sync, SYNC period {} us, \
-             internal step {} us\n",
+             internal step {} us; least time of {} runs of each case, alternated\n",
             args.sync_period_us,
-            file.plant.internal_step_s * 1e6
+            file.plant.internal_step_s * 1e6,
+            args.repeat
         )?;
         writeln!(
             out,
-            "{:>12}  {:>25}  {:>8}  {:>20}  {:>12}  {:>12}",
-            "fidelity", "current", "sim, s", "node (SYNC+command)", "plant alone", "us per cycle"
+            "{:>12}  {:>25}  {:>8}  {:>20}  {:>12}  {:>12}  {:>12}",
+            "fidelity",
+            "current",
+            "sim, s",
+            "node (SYNC+command)",
+            "plant alone",
+            "node, us",
+            "plant, us"
         )?;
         writeln!(
             out,
-            "{:->12}  {:->25}  {:->8}  {:->20}  {:->12}  {:->12}",
-            "", "", "", "", "", ""
+            "{:->12}  {:->25}  {:->8}  {:->20}  {:->12}  {:->12}  {:->12}",
+            "", "", "", "", "", "", ""
         )?;
         for r in &results {
             writeln!(
                 out,
-                "{:>12}  {:>25}  {:>8.3}  {:>19.1}x  {:>11.1}x  {:>12.2}",
+                "{:>12}  {:>25}  {:>8.3}  {:>19.1}x  {:>11.1}x  {:>12.2}  {:>12.2}",
                 r.fidelity,
                 r.scenario,
                 r.sim_s,
                 r.node_sim_s_per_wall_s,
                 r.plant_sim_s_per_wall_s,
-                r.node_us_per_cycle
+                r.node_us_per_cycle,
+                r.plant_us_per_cycle
+            )?;
+        }
+        if let Some(spread) = bench::Spread::of(&results) {
+            writeln!(
+                out,
+                "\nslowest case / fastest case, per cycle: {:.2} through the nodes, {:.2} for \
+                 the plant alone",
+                spread.node, spread.plant
             )?;
         }
     }

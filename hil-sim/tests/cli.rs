@@ -315,8 +315,28 @@ fn bench_prints_both_fidelities() {
     assert_eq!(rows[2]["fidelity"], "compressible");
     for r in rows {
         assert!(r["node_sim_s_per_wall_s"].as_f64().unwrap() > 0.0);
+        assert!(r["plant_us_per_cycle"].as_f64().unwrap() > 0.0);
         assert_eq!(r["cycles"].as_u64(), Some(20));
+        assert_eq!(r["repeats"].as_u64(), Some(5));
     }
+}
+
+#[test]
+fn bench_repeats_and_prints_the_spread() {
+    let text = stdout_of(hil_sim().args(["bench", "--sim-seconds", "0.01", "--repeat", "2"]));
+    assert!(text.contains("least time of 2 runs of each case"), "{text}");
+    assert!(
+        text.contains("slowest case / fastest case, per cycle:"),
+        "{text}"
+    );
+    fails_with(
+        &["bench", "--repeat", "0"],
+        2,
+        &[
+            "'0' for '--repeat <N>'",
+            "must be a whole number in 1..=100",
+        ],
+    );
 }
 
 #[test]

@@ -89,8 +89,10 @@ pub enum Command {
     /// currents: a ±1.5 × rated sine at 20 Hz (the spool crosses centre and
     /// hits the stoppers) and a tiny one that keeps the spool within
     /// ±0.5 µm of centre (a position loop at rest, the `paper` model's
-    /// stiffest regime); also the plant alone. Build with --release for
-    /// meaningful figures.
+    /// stiffest regime); also the plant alone. Each case runs --repeat
+    /// times, the runs of all cases alternated, and reports its least time;
+    /// below the table, the slowest case's cost per cycle over the
+    /// fastest's. Build with --release for meaningful figures.
     Bench(BenchArgs),
 }
 
@@ -153,11 +155,16 @@ pub struct BenchArgs {
     pub rig: Option<PathBuf>,
     /// Simulated seconds per fidelity and drive (at most 1e8 SYNC
     /// periods).
-    #[arg(long, value_name = "S", default_value_t = 2.0, value_parser = positive)]
+    #[arg(long, value_name = "S", default_value_t = 10.0, value_parser = positive)]
     pub sim_seconds: f64,
     /// SYNC period, µs (1..=1000000).
     #[arg(long, value_name = "US", default_value_t = 1000, value_parser = whole_in::<u64>(1, MAX_SYNC_PERIOD_US))]
     pub sync_period_us: u64,
+    /// Runs of each case (1..=100), alternated across the cases; each
+    /// figure is the case's least time, so that a burst of other work on
+    /// the machine lands in one run and not in the figure.
+    #[arg(long, value_name = "N", default_value_t = 5, value_parser = whole_in::<u32>(1, 100))]
+    pub repeat: u32,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
