@@ -85,6 +85,15 @@ pub struct LoopArgs {
     /// report still counts the overruns and the missing feedback.
     #[arg(long)]
     keep_active: bool,
+    /// Run the loop (and cyclictest) at a period of 1/--hz rounded to a
+    /// whole µs plus 3 µs, so that the deadlines pass through every phase
+    /// of the machine's periodic work (a hypervisor's 1 kHz timer, say)
+    /// every third of a second. At exactly 1/--hz a run's wake-ups keep one
+    /// phase throughout, and its p99 can depend on which phase that is more
+    /// than on the loop: see docs/performance.md. The dither's frequency is
+    /// scaled with the rate (the same cycles per half period).
+    #[arg(long)]
+    sweep_phase: bool,
     /// servod.toml for the controller settings (default: built-in).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
@@ -109,7 +118,10 @@ struct CyclictestFigures {
 
 #[derive(Serialize)]
 struct Report {
+    /// The loop's rate, Hz (with `--sweep-phase`, a little below --hz).
     hz: f64,
+    /// `--sweep-phase`: the period was 3 µs longer than 1/--hz.
+    sweep_phase: bool,
     seconds: f64,
     /// Cycles run.
     cycles: u64,
@@ -132,6 +144,11 @@ struct Report {
     sched_fifo: bool,
     /// mlockall was in effect.
     mlockall: bool,
+    /// `--cpu`: the CPU the loop was pinned to.
+    cpu: Option<usize>,
+    /// With `--cpu`: servod's other threads (the simulated rig's among them)
+    /// were kept off that CPU.
+    others_off_cpu: bool,
     /// The /dev/cpu_dma_latency request the loop held, µs (none: not held,
     /// by `--laptop`, `realtime.cpu_dma_latency_us = -1`, or because the
     /// file could not be opened).
@@ -170,16 +187,17 @@ pub fn run(args: Args) -> Result<()> {
 
 fn bench_loop(a: LoopArgs) -> Result<()> {
     check_args(&a)?;
-    let prepared = prepare(&a)?;
-    let period_s = 1.0 / a.hz;
-    let max_cycles = ((a.seconds * a.hz).round() as u64).max(1);
+    let hz = loop_hz(&a);
+    let prepared = prepare(&a, hz)?;
+    let period_s = 1.0 / hz;
+    let max_cycles = ((a.seconds * hz).round() as u64).max(1);
     let latency_request_us = if a.laptop {
         None
     } else {
         prepared.loaded.config.realtime.cpu_dma_latency_request_us()
     };
     let cyclictest_args = CyclictestArgs {
-        hz: a.hz,
+        hz,
         priority: a.priority,
         cpu: a.cpu,
         mlockall: !a.no_mlock,
@@ -223,7 +241,8 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         cyclictest.push(run_cyclictest("after", &cyclictest_args)?);
     }
     let report = Report {
-        hz: a.hz,
+        hz,
+        sweep_phase: a.sweep_phase,
         seconds: a.seconds,
         cycles: summary.loop_figures.cycles,
         wakeup_latency_us: summary.loop_figures.wakeup_latency_us,
@@ -236,6 +255,8 @@ fn bench_loop(a: LoopArgs) -> Result<()> {
         missing_feedback: summary.counters.missing_feedback,
         sched_fifo: summary.loop_figures.sched_fifo,
         mlockall: summary.loop_figures.mlockall,
+        cpu: a.cpu,
+        others_off_cpu: summary.loop_figures.others_off_cpu,
         cpu_dma_latency_us: held_us,
         comparison: match (a.laptop, a.alongside) {
             (false, false) => "floor",
@@ -274,11 +295,33 @@ fn check_args(a: &LoopArgs) -> Result<()> {
     Ok(())
 }
 
-/// servod run's preparation, with the bench's rate and `--keep-active`.
-fn prepare(a: &LoopArgs) -> Result<run::Prepared> {
+/// The µs added to the period by `--sweep-phase`: the phase of the
+/// deadlines moves by this much a cycle, through a 1 ms period of the
+/// machine's in 333 cycles.
+const PHASE_SWEEP_US: f64 = 3.0;
+
+/// The loop's rate: `--hz`, or with `--sweep-phase` one whose period is a
+/// whole number of µs (as cyclictest's interval) [`PHASE_SWEEP_US`] longer.
+fn loop_hz(a: &LoopArgs) -> f64 {
+    if a.sweep_phase {
+        1e6 / ((1e6 / a.hz).round() + PHASE_SWEEP_US)
+    } else {
+        a.hz
+    }
+}
+
+/// servod run's preparation, with the bench's rate `hz` (with
+/// `--sweep-phase`, the dither's frequency scaled by hz / --hz) and
+/// `--keep-active`.
+fn prepare(a: &LoopArgs, hz: f64) -> Result<run::Prepared> {
     let mut prepared = run::prepare(a.config.as_deref(), None, "sine:0.002:5@0.1")?;
     let control = &mut prepared.loaded.config.control;
-    control.loop_hz = a.hz;
+    if hz != a.hz && control.dither.is_on() {
+        // --sweep-phase: the same number of cycles in each half period of
+        // the dither as at --hz.
+        control.dither.frequency_hz *= hz / a.hz;
+    }
+    control.loop_hz = hz;
     if a.keep_active {
         control.feedback_timeout_cycles = u32::MAX;
         control.overrun_fault_count = u32::MAX;
@@ -313,8 +356,16 @@ fn print_report(report: &Report) {
     let w = &report.wakeup_latency_us;
     println!(
         "servod bench loop: {} Hz for {} s ({} cycles), loopback bus to the simulated rig",
-        report.hz, report.seconds, report.cycles
+        (report.hz * 1e3).round() / 1e3,
+        report.seconds,
+        report.cycles
     );
+    if report.sweep_phase {
+        println!(
+            "  --sweep-phase: period {:.0} us, the deadlines' phase moving {PHASE_SWEEP_US} us a cycle",
+            1e6 / report.hz
+        );
+    }
     let held = |us: Option<u32>| us.map_or("not held".to_string(), |us| format!("{us} us"));
     println!(
         "  SCHED_FIFO {}  mlockall {}  rig thread SCHED_FIFO {}  /dev/cpu_dma_latency {}",
@@ -323,6 +374,12 @@ fn print_report(report: &Report) {
         report.rig_sched_fifo,
         held(report.cpu_dma_latency_us)
     );
+    if let Some(cpu) = report.cpu {
+        println!(
+            "  pinned to CPU {cpu}, servod's other threads (the rig's too) kept off it: {}",
+            report.others_off_cpu
+        );
+    }
     println!(
         "  wake-up latency, us   p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
         w.p50, w.p99, w.p999, w.max

@@ -128,3 +128,37 @@ fn bench_loop_cpu_gets_its_range() {
 fn bench_loop_alongside_needs_vs_cyclictest() {
     fails_with(&["bench", "loop", "--alongside"], "--vs-cyclictest");
 }
+
+/// `servod bench loop --sweep-phase`: the period is 1/--hz plus 3 µs (a
+/// whole number of µs), the dither follows the rate, and the report says
+/// so. Under the normal scheduler, so that it runs anywhere.
+#[test]
+fn bench_loop_sweep_phase_lengthens_the_period() {
+    let out = servod()
+        .args([
+            "bench",
+            "loop",
+            "--hz",
+            "500",
+            "--seconds",
+            "0.2",
+            "--priority",
+            "0",
+            "--no-mlock",
+            "--sweep-phase",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["sweep_phase"], true);
+    let hz = report["hz"].as_f64().unwrap();
+    assert!((1e6 / hz - 2003.0).abs() < 1e-9, "{hz}");
+    // 0.2 s at 1e6/2003 Hz.
+    assert_eq!(report["cycles"], 100);
+}

@@ -126,6 +126,10 @@ pub struct Shared {
     pub mlock: AtomicI32,
     /// 1 if pinned, 0 if not requested, −errno if it failed.
     pub pinned: AtomicI32,
+    /// With a pinned loop: 1 if every other thread was kept off its CPU
+    /// ([`rt_sys::keep_threads_off_cpu`], by the supervisor before the
+    /// loop starts), 0 if not requested, −errno if it failed.
+    pub others_off_cpu: AtomicI32,
 }
 
 impl Shared {
@@ -136,7 +140,7 @@ impl Shared {
     }
 }
 
-fn errno_code(e: &std::io::Error) -> i32 {
+pub(crate) fn errno_code(e: &std::io::Error) -> i32 {
     -e.raw_os_error().unwrap_or(1)
 }
 

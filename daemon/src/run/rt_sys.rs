@@ -1,7 +1,8 @@
 //! The few Linux calls of the real-time thread, each wrapped once: the
 //! monotonic clock, absolute sleeps, SCHED_FIFO, CPU pinning, mlockall and
 //! ppoll. Nothing here allocates. Also, for start-up only, the CPU
-//! wake-up latency request ([`LatencyRequest`]) held for the whole run.
+//! wake-up latency request ([`LatencyRequest`]) held for the whole run and
+//! the other threads kept off the loop's CPU ([`keep_threads_off_cpu`]).
 
 use std::fs::{File, OpenOptions};
 use std::io::{self, Write};
@@ -107,6 +108,61 @@ pub fn pin_to_cpu(cpu: usize) -> io::Result<()> {
         return Err(io::Error::last_os_error());
     }
     Ok(())
+}
+
+/// Keeps every thread of this process off `cpu`, so that the loop pinned
+/// there has it to itself: each thread in `/proc/self/task` gets the CPUs
+/// the calling thread may use, less `cpu`, and threads started later
+/// inherit that set from the thread that starts them (a thread that then
+/// pins itself to `cpu`, as the loop does, still may). On a kernel without
+/// full preemption a wake-up waits for whatever kernel code runs on its CPU
+/// (another thread's system call, say); cyclictest's process has nothing
+/// else that runs, and this gives servod's loop the same. Returns the
+/// number of threads moved; `InvalidInput` when `cpu` is the only CPU
+/// left. For start-up only: it reads `/proc` and allocates.
+pub fn keep_threads_off_cpu(cpu: usize) -> io::Result<usize> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(io::Error::from_raw_os_error(libc::EINVAL));
+    }
+    let size = std::mem::size_of::<libc::cpu_set_t>();
+    // SAFETY: cpu_set_t is a plain bit array; all zeroes is the empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: pid 0 is the calling thread; `set` is a writable cpu_set_t of
+    // the size passed, live across the call.
+    if unsafe { libc::sched_getaffinity(0, size, &mut set) } != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    // SAFETY: `cpu` < CPU_SETSIZE (checked above), so the bit is inside `set`.
+    unsafe { libc::CPU_CLR(cpu, &mut set) };
+    // SAFETY: `set` is a valid cpu_set_t.
+    if unsafe { libc::CPU_COUNT(&set) } == 0 {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("CPU {cpu} is the only CPU this process may run on"),
+        ));
+    }
+    let mut moved = 0;
+    for entry in std::fs::read_dir("/proc/self/task")? {
+        let Some(tid) = entry?
+            .file_name()
+            .to_str()
+            .and_then(|name| name.parse::<libc::pid_t>().ok())
+        else {
+            continue;
+        };
+        // SAFETY: `set` is a valid cpu_set_t of the size passed, live across
+        // the call; a thread id that has gone is reported as ESRCH.
+        if unsafe { libc::sched_setaffinity(tid, size, &set) } == 0 {
+            moved += 1;
+        } else {
+            let e = io::Error::last_os_error();
+            // A thread that ended meanwhile needs no moving.
+            if e.raw_os_error() != Some(libc::ESRCH) {
+                return Err(e);
+            }
+        }
+    }
+    Ok(moved)
 }
 
 /// Locks all current and future pages in memory (`mlockall`).

@@ -31,6 +31,9 @@ pub struct LoopFigures {
     pub sched_fifo: bool,
     /// mlockall was in effect.
     pub mlockall: bool,
+    /// The loop was pinned to a CPU that servod's other threads were kept
+    /// off (`realtime.cpu`).
+    pub others_off_cpu: bool,
 }
 
 impl LoopFigures {
@@ -45,6 +48,8 @@ impl LoopFigures {
             records_lost: shared.records_lost.load(Ordering::Relaxed),
             sched_fifo: shared.fifo.load(Ordering::Relaxed) == 1,
             mlockall: shared.mlock.load(Ordering::Relaxed) == 1,
+            others_off_cpu: shared.pinned.load(Ordering::Relaxed) == 1
+                && shared.others_off_cpu.load(Ordering::Relaxed) == 1,
         }
     }
 }

@@ -135,6 +135,9 @@ pub fn supervise<B: Bus + Send + 'static>(
     }
     let (reporter, watch) = bus_watch::channel(loaded.config.can.policy(), &nodes);
     let watch = watch.on(bus.iface(), loaded.config.canopen.manage);
+    if let Some(cpu) = settings.cpu {
+        keep_others_off(cpu, &shared);
+    }
     let rt = spawn_loop(
         bus,
         controller_for(&loaded, schedule, &reference),
@@ -502,6 +505,27 @@ async fn next_call(control: &mut Option<ControlSocket>) -> Option<Call> {
         Some(socket) => socket.next().await,
         None => std::future::pending().await,
     }
+}
+
+/// Before the loop starts on `cpu`: every thread of servod so far (the
+/// supervisor, the NMT master, the frame recorder, the loopback's rig) is
+/// kept off `cpu`, and those started later inherit it; the loop, started
+/// next, pins itself there. Logged here, the outcome in `shared`.
+fn keep_others_off(cpu: usize, shared: &Shared) {
+    let code = match crate::run::rt_sys::keep_threads_off_cpu(cpu) {
+        Ok(moved) => {
+            info!("servod's other threads ({moved}) kept off CPU {cpu}, the loop's");
+            1
+        }
+        Err(e) => {
+            warn!(
+                "keeping servod's other threads off CPU {cpu}, the loop's: {e}; \
+                 their system calls may delay the loop's wake-ups there"
+            );
+            -e.raw_os_error().unwrap_or(libc::EINVAL)
+        }
+    };
+    shared.others_off_cpu.store(code, Ordering::Relaxed);
 }
 
 /// Logs how the real-time thread runs: a WARN for each setting that was
