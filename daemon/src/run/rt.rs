@@ -140,7 +140,7 @@ impl Shared {
     }
 }
 
-pub(crate) fn errno_code(e: &std::io::Error) -> i32 {
+fn errno_code(e: &std::io::Error) -> i32 {
     -e.raw_os_error().unwrap_or(1)
 }
 
