@@ -120,6 +120,8 @@ impl SignalLayout {
     /// The raw bits of this signal in `data` (a classic frame's 8 bytes or
     /// an FD payload), sign-extended when signed; no range check.
     pub fn extract_raw<const N: usize>(&self, data: &[u8; N]) -> i64 {
+        // (An 8-byte window, as in `insert_raw`, was measured: 4 more
+        // instructions a control cycle, not fewer.)
         let bits = ((self.window(data) >> (self.start_bit % 8)) as u64) & self.mask();
         if self.signed && self.size < 64 && bits & (1u64 << (self.size - 1)) != 0 {
             // Sign extension: set every bit above the field.
@@ -476,3 +478,84 @@ pub const MESSAGES: &[MessageLayout] = &[
     valve_command_fd::MESSAGE,
     valve_feedback_fd::MESSAGE,
 ];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn signal(start_bit: u8, size: u8, signed: bool) -> SignalLayout {
+        SignalLayout {
+            name: "test",
+            start_bit,
+            size,
+            byte_order: ByteOrder::LittleEndian,
+            signed,
+            factor: 1.0,
+            offset: 0.0,
+            raw_min: i64::MIN,
+            raw_max: i64::MAX,
+            unit: "",
+        }
+    }
+
+    /// Bytes that are not all alike (an xorshift), so that a field read
+    /// one bit off shows.
+    fn bytes<const N: usize>(seed: u64) -> [u8; N] {
+        let mut x = seed | 1;
+        core::array::from_fn(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x as u8
+        })
+    }
+
+    /// The 8-byte window of `insert_raw` writes the bits the 16-byte one
+    /// does, at every offset and width in a classic frame or an FD
+    /// payload, and `extract_raw` reads them back.
+    fn both_windows_agree<const N: usize>() {
+        for start_bit in 0..(8 * N).min(256) as u8 {
+            for size in 1..=64u8 {
+                for signed in [false, true] {
+                    let s = signal(start_bit, size, signed);
+                    let data = bytes::<N>(u64::from(start_bit) << 8 | u64::from(size));
+                    let shift = s.start_bit % 8;
+                    // Writing through the 16-byte window, as the fallback does.
+                    let raw = bytes::<8>(u64::from(size) << 8 | 7);
+                    let raw = i64::from_le_bytes(raw);
+                    let mut fast = data;
+                    s.insert_raw(raw, &mut fast);
+                    let mask = u128::from(s.mask()) << shift;
+                    let word =
+                        (s.window(&data) & !mask) | ((u128::from(raw as u64) << shift) & mask);
+                    let mut slow = data;
+                    let first = s.first_byte();
+                    let end = (first + 16).min(N);
+                    slow[first..end].copy_from_slice(&word.to_le_bytes()[..end - first]);
+                    assert_eq!(fast, slow, "{s:?}");
+                    // Read back: the field's bits of `raw`, sign-extended
+                    // when signed, where the field lies inside `data`.
+                    if usize::from(start_bit) + usize::from(size) <= 8 * N {
+                        let bits = (raw as u64) & s.mask();
+                        let back = if signed && size < 64 && bits >> (size - 1) & 1 == 1 {
+                            (bits | !s.mask()) as i64
+                        } else {
+                            bits as i64
+                        };
+                        assert_eq!(s.extract_raw(&fast), back, "{s:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_narrow_window_is_the_wide_one_in_a_classic_frame() {
+        both_windows_agree::<8>();
+    }
+
+    #[test]
+    fn the_narrow_window_is_the_wide_one_in_an_fd_payload() {
+        both_windows_agree::<64>();
+    }
+}
