@@ -102,13 +102,24 @@ struct Case {
     file: RigFile,
 }
 
-/// A case's least times so far.
+/// A case's least times so far (every run simulates the same: only the
+/// times differ).
 #[derive(Clone, Copy)]
 struct Best {
     node_wall_s: f64,
     node_sim_s: f64,
     plant_wall_s: f64,
     plant_sim_s: f64,
+}
+
+impl Best {
+    /// Before the first run.
+    const NONE: Best = Best {
+        node_wall_s: f64::INFINITY,
+        node_sim_s: 0.0,
+        plant_wall_s: f64::INFINITY,
+        plant_sim_s: 0.0,
+    };
 }
 
 /// Runs both fidelities and both drives on `file` for `sim_s` simulated
@@ -137,7 +148,7 @@ pub fn run(file: &RigFile, sim_s: f64, period_s: f64, repeat: u32) -> Result<Vec
             bar.inc(PROGRESS_EVERY);
         }
     };
-    let mut best: Vec<Option<Best>> = vec![None; cases.len()];
+    let mut best = vec![Best::NONE; cases.len()];
     for r in 0..repeat {
         for (case, best) in cases.iter().zip(best.iter_mut()) {
             bar.set_message(format!(
@@ -172,34 +183,28 @@ pub fn run(file: &RigFile, sim_s: f64, period_s: f64, repeat: u32) -> Result<Vec
                 tick(k);
             }
             let plant_wall_s = start.elapsed().as_secs_f64();
-            let b = best.get_or_insert(Best {
-                node_wall_s,
+            *best = Best {
+                node_wall_s: best.node_wall_s.min(node_wall_s),
                 node_sim_s,
-                plant_wall_s,
+                plant_wall_s: best.plant_wall_s.min(plant_wall_s),
                 plant_sim_s: plant.time_s(),
-            });
-            // Every repetition simulates the same; only the times differ.
-            b.node_wall_s = b.node_wall_s.min(node_wall_s);
-            b.plant_wall_s = b.plant_wall_s.min(plant_wall_s);
+            };
         }
     }
     bar.finish_and_clear();
     Ok(cases
         .iter()
         .zip(best)
-        .filter_map(|(case, best)| {
-            let b = best?;
-            Some(BenchResult {
-                fidelity: case.fidelity,
-                scenario: case.scenario,
-                sim_s: b.node_sim_s,
-                cycles,
-                repeats: repeat,
-                node_sim_s_per_wall_s: b.node_sim_s / b.node_wall_s,
-                plant_sim_s_per_wall_s: b.plant_sim_s / b.plant_wall_s,
-                node_us_per_cycle: b.node_wall_s / cycles as f64 * 1e6,
-                plant_us_per_cycle: b.plant_wall_s / cycles as f64 * 1e6,
-            })
+        .map(|(case, b)| BenchResult {
+            fidelity: case.fidelity,
+            scenario: case.scenario,
+            sim_s: b.node_sim_s,
+            cycles,
+            repeats: repeat,
+            node_sim_s_per_wall_s: b.node_sim_s / b.node_wall_s,
+            plant_sim_s_per_wall_s: b.plant_sim_s / b.plant_wall_s,
+            node_us_per_cycle: b.node_wall_s / cycles as f64 * 1e6,
+            plant_us_per_cycle: b.plant_wall_s / cycles as f64 * 1e6,
         })
         .collect())
 }
