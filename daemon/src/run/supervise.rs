@@ -482,13 +482,7 @@ impl Supervisor {
         // Closes the record (an MCAP file gets its summary and index).
         self.telemetry.stop_record()?;
         self.bus.drain(&self.shared);
-        let model = self.telemetry.model().map(|e| {
-            crate::run::telemetry::ModelFigures::of(
-                &e,
-                self.model_drifted,
-                self.loaded.config.model_tracking.min_samples,
-            )
-        });
+        let model = self.model_figures();
         Ok(Summary::collect(
             &self.shared,
             &self.telemetry,

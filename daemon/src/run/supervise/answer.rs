@@ -310,14 +310,20 @@ impl Supervisor {
             },
             counters,
             recording: self.telemetry.recording().map(|p| p.display().to_string()),
-            model: self.telemetry.model().map(|e| {
-                ModelFigures::of(
-                    &e,
-                    self.model_drifted,
-                    self.loaded.config.model_tracking.min_samples,
-                )
-            }),
+            model: self.model_figures(),
         }
+    }
+
+    /// The model estimate as the status and the summary show it: drifted
+    /// or not, settling until `model_tracking.min_samples`.
+    pub(super) fn model_figures(&self) -> Option<ModelFigures> {
+        self.telemetry.model().map(|e| {
+            ModelFigures::of(
+                &e,
+                self.model_drifted,
+                self.loaded.config.model_tracking.min_samples,
+            )
+        })
     }
 
     /// The metrics' gauges and counters from the status, every
