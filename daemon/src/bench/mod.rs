@@ -307,7 +307,7 @@ fn loop_hz(a: &LoopArgs) -> f64 {
 fn prepare(a: &LoopArgs, hz: f64) -> Result<run::Prepared> {
     let mut prepared = run::prepare(a.config.as_deref(), None, "sine:0.002:5@0.1")?;
     let control = &mut prepared.loaded.config.control;
-    if hz != a.hz && control.dither.is_on() {
+    if a.sweep_phase && control.dither.is_on() {
         // --sweep-phase: the same number of cycles in each half period of
         // the dither as at --hz.
         control.dither.frequency_hz *= hz / a.hz;
