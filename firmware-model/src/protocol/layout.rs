@@ -148,6 +148,14 @@ impl SignalLayout {
             data[first..first + 8].copy_from_slice(&word.to_le_bytes());
             return;
         }
+        self.insert_raw_wide(raw, data);
+    }
+
+    /// [`SignalLayout::insert_raw`] through the 16-byte window, for a
+    /// field anywhere.
+    fn insert_raw_wide<const N: usize>(&self, raw: i64, data: &mut [u8; N]) {
+        let shift = self.start_bit % 8;
+        let first = self.first_byte();
         let mask = u128::from(self.mask()) << shift;
         let word = (self.window(data) & !mask) | ((u128::from(raw as u64) << shift) & mask);
         let bytes = word.to_le_bytes();
@@ -510,29 +518,22 @@ mod tests {
         })
     }
 
-    /// The 8-byte window of `insert_raw` writes the bits the 16-byte one
-    /// does, at every offset and width in a classic frame or an FD
-    /// payload, and `extract_raw` reads them back.
+    /// The 8-byte window of `insert_raw` writes the bits that its 16-byte
+    /// one (`insert_raw_wide`) does, at every offset and width in a classic
+    /// frame or an FD payload, and `extract_raw` reads them back.
     fn both_windows_agree<const N: usize>() {
         for start_bit in 0..(8 * N).min(256) as u8 {
             for size in 1..=64u8 {
                 for signed in [false, true] {
                     let s = signal(start_bit, size, signed);
                     let data = bytes::<N>(u64::from(start_bit) << 8 | u64::from(size));
-                    let shift = s.start_bit % 8;
-                    // Writing through the 16-byte window, as the fallback does.
                     let raw = bytes::<8>(u64::from(size) << 8 | 7);
                     let raw = i64::from_le_bytes(raw);
                     let mut fast = data;
                     s.insert_raw(raw, &mut fast);
-                    let mask = u128::from(s.mask()) << shift;
-                    let word =
-                        (s.window(&data) & !mask) | ((u128::from(raw as u64) << shift) & mask);
-                    let mut slow = data;
-                    let first = s.first_byte();
-                    let end = (first + 16).min(N);
-                    slow[first..end].copy_from_slice(&word.to_le_bytes()[..end - first]);
-                    assert_eq!(fast, slow, "{s:?}");
+                    let mut wide = data;
+                    s.insert_raw_wide(raw, &mut wide);
+                    assert_eq!(fast, wide, "{s:?}");
                     // Read back: the field's bits of `raw`, sign-extended
                     // when signed, where the field lies inside `data`.
                     if usize::from(start_bit) + usize::from(size) <= 8 * N {
